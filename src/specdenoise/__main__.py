@@ -1,0 +1,46 @@
+"""``specdenoise <stage> …``: one subcommand per pipeline stage (``--help`` on each)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from specdenoise.errors import SpecdenoiseError
+
+# Stage modules, each with add_parser(subparsers); imported lazily so that
+# ``specdenoise split`` does not pay for importing torch or Mitsuba.
+STAGES = {
+    "render": "specdenoise.render",
+    "split": "specdenoise.split",
+    "noise-floor": "specdenoise.noise_floor",
+}
+
+
+def build_parser(stages: dict[str, str] = STAGES) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="specdenoise", description=__doc__)
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="stage", required=True, metavar="STAGE")
+    for module in stages.values():
+        importlib.import_module(module).add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    # Import only the requested stage's module when we can tell which it is.
+    requested = next((a for a in argv if not a.startswith("-")), None)
+    stages = {requested: STAGES[requested]} if requested in STAGES else STAGES
+    args = build_parser(stages).parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        args.func(args)
+    except SpecdenoiseError as exc:
+        print(f"specdenoise {args.stage}: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

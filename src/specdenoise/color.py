@@ -1,0 +1,70 @@
+"""Color spaces shared by composition and metrics: YUV (BT.709) and the display tonemap.
+
+Mitsuba's RGB output uses the sRGB / Rec. 709 primaries, so BT.709's luma
+weights are the ones under which ``Y`` is the CIE luminance of a linear pixel.
+(BT.601's weights belong to the NTSC primaries and would leak chroma into Y.)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+KR, KB = 0.2126, 0.0722
+KG = 1.0 - KR - KB
+# U = (B − Y) / (2(1 − KB)),  V = (R − Y) / (2(1 − KR)): the BT.709 analogue scaling.
+U_SCALE = 2.0 * (1.0 - KB)
+V_SCALE = 2.0 * (1.0 - KR)
+
+RGB_TO_YUV = np.array(
+    [
+        [KR, KG, KB],
+        [-KR / U_SCALE, -KG / U_SCALE, (1.0 - KB) / U_SCALE],
+        [(1.0 - KR) / V_SCALE, -KG / V_SCALE, -KB / V_SCALE],
+    ]
+)
+YUV_TO_RGB = np.linalg.inv(RGB_TO_YUV)
+
+
+def rgb_to_yuv(rgb: np.ndarray) -> np.ndarray:
+    """H×W×3 RGB → YUV (BT.709), computed in float64 and returned as float64."""
+    return np.asarray(rgb, dtype=np.float64) @ RGB_TO_YUV.T
+
+
+def yuv_to_rgb(yuv: np.ndarray) -> np.ndarray:
+    return np.asarray(yuv, dtype=np.float64) @ YUV_TO_RGB.T
+
+
+def luminance(rgb: np.ndarray) -> np.ndarray:
+    return rgb_to_yuv(rgb)[..., 0]
+
+
+def srgb_oetf(x: np.ndarray) -> np.ndarray:
+    """The sRGB transfer function (IEC 61966-2-1) on values already clamped to [0, 1]."""
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+
+
+def tonemap(rgb: np.ndarray, exposure: float = 1.0) -> np.ndarray:
+    """Display-referred image in [0, 1]: scale by ``exposure``, clamp, sRGB encode.
+
+    NaN maps to 0 and +Inf to 1, so a broken pixel shows as an error, not a crash.
+    """
+    x = np.nan_to_num(np.asarray(rgb, dtype=np.float64) * exposure, nan=0.0, posinf=1.0, neginf=0.0)
+    return srgb_oetf(np.clip(x, 0.0, 1.0))
+
+
+def to_uint8(display: np.ndarray) -> np.ndarray:
+    return np.round(np.clip(display, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def chroma_mse(image: np.ndarray, reference: np.ndarray, exposure: float = 1.0) -> float:
+    """Mean squared U,V error of the tonemapped images (display-referred chroma noise)."""
+    uv = rgb_to_yuv(tonemap(image, exposure))[..., 1:]
+    uv_ref = rgb_to_yuv(tonemap(reference, exposure))[..., 1:]
+    return float(np.mean((uv - uv_ref) ** 2) * 2.0)
+
+
+def luma_mse(image: np.ndarray, reference: np.ndarray, exposure: float = 1.0) -> float:
+    """Mean squared Y error of the tonemapped images."""
+    y = rgb_to_yuv(tonemap(image, exposure))[..., 0]
+    y_ref = rgb_to_yuv(tonemap(reference, exposure))[..., 0]
+    return float(np.mean((y - y_ref) ** 2))

@@ -1,0 +1,123 @@
+"""EXR reading and writing: the project's interchange format, in one place.
+
+Channel names follow the OpenEXR convention:
+
+* color: ``R, G, B``
+* aux:   ``albedo.R, albedo.G, albedo.B, N.X, N.Y, N.Z, Z``
+
+``N`` holds unit world-space shading normals; ``Z`` holds the distance from the
+camera along the primary ray (Mitsuba's ``depth`` AOV). Pixels are float32.
+
+Writes are atomic (temporary file in the target folder, then ``os.replace``) so
+that a killed job never leaves a half-written EXR for Snakemake to trust.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import OpenEXR
+
+from specdenoise.errors import SpecdenoiseError
+from specdenoise.files import atomic_path
+
+COLOR = ("R", "G", "B")
+ALBEDO = ("albedo.R", "albedo.G", "albedo.B")
+NORMAL = ("N.X", "N.Y", "N.Z")
+DEPTH = ("Z",)
+AUX = ALBEDO + NORMAL + DEPTH
+
+# Groups of channels a model or user may ask for, by feature name.
+FEATURE_CHANNELS = {"color": COLOR, "albedo": ALBEDO, "normal": NORMAL, "depth": DEPTH}
+
+
+META_PREFIX = "specdenoise:"
+
+
+class ExrError(SpecdenoiseError):
+    """A file is unreadable or lacks what the caller needs; the message names the file."""
+
+
+def write_exr(
+    path: str | os.PathLike, channels: dict[str, np.ndarray], metadata: dict | None = None
+) -> None:
+    """Write named H×W float32 channels to ``path`` atomically (ZIP compression).
+
+    ``metadata`` (str/int/float values) goes into the header under ``specdenoise:<key>``.
+    """
+    path = Path(path)
+    if not channels:
+        raise ExrError(f"{path}: refusing to write an EXR with no channels")
+    shapes = {name: np.shape(a) for name, a in channels.items()}
+    first = next(iter(shapes.values()))
+    if len(first) != 2 or any(s != first for s in shapes.values()):
+        raise ExrError(f"{path}: channels must all be H×W arrays of one size, got {shapes}")
+    # The OpenEXR writer ignores numpy strides and replaces the dict's values:
+    # hand it fresh contiguous copies in a dict of its own.
+    payload = {name: np.ascontiguousarray(a, dtype=np.float32).copy() for name, a in channels.items()}
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    header.update({META_PREFIX + k: v for k, v in (metadata or {}).items()})
+    with atomic_path(path, suffix=".exr") as tmp:
+        OpenEXR.File(header, payload).write(str(tmp))
+
+
+def read_exr(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Read every channel of ``path`` as an H×W float32 array, keyed by channel name."""
+    path = Path(path)
+    if not path.is_file():
+        raise ExrError(f"{path}: no such file")
+    try:
+        with OpenEXR.File(str(path), separate_channels=True) as f:
+            return {
+                name: np.array(ch.pixels, dtype=np.float32) for name, ch in f.channels().items()
+            }
+    except ExrError:
+        raise
+    except Exception as exc:  # OpenEXR raises bare RuntimeErrors on corrupt files
+        raise ExrError(f"{path}: not a readable EXR file ({exc})") from exc
+
+
+def read_metadata(path: str | os.PathLike) -> dict:
+    """The ``specdenoise:*`` header attributes of ``path``, without the prefix."""
+    try:
+        with OpenEXR.File(str(path), header_only=True) as f:
+            # Copy inside the block: the header dict is emptied when the file closes.
+            return {k[len(META_PREFIX) :]: v for k, v in f.header().items() if k.startswith(META_PREFIX)}
+    except Exception as exc:
+        raise ExrError(f"{path}: not a readable EXR file ({exc})") from exc
+
+
+def stack(channels: dict[str, np.ndarray], names: tuple[str, ...], source: str | os.PathLike) -> np.ndarray:
+    """Stack the named channels into an H×W×C float32 array; a missing one is a clear error."""
+    missing = [n for n in names if n not in channels]
+    if missing:
+        have = ", ".join(sorted(channels)) or "none"
+        raise ExrError(f"{source}: missing channel(s) {', '.join(missing)} (file has: {have})")
+    return np.stack([channels[n] for n in names], axis=-1).astype(np.float32, copy=False)
+
+
+def unstack(image: np.ndarray, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Split an H×W×C array into named channels (the inverse of :func:`stack`)."""
+    if image.ndim != 3 or image.shape[-1] != len(names):
+        raise ExrError(f"expected an H×W×{len(names)} image for {names}, got shape {image.shape}")
+    return {n: image[..., i] for i, n in enumerate(names)}
+
+
+def read_rgb(path: str | os.PathLike) -> np.ndarray:
+    """Read the ``R,G,B`` channels of ``path`` as H×W×3."""
+    return stack(read_exr(path), COLOR, path)
+
+
+def write_rgb(path: str | os.PathLike, rgb: np.ndarray) -> None:
+    write_exr(path, unstack(np.asarray(rgb), COLOR))
+
+
+def read_features(path: str | os.PathLike, features: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Read feature groups (``color``, ``albedo``, ``normal``, ``depth``) from one EXR."""
+    unknown = [f for f in features if f not in FEATURE_CHANNELS]
+    if unknown:
+        raise ExrError(f"unknown feature(s) {unknown}; known: {sorted(FEATURE_CHANNELS)}")
+    channels = read_exr(path)
+    return {f: stack(channels, FEATURE_CHANNELS[f], path) for f in features}

@@ -1,0 +1,95 @@
+"""Rendering stage: one noisy, reference or aux EXR of one scene from one camera.
+
+* ``noisy`` / ``reference`` / ``reference_b``: the scene's own variant and integrator
+  (spectral by default), output channels ``R,G,B``.
+* ``aux``: an AOV-only integrator in ``llvm_ad_rgb``. In spectral variants
+  Mitsuba's albedo AOV is a noisy estimate without the D65 white normalization
+  (a white wall comes out tinted ≈ ×(1.205, 0.948, 0.909)); in RGB mode it is
+  the exact reflectance, so features are rendered there. Output channels
+  ``albedo.R,G,B, N.X,Y,Z, Z`` (world-space shading normal, distance along the
+  ray; all zero where the ray escapes).
+
+A ``box`` pixel filter keeps renders bit-reproducible for a fixed seed (the
+default gaussian splats overlap and their float sums depend on thread order).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+
+import numpy as np
+
+from specdenoise import exr
+from specdenoise.errors import SpecdenoiseError
+from specdenoise.scenes import get_scene
+from specdenoise.variant import mitsuba
+from specdenoise.views import Camera
+
+log = logging.getLogger(__name__)
+
+ROLES = ("noisy", "reference", "reference_b", "aux")
+AUX_VARIANT = "llvm_ad_rgb"
+AUX_AOVS = "albedo:albedo,nn:sh_normal,dd:depth"
+
+
+def build_scene_dict(scene_name: str, camera: Camera, width: int, height: int, spp: int, seed: int, role: str) -> dict:
+    """The full Mitsuba scene dict (scene content + sensor + integrator) for one render."""
+    scene = get_scene(scene_name)
+    mi = mitsuba(AUX_VARIANT if role == "aux" else scene.variant)
+    content = scene.build("aux" if role == "aux" else "spectral")
+    sensor = {
+        "type": "perspective",
+        "fov": camera.fov,
+        "to_world": mi.ScalarTransform4f().look_at(origin=list(camera.origin), target=list(camera.target), up=list(camera.up)),
+        "film": {"type": "hdrfilm", "width": width, "height": height, "rfilter": {"type": "box"}, "pixel_format": "rgb"},
+        "sampler": {"type": "independent", "sample_count": spp, "seed": seed},
+    }
+    integrator = {"type": "aov", "aovs": AUX_AOVS} if role == "aux" else dict(scene.integrator)
+    return {"type": "scene", "integrator": integrator, "sensor": sensor, **content}
+
+
+def render(scene_name: str, camera: Camera, width: int, height: int, spp: int, seed: int, role: str):
+    """Render and return ``(channels, seconds, variant)``; ``seconds`` excludes scene loading."""
+    if role not in ROLES:
+        raise SpecdenoiseError(f"unknown render role {role!r}; expected one of {ROLES}")
+    if spp < 1 or width < 1 or height < 1:
+        raise SpecdenoiseError(f"spp, width and height must be >= 1 (got {spp}, {width}, {height})")
+    scene_dict = build_scene_dict(scene_name, camera, width, height, spp, seed, role)
+    import mitsuba as mi
+
+    scene = mi.load_dict(scene_dict)
+    start = time.perf_counter()
+    image = np.array(mi.render(scene, spp=spp, seed=seed), dtype=np.float32)
+    seconds = time.perf_counter() - start
+    if role == "aux":
+        channels = exr.unstack(image, exr.AUX)
+    else:
+        channels = exr.unstack(image[..., :3], exr.COLOR)
+    return channels, seconds, mi.variant()
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("render", help="render one noisy / reference / aux EXR of a registered scene")
+    p.add_argument("--scene", required=True, help="registered scene name")
+    p.add_argument("--camera", required=True, help='JSON: {"origin": [x,y,z], "target": [x,y,z], "up": [x,y,z], "fov": deg}')
+    p.add_argument("--width", type=int, required=True)
+    p.add_argument("--height", type=int, required=True)
+    p.add_argument("--spp", type=int, required=True, help="samples per pixel")
+    p.add_argument("--seed", type=int, required=True, help="sampler seed (32-bit)")
+    p.add_argument("--role", choices=ROLES, required=True)
+    p.add_argument("--out", required=True, help="output EXR path")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> None:
+    try:
+        camera = Camera(**json.loads(args.camera))
+    except (json.JSONDecodeError, TypeError) as exc:
+        raise SpecdenoiseError(f"--camera: not a camera JSON object ({exc})") from None
+    channels, seconds, variant = render(args.scene, camera, args.width, args.height, args.spp, args.seed, args.role)
+    meta = {"scene": args.scene, "role": args.role, "spp": args.spp, "seed": args.seed, "variant": variant, "render_seconds": seconds}
+    exr.write_exr(args.out, channels, meta)
+    log.info("%s %s %d spp in %.3f s (%s) -> %s", args.scene, args.role, args.spp, seconds, variant, args.out)
