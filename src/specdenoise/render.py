@@ -51,15 +51,18 @@ def build_scene_dict(scene_name: str, camera: Camera, width: int, height: int, s
     return {"type": "scene", "integrator": integrator, "sensor": sensor, **content}
 
 
-def render(scene_name: str, camera: Camera, width: int, height: int, spp: int, seed: int, role: str):
+def render(scene_name: str, camera: Camera, width: int, height: int, spp: int, seed: int, role: str, threads: int = 0):
     """Render and return ``(channels, seconds, variant)``; ``seconds`` excludes scene loading."""
     if role not in ROLES:
         raise SpecdenoiseError(f"unknown render role {role!r}; expected one of {ROLES}")
     if spp < 1 or width < 1 or height < 1:
         raise SpecdenoiseError(f"spp, width and height must be >= 1 (got {spp}, {width}, {height})")
     scene_dict = build_scene_dict(scene_name, camera, width, height, spp, seed, role)
+    import drjit as dr
     import mitsuba as mi
 
+    if threads > 0:
+        dr.set_thread_count(threads)
     scene = mi.load_dict(scene_dict)
     start = time.perf_counter()
     image = np.array(mi.render(scene, spp=spp, seed=seed), dtype=np.float32)
@@ -80,6 +83,7 @@ def add_parser(sub) -> None:
     p.add_argument("--spp", type=int, required=True, help="samples per pixel")
     p.add_argument("--seed", type=int, required=True, help="sampler seed (32-bit)")
     p.add_argument("--role", choices=ROLES, required=True)
+    p.add_argument("--threads", type=int, default=0, help="render threads (0: all cores)")
     p.add_argument("--out", required=True, help="output EXR path")
     p.set_defaults(func=run)
 
@@ -89,7 +93,7 @@ def run(args: argparse.Namespace) -> None:
         camera = Camera(**json.loads(args.camera))
     except (json.JSONDecodeError, TypeError) as exc:
         raise SpecdenoiseError(f"--camera: not a camera JSON object ({exc})") from None
-    channels, seconds, variant = render(args.scene, camera, args.width, args.height, args.spp, args.seed, args.role)
-    meta = {"scene": args.scene, "role": args.role, "spp": args.spp, "seed": args.seed, "variant": variant, "render_seconds": seconds}
+    channels, seconds, variant = render(args.scene, camera, args.width, args.height, args.spp, args.seed, args.role, args.threads)
+    meta = {"scene": args.scene, "role": args.role, "spp": args.spp, "seed": args.seed, "variant": variant, "render_seconds": seconds, "threads": args.threads}
     exr.write_exr(args.out, channels, meta)
     log.info("%s %s %d spp in %.3f s (%s) -> %s", args.scene, args.role, args.spp, seconds, variant, args.out)

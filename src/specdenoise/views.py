@@ -67,3 +67,12 @@ def orbit(
         origin = np.asarray(target, dtype=float) + radius * offset
         cams.append(Camera(tuple(map(float, origin)), tuple(map(float, target)), tuple(map(float, up)), float(fov)))
     return cams
+
+
+def scene_cameras(default_camera: dict, views_config: dict) -> list[Camera]:
+    """The cameras of a scene: its registered default orbit overridden by the config's ``views``."""
+    params = {**default_camera, **views_config}
+    unknown = set(params) - {"count", "radius", "azimuth", "elevation", "target", "up", "fov", "jitter_deg", "seed"}
+    if unknown:
+        raise ValueError(f"unknown view option(s) {sorted(unknown)}")
+    return orbit(**params)

@@ -1,5 +1,10 @@
 """A Cornell-style room lit by a three-line (436/546/611 nm) lamp, like a tri-phosphor fluorescent.
 
+The lines are 10 nm wide (triangular). 3 nm lines give ~3× more chroma noise at
+every spp, and references that do not converge within the default run's budget:
+at 1024 spp two independent 3 nm references differ by half as much as a 64-spp
+render differs from them.
+
 Line spectra are the simplest source of spectral color noise: each path carries
 a few random wavelengths, and most of them miss the lines, so a pixel's hue
 depends on which lines its few samples hit. At 16–64 spp this gives about ten

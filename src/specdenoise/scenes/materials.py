@@ -16,7 +16,7 @@ def diffuse(rgb) -> dict:
     return {"type": "diffuse", "reflectance": {"type": "rgb", "value": list(rgb)}}
 
 
-def line_spectrum(lines_nm, powers, width_nm: float = 3.0) -> dict:
+def line_spectrum(lines_nm, powers, width_nm: float = 10.0) -> dict:
     """An ``irregular`` spectrum of narrow triangular emission lines (W·m⁻²·sr⁻¹·nm⁻¹)."""
     wavelengths, values = [360.0], [0.0]
     for center, power in sorted(zip(lines_nm, powers)):

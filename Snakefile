@@ -1,0 +1,23 @@
+# specdenoise: spectral render denoising (SRd chroma + OIDN luminance, composed in YUV).
+# Stages live in workflow/rules/, one file each; the Python that does the work is
+# the specdenoise package (src/specdenoise), called through its CLI.
+from snakemake.utils import min_version
+
+min_version("9.0")
+
+
+configfile: "config/config.yaml"
+
+
+report: "workflow/report/workflow.rst"
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/render.smk"
+include: "workflow/rules/split.smk"
+
+
+rule all:
+    input:
+        get_final_output(),
+    default_target: True

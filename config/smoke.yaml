@@ -1,0 +1,16 @@
+# Tiny run for tests and CI: every stage, in about a minute.
+seed: 7
+image: {width: 48, height: 32}
+render:
+  spp_ladder: [4, 16]
+  input_spp: 16
+  reference_spp: 128
+  aux_spp: 4
+  train_realizations: 2
+  noise_floor_views: 1
+  reference_threads: 1
+scenes:
+  cornell_lamp:
+    views: {count: 3}
+split:
+  test_fraction: 0.34

@@ -1,0 +1,115 @@
+# Config validation, input functions and wildcard constraints: all the Python of the
+# workflow lives here; stage files only declare rules.
+import json
+
+from snakemake.utils import validate
+
+from specdenoise.scenes import get_scene
+from specdenoise.seeds import seed_for
+from specdenoise.views import scene_cameras, view_index, view_name
+
+
+validate(config, schema="../schemas/config.schema.yaml")
+
+RESULTS = "results"
+RENDERS = f"{RESULTS}/renders/{{scene}}/{{view}}"
+LOGS = f"{RESULTS}/logs"
+BENCHMARKS = f"{RESULTS}/benchmarks"
+
+
+wildcard_constraints:
+    scene="[A-Za-z0-9_]+",
+    view=r"v\d{3}",
+    spp=r"\d+",
+    k=r"\d+",
+    ref="reference|reference_b",
+
+
+def scene_config(scene):
+    return config["scenes"][scene]
+
+
+def _check_config():
+    ladder = config["render"]["spp_ladder"]
+    if config["render"]["input_spp"] not in ladder:
+        raise ValueError(
+            f"config: render.input_spp={config['render']['input_spp']} is not in render.spp_ladder={ladder}"
+        )
+    for scene in config["scenes"]:
+        get_scene(scene)  # unknown names fail here, with the list of known scenes
+
+
+_check_config()
+SCENES = sorted(config["scenes"])
+
+
+def cameras(scene):
+    return scene_cameras(get_scene(scene).camera, scene_config(scene)["views"] | {"seed": seed_for(config["seed"], "views", scene)})
+
+
+def views_of(scene):
+    return [view_name(i) for i in range(len(cameras(scene)))]
+
+
+def camera_json(wildcards):
+    return json.dumps(cameras(wildcards.scene)[view_index(wildcards.view)].to_dict())
+
+
+def spp_ladder_of(scene):
+    """Convergence scenes get the full ladder; the others only the denoisers' input."""
+    if scene_config(scene)["convergence"]:
+        return sorted(config["render"]["spp_ladder"])
+    return [config["render"]["input_spp"]]
+
+
+def reference_spp_of(scene):
+    return scene_config(scene).get("reference_spp", config["render"]["reference_spp"])
+
+
+def noise_floor_views(scene):
+    return views_of(scene)[: config["render"]["noise_floor_views"]]
+
+
+def noisy_seed(wildcards):
+    """Realization k of a noisy render (k=0: noisy_{spp}spp.exr); independent of the references."""
+    k = int(getattr(wildcards, "k", 0))
+    return seed_for(config["seed"], "noisy", wildcards.scene, view_index(wildcards.view), int(wildcards.spp), k)
+
+
+def aux_seed(wildcards):
+    return seed_for(config["seed"], "aux", wildcards.scene, view_index(wildcards.view))
+
+
+def reference_seed(wildcards):
+    return seed_for(config["seed"], wildcards.ref, wildcards.scene, view_index(wildcards.view))
+
+
+def get_noise_floor_inputs(wildcards):
+    """For every noise-floor view: both references and the input-spp noisy render."""
+    spp = config["render"]["input_spp"]
+    files = {"reference": [], "reference_b": [], "noisy": []}
+    for scene in SCENES:
+        for view in noise_floor_views(scene):
+            base = RENDERS.format(scene=scene, view=view)
+            files["reference"].append(f"{base}/reference.exr")
+            files["reference_b"].append(f"{base}/reference_b.exr")
+            files["noisy"].append(f"{base}/noisy_{spp}spp.exr")
+    return files
+
+
+def get_renders(scene):
+    files = []
+    for view in views_of(scene):
+        base = RENDERS.format(scene=scene, view=view)
+        files += [f"{base}/noisy_{spp}spp.exr" for spp in spp_ladder_of(scene)]
+        files += [f"{base}/reference.exr", f"{base}/aux.exr"]
+    for view in noise_floor_views(scene):
+        files.append(f"{RENDERS.format(scene=scene, view=view)}/reference_b.exr")
+    return files
+
+
+def get_final_output():
+    files = [f"{RESULTS}/split.json", f"{RESULTS}/tables/noise_floor.csv"]
+    for scene in SCENES:
+        files += get_renders(scene)
+    return files

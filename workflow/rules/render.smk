@@ -1,0 +1,99 @@
+# Spectral rendering with Mitsuba 3: noisy ladder, references, aux features.
+
+
+rule render_noisy:
+    output:
+        f"{RENDERS}/noisy_{{spp}}spp.exr",
+    params:
+        camera=camera_json,
+        seed=noisy_seed,
+        width=config["image"]["width"],
+        height=config["image"]["height"],
+    log:
+        f"{LOGS}/render_noisy/{{scene}}/{{view}}/{{spp}}.log",
+    benchmark:
+        f"{BENCHMARKS}/render_noisy/{{scene}}/{{view}}/{{spp}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    conda:
+        "../../envs/render.yaml"
+    shell:
+        "specdenoise render --role noisy --scene {wildcards.scene} --camera '{params.camera}'"
+        " --width {params.width} --height {params.height} --spp {wildcards.spp}"
+        " --seed {params.seed} --threads {threads} --out {output} > {log} 2>&1"
+
+
+rule render_noisy_realization:
+    output:
+        f"{RENDERS}/noisy_{{spp}}spp_r{{k}}.exr",
+    params:
+        camera=camera_json,
+        seed=noisy_seed,
+        width=config["image"]["width"],
+        height=config["image"]["height"],
+    log:
+        f"{LOGS}/render_noisy_realization/{{scene}}/{{view}}/{{spp}}_r{{k}}.log",
+    benchmark:
+        f"{BENCHMARKS}/render_noisy_realization/{{scene}}/{{view}}/{{spp}}_r{{k}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    conda:
+        "../../envs/render.yaml"
+    shell:
+        "specdenoise render --role noisy --scene {wildcards.scene} --camera '{params.camera}'"
+        " --width {params.width} --height {params.height} --spp {wildcards.spp}"
+        " --seed {params.seed} --threads {threads} --out {output} > {log} 2>&1"
+
+
+rule render_reference:
+    output:
+        f"{RENDERS}/{{ref}}.exr",
+    params:
+        camera=camera_json,
+        seed=reference_seed,
+        spp=lambda w: reference_spp_of(w.scene),
+        width=config["image"]["width"],
+        height=config["image"]["height"],
+    log:
+        f"{LOGS}/render_reference/{{scene}}/{{view}}/{{ref}}.log",
+    benchmark:
+        f"{BENCHMARKS}/render_reference/{{scene}}/{{view}}/{{ref}}.tsv"
+    threads: config["render"]["reference_threads"]
+    resources:
+        mem_mb=2000,
+        runtime=60,
+    conda:
+        "../../envs/render.yaml"
+    shell:
+        "specdenoise render --role {wildcards.ref} --scene {wildcards.scene} --camera '{params.camera}'"
+        " --width {params.width} --height {params.height} --spp {params.spp}"
+        " --seed {params.seed} --threads {threads} --out {output} > {log} 2>&1"
+
+
+rule render_aux:
+    output:
+        f"{RENDERS}/aux.exr",
+    params:
+        camera=camera_json,
+        seed=aux_seed,
+        spp=config["render"]["aux_spp"],
+        width=config["image"]["width"],
+        height=config["image"]["height"],
+    log:
+        f"{LOGS}/render_aux/{{scene}}/{{view}}.log",
+    benchmark:
+        f"{BENCHMARKS}/render_aux/{{scene}}/{{view}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    conda:
+        "../../envs/render.yaml"
+    shell:
+        "specdenoise render --role aux --scene {wildcards.scene} --camera '{params.camera}'"
+        " --width {params.width} --height {params.height} --spp {params.spp}"
+        " --seed {params.seed} --threads {threads} --out {output} > {log} 2>&1"
