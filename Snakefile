@@ -15,6 +15,10 @@ report: "workflow/report/workflow.rst"
 include: "workflow/rules/common.smk"
 include: "workflow/rules/render.smk"
 include: "workflow/rules/split.smk"
+include: "workflow/rules/train.smk"
+include: "workflow/rules/denoise.smk"
+include: "workflow/rules/evaluate.smk"
+include: "workflow/rules/preview.smk"
 
 
 rule all:

@@ -108,8 +108,61 @@ def get_renders(scene):
     return files
 
 
+def test_views(scene):
+    """Views denoised and evaluated: the test split of train_test scenes, all views of evaluation scenes."""
+    if scene_config(scene)["usage"] == "evaluation":
+        return views_of(scene)
+    return split_of(scene)["test"]
+
+
+def train_views(scene):
+    if scene_config(scene)["usage"] == "evaluation":
+        return []
+    return split_of(scene)["train"]
+
+
+def split_of(scene):
+    # Computed here with the same function the split rule runs, so the DAG is known
+    # before the split file exists (no checkpoint needed).
+    from specdenoise.split import split_views
+
+    views = {scene: len(views_of(scene))}
+    return split_views(views, config["split"]["test_fraction"], config["seed"])[scene]
+
+
+# --- SRd stage (train.smk): input functions below this line -------------------
+
+
+def srd_outputs():
+    return []
+
+
+# --- OIDN + composition stage (denoise.smk): input functions below this line --
+
+
+def denoise_outputs():
+    return []
+
+
+# --- Evaluation stage (evaluate.smk): input functions below this line ---------
+
+
+def evaluate_outputs():
+    return []
+
+
+# --- Scene previews (preview.smk): input functions below this line ------------
+
+
+def preview_outputs():
+    return []
+
+
+# --- All targets ----------------------------------------------------------------
+
+
 def get_final_output():
     files = [f"{RESULTS}/split.json", f"{RESULTS}/tables/noise_floor.csv"]
     for scene in SCENES:
         files += get_renders(scene)
-    return files
+    return files + srd_outputs() + denoise_outputs() + evaluate_outputs() + preview_outputs()

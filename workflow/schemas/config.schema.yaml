@@ -110,3 +110,24 @@ properties:
     description: Train/test split by viewpoint.
     properties:
       test_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.3, description: Fraction of each train_test scene's views held out for testing (the seed's 210/700).}
+  train:
+    # Section owned by the SRd stage (workflow/rules/train.smk).
+    type: object
+    additionalProperties: false
+    default: {}
+    description: SRd training, export and inference.
+    properties: {}
+  denoise:
+    # Section owned by the OIDN + composition stage (workflow/rules/denoise.smk).
+    type: object
+    additionalProperties: false
+    default: {}
+    description: OIDN luminance denoising and YUV composition.
+    properties: {}
+  evaluate:
+    # Section owned by the evaluation stage (workflow/rules/evaluate.smk).
+    type: object
+    additionalProperties: false
+    default: {}
+    description: Metrics, tables, error against run time and the report.
+    properties: {}

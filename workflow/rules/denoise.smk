@@ -1,0 +1,1 @@
+# Stage rules: see workflow/rules/common.smk for input functions.
