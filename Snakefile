@@ -6,7 +6,11 @@ from snakemake.utils import min_version
 min_version("9.0")
 
 
-configfile: "config/config.yaml"
+# The default config, unless --configfile names another: Snakemake would otherwise
+# merge the two, and a smoke run would inherit every scene of the default run.
+if not workflow.overwrite_configfiles:
+
+    configfile: "config/config.yaml"
 
 
 report: "workflow/report/workflow.rst"
@@ -22,6 +26,6 @@ include: "workflow/rules/preview.smk"
 
 
 rule all:
+    default_target: True
     input:
         get_final_output(),
-    default_target: True

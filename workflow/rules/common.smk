@@ -8,7 +8,6 @@ from specdenoise.scenes import get_scene
 from specdenoise.seeds import seed_for
 from specdenoise.views import scene_cameras, view_index, view_name
 
-
 validate(config, schema="../schemas/config.schema.yaml")
 
 RESULTS = "results"
@@ -44,7 +43,11 @@ SCENES = sorted(config["scenes"])
 
 
 def cameras(scene):
-    return scene_cameras(get_scene(scene).camera, scene_config(scene)["views"] | {"seed": seed_for(config["seed"], "views", scene)})
+    return scene_cameras(
+        get_scene(scene).camera,
+        scene_config(scene)["views"]
+        | {"seed": seed_for(config["seed"], "views", scene)},
+    )
 
 
 def views_of(scene):
@@ -73,7 +76,14 @@ def noise_floor_views(scene):
 def noisy_seed(wildcards):
     """Realization k of a noisy render (k=0: noisy_{spp}spp.exr); independent of the references."""
     k = int(getattr(wildcards, "k", 0))
-    return seed_for(config["seed"], "noisy", wildcards.scene, view_index(wildcards.view), int(wildcards.spp), k)
+    return seed_for(
+        config["seed"],
+        "noisy",
+        wildcards.scene,
+        view_index(wildcards.view),
+        int(wildcards.spp),
+        k,
+    )
 
 
 def aux_seed(wildcards):
@@ -81,7 +91,9 @@ def aux_seed(wildcards):
 
 
 def reference_seed(wildcards):
-    return seed_for(config["seed"], wildcards.ref, wildcards.scene, view_index(wildcards.view))
+    return seed_for(
+        config["seed"], wildcards.ref, wildcards.scene, view_index(wildcards.view)
+    )
 
 
 def get_noise_floor_inputs(wildcards):
@@ -165,4 +177,10 @@ def get_final_output():
     files = [f"{RESULTS}/split.json", f"{RESULTS}/tables/noise_floor.csv"]
     for scene in SCENES:
         files += get_renders(scene)
-    return files + srd_outputs() + denoise_outputs() + evaluate_outputs() + preview_outputs()
+    return (
+        files
+        + srd_outputs()
+        + denoise_outputs()
+        + evaluate_outputs()
+        + preview_outputs()
+    )

@@ -4,21 +4,21 @@
 rule render_noisy:
     output:
         f"{RENDERS}/noisy_{{spp}}spp.exr",
+    log:
+        f"{LOGS}/render_noisy/{{scene}}/{{view}}/{{spp}}.log",
+    benchmark:
+        f"{BENCHMARKS}/render_noisy/{{scene}}/{{view}}/{{spp}}.tsv"
+    conda:
+        "../../envs/render.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
     params:
         camera=camera_json,
         seed=noisy_seed,
         width=config["image"]["width"],
         height=config["image"]["height"],
-    log:
-        f"{LOGS}/render_noisy/{{scene}}/{{view}}/{{spp}}.log",
-    benchmark:
-        f"{BENCHMARKS}/render_noisy/{{scene}}/{{view}}/{{spp}}.tsv"
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=10,
-    conda:
-        "../../envs/render.yaml"
     shell:
         "specdenoise render --role noisy --scene {wildcards.scene} --camera '{params.camera}'"
         " --width {params.width} --height {params.height} --spp {wildcards.spp}"
@@ -28,21 +28,21 @@ rule render_noisy:
 rule render_noisy_realization:
     output:
         f"{RENDERS}/noisy_{{spp}}spp_r{{k}}.exr",
+    log:
+        f"{LOGS}/render_noisy_realization/{{scene}}/{{view}}/{{spp}}_r{{k}}.log",
+    benchmark:
+        f"{BENCHMARKS}/render_noisy_realization/{{scene}}/{{view}}/{{spp}}_r{{k}}.tsv"
+    conda:
+        "../../envs/render.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
     params:
         camera=camera_json,
         seed=noisy_seed,
         width=config["image"]["width"],
         height=config["image"]["height"],
-    log:
-        f"{LOGS}/render_noisy_realization/{{scene}}/{{view}}/{{spp}}_r{{k}}.log",
-    benchmark:
-        f"{BENCHMARKS}/render_noisy_realization/{{scene}}/{{view}}/{{spp}}_r{{k}}.tsv"
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=10,
-    conda:
-        "../../envs/render.yaml"
     shell:
         "specdenoise render --role noisy --scene {wildcards.scene} --camera '{params.camera}'"
         " --width {params.width} --height {params.height} --spp {wildcards.spp}"
@@ -52,22 +52,22 @@ rule render_noisy_realization:
 rule render_reference:
     output:
         f"{RENDERS}/{{ref}}.exr",
+    log:
+        f"{LOGS}/render_reference/{{scene}}/{{view}}/{{ref}}.log",
+    benchmark:
+        f"{BENCHMARKS}/render_reference/{{scene}}/{{view}}/{{ref}}.tsv"
+    conda:
+        "../../envs/render.yaml"
+    threads: config["render"]["reference_threads"]
+    resources:
+        mem_mb=2000,
+        runtime=60,
     params:
         camera=camera_json,
         seed=reference_seed,
         spp=lambda w: reference_spp_of(w.scene),
         width=config["image"]["width"],
         height=config["image"]["height"],
-    log:
-        f"{LOGS}/render_reference/{{scene}}/{{view}}/{{ref}}.log",
-    benchmark:
-        f"{BENCHMARKS}/render_reference/{{scene}}/{{view}}/{{ref}}.tsv"
-    threads: config["render"]["reference_threads"]
-    resources:
-        mem_mb=2000,
-        runtime=60,
-    conda:
-        "../../envs/render.yaml"
     shell:
         "specdenoise render --role {wildcards.ref} --scene {wildcards.scene} --camera '{params.camera}'"
         " --width {params.width} --height {params.height} --spp {params.spp}"
@@ -77,22 +77,22 @@ rule render_reference:
 rule render_aux:
     output:
         f"{RENDERS}/aux.exr",
+    log:
+        f"{LOGS}/render_aux/{{scene}}/{{view}}.log",
+    benchmark:
+        f"{BENCHMARKS}/render_aux/{{scene}}/{{view}}.tsv"
+    conda:
+        "../../envs/render.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
     params:
         camera=camera_json,
         seed=aux_seed,
         spp=config["render"]["aux_spp"],
         width=config["image"]["width"],
         height=config["image"]["height"],
-    log:
-        f"{LOGS}/render_aux/{{scene}}/{{view}}.log",
-    benchmark:
-        f"{BENCHMARKS}/render_aux/{{scene}}/{{view}}.tsv"
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=10,
-    conda:
-        "../../envs/render.yaml"
     shell:
         "specdenoise render --role aux --scene {wildcards.scene} --camera '{params.camera}'"
         " --width {params.width} --height {params.height} --spp {params.spp}"
