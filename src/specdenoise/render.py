@@ -94,6 +94,8 @@ def run(args: argparse.Namespace) -> None:
     except (json.JSONDecodeError, TypeError) as exc:
         raise SpecdenoiseError(f"--camera: not a camera JSON object ({exc})") from None
     channels, seconds, variant = render(args.scene, camera, args.width, args.height, args.spp, args.seed, args.role, args.threads)
-    meta = {"scene": args.scene, "role": args.role, "spp": args.spp, "seed": args.seed, "variant": variant, "render_seconds": seconds, "threads": args.threads}
+    # No timings in the header: the same config must give byte-identical files
+    # (run times are in the log and in Snakemake's benchmark TSVs).
+    meta = {"scene": args.scene, "role": args.role, "spp": args.spp, "seed": args.seed, "variant": variant}
     exr.write_exr(args.out, channels, meta)
     log.info("%s %s %d spp in %.3f s (%s) -> %s", args.scene, args.role, args.spp, seconds, variant, args.out)

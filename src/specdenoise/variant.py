@@ -33,7 +33,7 @@ class VariantError(SpecdenoiseError):
 
 
 def _llvm_major(path: str) -> int | None:
-    m = re.search(r"libLLVM[-.]?(\d+)", os.path.basename(path))
+    m = re.search(r"libLLVM(?:\.so\.|-|\.)(\d+)", os.path.basename(path))
     return int(m.group(1)) if m else None
 
 

@@ -1,0 +1,120 @@
+"""End to end: the smoke config through Snakemake, as a user runs it."""
+
+import subprocess
+
+import numpy as np
+import pytest
+import yaml
+
+from specdenoise import exr
+
+pytestmark = pytest.mark.slow
+RENDER_RULES = ["render_noisy", "render_noisy_realization", "render_reference", "render_aux"]
+
+
+def snakemake(repo, workdir, env, *args, configfile=None, check=True):
+    cmd = ["snakemake", "-s", str(repo / "Snakefile"), "--directory", str(workdir), "--cores", "2",
+           "--configfile", str(configfile or repo / "config" / "smoke.yaml"), *args]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL, timeout=900)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"snakemake failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
+    return proc
+
+
+def planned_jobs(proc) -> dict[str, int]:
+    """Job counts from a dry run's 'Job stats' table."""
+    counts, in_table = {}, False
+    for line in (proc.stdout + proc.stderr).splitlines():
+        if line.startswith("Job stats"):
+            in_table = True
+            continue
+        parts = line.split()
+        if in_table and len(parts) == 2 and parts[1].isdigit():
+            if parts[0] == "total":
+                break
+            counts[parts[0]] = int(parts[1])
+    return counts
+
+
+@pytest.fixture(scope="module")
+def smoke_run(repo, venv_env, tmp_path_factory):
+    workdir = tmp_path_factory.mktemp("smoke")
+    snakemake(repo, workdir, venv_env)
+    return workdir
+
+
+def smoke_config(repo):
+    return yaml.safe_load((repo / "config" / "smoke.yaml").read_text())
+
+
+def test_renders_have_the_interchange_channels(smoke_run, repo):
+    cfg = smoke_config(repo)
+    scenes = sorted(cfg["scenes"])
+    for scene in scenes:
+        views = sorted(p.name for p in (smoke_run / "results" / "renders" / scene).iterdir())
+        assert len(views) == cfg["scenes"][scene].get("views", {}).get("count", 10)
+        for view in views:
+            base = smoke_run / "results" / "renders" / scene / view
+            assert sorted(exr.read_exr(base / "aux.exr")) == sorted(exr.AUX)
+            assert sorted(exr.read_exr(base / "reference.exr")) == ["B", "G", "R"]
+            noisy = sorted(base.glob("noisy_*spp.exr"))
+            assert noisy, base
+            for path in noisy:
+                assert sorted(exr.read_exr(path)) == ["B", "G", "R"]
+                assert np.isfinite(exr.read_rgb(path)).all()
+    assert (smoke_run / "results" / "split.json").is_file()
+    assert (smoke_run / "results" / "tables" / "noise_floor.csv").is_file()
+
+
+def test_rerun_is_a_no_op(smoke_run, repo, venv_env):
+    proc = snakemake(repo, smoke_run, venv_env, "-n")
+    assert "Nothing to be done" in proc.stdout + proc.stderr, proc.stdout[-2000:]
+
+
+def test_deleting_one_render_reruns_only_that_render(smoke_run, repo, venv_env):
+    cfg = smoke_config(repo)
+    scene = sorted(cfg["scenes"])[0]
+    lowest = min(cfg["render"]["spp_ladder"])
+    victim = smoke_run / "results" / "renders" / scene / "v000" / f"noisy_{lowest}spp.exr"
+    saved = victim.read_bytes()
+    victim.unlink()
+    try:
+        jobs = planned_jobs(snakemake(repo, smoke_run, venv_env, "-n"))
+        assert jobs.get("render_noisy") == 1, jobs
+        assert not any(jobs.get(rule) for rule in RENDER_RULES if rule != "render_noisy"), jobs
+    finally:
+        victim.write_bytes(saved)  # same bytes back: the rest of the module sees an intact run
+
+
+def test_same_config_gives_byte_identical_renders(smoke_run, repo, venv_env, tmp_path):
+    snakemake(repo, tmp_path, venv_env, "--until", *RENDER_RULES)
+    first = sorted((smoke_run / "results" / "renders").rglob("*.exr"))
+    second = sorted((tmp_path / "results" / "renders").rglob("*.exr"))
+    assert [p.relative_to(smoke_run) for p in first] == [p.relative_to(tmp_path) for p in second]
+    for a, b in zip(first, second):
+        assert a.read_bytes() == b.read_bytes(), a
+
+
+def test_lint_and_format_are_clean(repo, venv_env):
+    lint = subprocess.run(["snakemake", "--lint", "--cores", "1"], cwd=repo, capture_output=True, text=True, env=venv_env)
+    assert "Congratulations, your workflow is in a good condition!" in lint.stdout + lint.stderr, lint.stdout + lint.stderr
+    fmt = subprocess.run(["snakefmt", "--check", "Snakefile", "workflow"], cwd=repo, capture_output=True, text=True, env=venv_env)
+    assert fmt.returncode == 0, fmt.stderr
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"scenes": {"no_such_scene": {}}}, "unknown scene 'no_such_scene'; known scenes:"),
+        ({"image": {"width": -3, "height": 8}}, "-3 is less than the minimum of 1"),
+        ({"render": {"spp_ladder": [4, 16], "input_spp": 8}}, "render.input_spp=8 is not in render.spp_ladder"),
+    ],
+)
+def test_bad_config_is_one_clear_message(repo, venv_env, tmp_path, change, message):
+    cfg = smoke_config(repo) | change
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    proc = snakemake(repo, tmp_path, venv_env, "-n", configfile=path, check=False)
+    assert proc.returncode != 0
+    assert message in proc.stdout + proc.stderr, (proc.stdout + proc.stderr)[-3000:]
+

@@ -1,0 +1,66 @@
+import numpy as np
+import OpenEXR
+import pytest
+
+from specdenoise import exr
+
+
+def test_round_trip_named_channels(tmp_path):
+    rng = np.random.default_rng(0)
+    image = rng.normal(size=(5, 7, 7)).astype(np.float32) * 1e4
+    path = tmp_path / "aux.exr"
+    exr.write_exr(path, exr.unstack(image, exr.AUX), {"scene": "x", "spp": 4})
+    back = exr.read_exr(path)
+    assert sorted(back) == sorted(exr.AUX)
+    np.testing.assert_array_equal(exr.stack(back, exr.AUX, path), image)
+    assert exr.read_metadata(path) == {"scene": "x", "spp": 4}
+
+
+def test_non_contiguous_views_are_written_correctly(tmp_path):
+    # OpenEXR's writer ignores strides: rgb[..., 0] would come out scrambled.
+    rgb = np.arange(4 * 6 * 3, dtype=np.float32).reshape(4, 6, 3)
+    channels = {"R": rgb[..., 0], "G": rgb[..., 1], "B": rgb[..., 2]}
+    exr.write_exr(tmp_path / "c.exr", channels)
+    np.testing.assert_array_equal(exr.read_rgb(tmp_path / "c.exr"), rgb)
+    # ...and the caller's dict still holds its own arrays.
+    assert all(isinstance(v, np.ndarray) for v in channels.values())
+
+
+def test_missing_channel_names_file_and_channel(tmp_path):
+    path = tmp_path / "only_r.exr"
+    exr.write_exr(path, {"R": np.zeros((2, 2))})
+    with pytest.raises(exr.ExrError, match=r"only_r\.exr.*missing channel\(s\) G, B"):
+        exr.read_rgb(path)
+
+
+def test_unreadable_and_missing_files(tmp_path):
+    bad = tmp_path / "bad.exr"
+    bad.write_bytes(b"not an exr at all")
+    with pytest.raises(exr.ExrError, match="bad.exr: not a readable EXR"):
+        exr.read_exr(bad)
+    with pytest.raises(exr.ExrError, match="nope.exr: no such file"):
+        exr.read_exr(tmp_path / "nope.exr")
+
+
+def test_failed_write_leaves_nothing_behind(tmp_path, monkeypatch):
+    def broken(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(OpenEXR, "File", broken)
+    with pytest.raises(RuntimeError):
+        exr.write_exr(tmp_path / "x.exr", {"R": np.zeros((2, 2))})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_mismatched_channel_sizes_rejected(tmp_path):
+    with pytest.raises(exr.ExrError, match="one size"):
+        exr.write_exr(tmp_path / "x.exr", {"R": np.zeros((2, 2)), "G": np.zeros((3, 2))})
+    assert not (tmp_path / "x.exr").exists()
+
+
+def test_one_by_one_and_special_values(tmp_path):
+    values = np.array([[np.nan]], dtype=np.float32), np.array([[np.inf]]), np.array([[-1e30]])
+    exr.write_exr(tmp_path / "s.exr", dict(zip("RGB", values)))
+    back = exr.read_rgb(tmp_path / "s.exr")
+    assert back.shape == (1, 1, 3)
+    assert np.isnan(back[0, 0, 0]) and np.isposinf(back[0, 0, 1]) and back[0, 0, 2] == np.float32(-1e30)

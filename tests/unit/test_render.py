@@ -1,0 +1,83 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from specdenoise import color, exr
+from specdenoise.render import render
+from specdenoise.scenes import SCENES, get_scene, register
+from specdenoise.scenes.materials import diffuse
+from specdenoise.views import Camera
+
+FRONT = Camera(origin=(0.0, 0.0, 3.6), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov=42.0)
+PLANE_RGB = (0.3, 0.5, 0.7)
+
+if "test_plane" not in SCENES:
+
+    @register("test_plane", "a known-reflectance plane under a constant white sky (tests only)")
+    def _plane(mode):
+        return {
+            "plane": {"type": "rectangle", "bsdf": diffuse(PLANE_RGB)},
+            "sky": {"type": "constant", "radiance": {"type": "d65", "scale": 1.0} if mode == "spectral" else 1.0},
+        }
+
+
+def test_aux_is_exact_reflectance_and_unit_normals():
+    cam = Camera(origin=(0.0, 0.0, 2.0), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov=30.0)
+    ch, _, variant = render("test_plane", cam, 16, 12, 4, seed=1, role="aux")
+    assert variant == "llvm_ad_rgb"
+    assert sorted(ch) == sorted(exr.AUX)
+    albedo = exr.stack(ch, exr.ALBEDO, "aux")
+    # The spectral variants' albedo AOV would be noisy and tinted ≈ ×(1.205, 0.948, 0.909).
+    np.testing.assert_allclose(albedo, np.broadcast_to(PLANE_RGB, albedo.shape), atol=1e-6)
+    normal = exr.stack(ch, exr.NORMAL, "aux")
+    np.testing.assert_allclose(normal, np.broadcast_to((0.0, 0.0, 1.0), normal.shape), atol=1e-6)
+    np.testing.assert_allclose(ch["Z"], 2.0, rtol=0.05)
+
+
+def test_unknown_scene_is_one_clear_error(tmp_path):
+    out = tmp_path / "x.exr"
+    proc = subprocess.run(
+        [sys.executable, "-m", "specdenoise", "render", "--scene", "nope", "--camera", json.dumps(FRONT.to_dict()),
+         "--width", "8", "--height", "8", "--spp", "1", "--seed", "0", "--role", "noisy", "--out", str(out)],
+        capture_output=True, text=True,
+    )
+    assert proc.returncode == 2
+    assert "unknown scene 'nope'; known scenes: " in proc.stderr and "cornell_lamp" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+def _render_cli(out, seed):
+    cmd = [sys.executable, "-m", "specdenoise", "render", "--scene", "cornell_lamp", "--camera", json.dumps(FRONT.to_dict()),
+           "--width", "24", "--height", "16", "--spp", "8", "--seed", str(seed), "--role", "noisy", "--out", str(out)]
+    subprocess.run(cmd, check=True, capture_output=True)
+    return out.read_bytes()
+
+
+def test_same_seed_is_byte_identical_across_processes(tmp_path):
+    a = _render_cli(tmp_path / "a.exr", 11)
+    b = _render_cli(tmp_path / "b.exr", 11)
+    c = _render_cli(tmp_path / "c.exr", 12)
+    assert a == b
+    assert exr.read_rgb(tmp_path / "a.exr").tolist() != exr.read_rgb(tmp_path / "c.exr").tolist()
+
+
+def test_line_lamp_gives_real_color_noise():
+    """Noisy-vs-reference chroma error must stand far above the reference noise floor."""
+    w, h = 32, 24
+    noisy = exr.stack(render("cornell_lamp", FRONT, w, h, 16, 1, "noisy")[0], exr.COLOR, "noisy")
+    ref = exr.stack(render("cornell_lamp", FRONT, w, h, 1024, 2, "reference")[0], exr.COLOR, "ref")
+    ref_b = exr.stack(render("cornell_lamp", FRONT, w, h, 1024, 3, "reference_b")[0], exr.COLOR, "ref_b")
+    noisy_chroma = color.chroma_mse(noisy, ref)
+    floor = color.chroma_mse(ref_b, ref)
+    assert noisy_chroma > 20 * floor, (noisy_chroma, floor)
+    # and it is color noise, not only luminance noise: chroma error is comparable to luma error
+    assert noisy_chroma > 0.3 * color.luma_mse(noisy, ref)
+
+
+def test_scene_registry_names_known_scenes():
+    with pytest.raises(Exception, match="known scenes: .*cornell_lamp"):
+        get_scene("no_such_scene")
