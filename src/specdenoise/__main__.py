@@ -15,6 +15,10 @@ STAGES = {
     "render": "specdenoise.render",
     "split": "specdenoise.split",
     "noise-floor": "specdenoise.noise_floor",
+    "metrics": "specdenoise.metrics",
+    "train": "specdenoise.train",
+    "export": "specdenoise.export",
+    "denoise-srd": "specdenoise.infer",
 }
 
 

@@ -1,0 +1,213 @@
+"""Image metrics: every number in the tables is computed here, and only here.
+
+Two families, both against the high-spp reference:
+
+* **Display-referred** (what a viewer sees): ``color.tonemap(rgb, exposure)`` (scale by
+  the scene's exposure, clamp to [0, 1], sRGB encode; NaN→0, +Inf→1), then
+  ``color.to_uint8`` (round to 0–255). On those 8-bit images:
+
+  - ``mse``: the standard per-channel mean squared error (0–255 scale);
+  - ``mse_sum3``: the seed poster's MSE, the squared error *summed over the three
+    channels* per pixel, i.e. ``3 · mse``;
+  - ``psnr``: ``10·log10(255² / mse)``, which equals the seed's
+    ``10·log10(3·255² / mse_sum3)`` (:func:`psnr_sum3`), so one column serves both;
+  - ``ssim``: scikit-image's SSIM over the three channels (7-px window, smaller on
+    images under 7 px; undefined, NaN, when a side is under 3 px);
+  - ``luma_mse`` / ``chroma_mse``: ``color.luma_mse`` / ``color.chroma_mse`` on the
+    tonemapped [0, 1] values (BT.709 Y, and U²+V²).
+
+* **Linear HDR** (what the renderer computed):
+
+  - ``relmse``: ``mean((x − y)² / (y² + ε))`` per channel, then the mean over
+    channels, with ``ε = RELMSE_EPSILON`` (1e-2) keeping dark pixels from dominating;
+  - ``flip``: mean HDR-FLIP (NVIDIA ``flip-evaluator``, its HDR mode, default 67 ppd).
+
+A method that emits NaN/Inf must lose visibly without crashing the tables:
+``nonfinite`` counts its pixels with any non-finite channel; display metrics see them
+through the tonemap (NaN→black, +Inf→white), linear metrics as black (0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+
+import flip_evaluator
+import numpy as np
+from skimage.metrics import structural_similarity
+
+from specdenoise import color, exr
+from specdenoise.errors import SpecdenoiseError
+from specdenoise.files import write_json_atomic
+
+log = logging.getLogger(__name__)
+
+RELMSE_EPSILON = 1e-2
+PEAK = 255.0
+METRICS = ("nonfinite", "mse", "mse_sum3", "psnr", "ssim", "relmse", "flip", "luma_mse", "chroma_mse")
+SSIM_WINDOW = 7  # scikit-image's default (Gaussian-free 7×7 uniform window)
+
+
+def display_uint8(rgb: np.ndarray, exposure: float = 1.0) -> np.ndarray:
+    """The documented display transform: exposure, clamp, sRGB, 8-bit."""
+    return color.to_uint8(color.tonemap(rgb, exposure))
+
+
+def count_nonfinite(rgb: np.ndarray) -> int:
+    """Pixels with at least one NaN or ±Inf channel."""
+    return int(np.count_nonzero(~np.isfinite(rgb).all(axis=-1)))
+
+
+def linear(rgb: np.ndarray) -> np.ndarray:
+    """float64 copy with non-finite values as 0 (black), for the linear metrics."""
+    return np.nan_to_num(np.asarray(rgb, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+
+
+def mse(test8: np.ndarray, ref8: np.ndarray) -> float:
+    """Standard MSE: mean over pixels *and* channels of the squared 8-bit error."""
+    return float(np.mean((test8.astype(np.float64) - ref8.astype(np.float64)) ** 2))
+
+
+def mse_sum3(test8: np.ndarray, ref8: np.ndarray) -> float:
+    """The seed's MSE: per-pixel squared error summed over the three channels, averaged over pixels."""
+    err = (test8.astype(np.float64) - ref8.astype(np.float64)) ** 2
+    return float(np.mean(np.sum(err, axis=-1)))
+
+
+def psnr_from_mse(value: float) -> float:
+    """Standard PSNR in dB for a per-channel MSE on the 0–255 scale (inf when equal)."""
+    return math.inf if value == 0.0 else 10.0 * math.log10(PEAK**2 / value)
+
+
+def psnr_sum3(value: float) -> float:
+    """The seed's PSNR in dB, ``10·log10(3·255² / mse_sum3)``."""
+    return math.inf if value == 0.0 else 10.0 * math.log10(3.0 * PEAK**2 / value)
+
+
+def ssim(test8: np.ndarray, ref8: np.ndarray) -> float:
+    """SSIM over the three channels; NaN when the image is too small for any window."""
+    side = min(ref8.shape[:2])
+    win = min(SSIM_WINDOW, side if side % 2 else side - 1)
+    if win < 3:  # scikit-image's sample covariance divides by (window pixels − 1)
+        return math.nan
+    return float(structural_similarity(ref8, test8, channel_axis=-1, data_range=PEAK, win_size=win))
+
+
+def relmse(test: np.ndarray, ref: np.ndarray, epsilon: float = RELMSE_EPSILON) -> float:
+    """``mean((x − y)² / (y² + ε))`` per channel, then the mean over channels (linear values)."""
+    x, y = linear(test), linear(ref)
+    per_channel = np.mean((x - y) ** 2 / (y**2 + epsilon), axis=(0, 1))
+    return float(np.mean(per_channel))
+
+
+def flip_hdr(test: np.ndarray, ref: np.ndarray) -> tuple[float, np.ndarray]:
+    """Mean HDR-FLIP and its H×W error map.
+
+    FLIP takes nonnegative linear sRGB: out-of-gamut negatives are clamped to 0. Its
+    automatic exposure range comes from the reference's luminance and is undefined
+    for a black reference (the library then exits the process), so such a reference
+    is compared at the single exposure 0.
+    """
+    x = np.ascontiguousarray(np.clip(linear(test), 0.0, None), dtype=np.float32)
+    y = np.ascontiguousarray(np.clip(linear(ref), 0.0, None), dtype=np.float32)
+    parameters = {}
+    if not np.any(color.luminance(y) > 0.0):
+        parameters = {"startExposure": 0.0, "stopExposure": 0.0}
+    error_map, mean, _ = flip_evaluator.evaluate(y, x, "HDR", applyMagma=False, parameters=parameters)
+    return float(mean), np.asarray(error_map)[..., 0]
+
+
+def image_metrics(test: np.ndarray, ref: np.ndarray, exposure: float = 1.0) -> dict[str, float]:
+    """All metrics of one H×W×3 linear image against the reference, keyed as in ``METRICS``."""
+    if test.shape != ref.shape or test.ndim != 3 or test.shape[-1] != 3:
+        raise SpecdenoiseError(f"image shape {test.shape} does not match reference shape {ref.shape} (H×W×3)")
+    test8, ref8 = display_uint8(test, exposure), display_uint8(ref, exposure)
+    per_channel = mse(test8, ref8)
+    return {
+        "nonfinite": count_nonfinite(test),
+        "mse": per_channel,
+        "mse_sum3": mse_sum3(test8, ref8),
+        "psnr": psnr_from_mse(per_channel),
+        "ssim": ssim(test8, ref8),
+        "relmse": relmse(test, ref),
+        "flip": flip_hdr(test, ref)[0],
+        "luma_mse": color.luma_mse(test, ref, exposure),
+        "chroma_mse": color.chroma_mse(test, ref, exposure),
+    }
+
+
+def swap(luma_source: np.ndarray, chroma_source: np.ndarray) -> np.ndarray:
+    """Y from one image, U,V from another, in linear BT.709 YUV (the seed's "A.L + B.C")."""
+    yuv = np.concatenate(
+        [color.rgb_to_yuv(luma_source)[..., :1], color.rgb_to_yuv(chroma_source)[..., 1:]], axis=-1
+    )
+    return color.yuv_to_rgb(yuv).astype(np.float32)
+
+
+def swap_names(method: str) -> tuple[str, str]:
+    """Names of the two swaps of a method: reference luma + its chroma, its luma + reference chroma."""
+    return f"gt_l+{method}_c", f"gt_c+{method}_l"
+
+
+def view_metrics(reference: str, images: dict[str, str], swaps: list[str], exposure: float) -> dict:
+    """Metrics of each named image file against ``reference``, plus the swap images of ``swaps``."""
+    ref = exr.read_rgb(reference)
+    loaded = {}
+    for name, path in images.items():
+        loaded[name] = exr.read_rgb(path)
+        if loaded[name].shape != ref.shape:
+            raise SpecdenoiseError(f"{path}: size {loaded[name].shape[:2]} differs from reference {reference} {ref.shape[:2]}")
+    for method in swaps:
+        if method not in loaded:
+            raise SpecdenoiseError(f"--swap {method}: no --image {method}=PATH given")
+        gt_luma, gt_chroma = swap_names(method)
+        loaded[gt_luma] = swap(ref, loaded[method])
+        loaded[gt_chroma] = swap(loaded[method], ref)
+    results = {}
+    for name, image in loaded.items():
+        results[name] = image_metrics(image, ref, exposure)
+        if results[name]["nonfinite"]:
+            log.warning("%s: %d non-finite pixel(s)", images.get(name, name), results[name]["nonfinite"])
+    return results
+
+
+def parse_named(pairs: list[str], option: str) -> dict[str, str]:
+    named = {}
+    for pair in pairs:
+        name, sep, path = pair.partition("=")
+        if not sep or not name or not path:
+            raise SpecdenoiseError(f"{option} {pair!r}: expected NAME=PATH")
+        if name in named:
+            raise SpecdenoiseError(f"{option}: name {name!r} given twice")
+        named[name] = path
+    return named
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("metrics", help="metrics of named images of one view against its reference, as JSON")
+    p.add_argument("--reference", required=True, help="reference EXR (R,G,B)")
+    p.add_argument("--image", nargs="+", required=True, metavar="NAME=PATH", help="images to evaluate")
+    p.add_argument("--swap", nargs="*", default=[], metavar="NAME", help="also evaluate GT.L + NAME.C and GT.C + NAME.L")
+    p.add_argument("--exposure", type=float, default=1.0, help="display tonemap exposure")
+    p.add_argument("--scene", required=True)
+    p.add_argument("--view", required=True)
+    p.add_argument("--out", required=True, help="JSON path")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> None:
+    images = parse_named(args.image, "--image")
+    results = view_metrics(args.reference, images, args.swap, args.exposure)
+    write_json_atomic(
+        args.out,
+        {
+            "scene": args.scene,
+            "view": args.view,
+            "exposure": args.exposure,
+            "relmse_epsilon": RELMSE_EPSILON,
+            "methods": results,
+        },
+    )
+    for name, m in results.items():
+        print(f"{args.scene}/{args.view} {name}: PSNR {m['psnr']:.3f} dB, relMSE {m['relmse']:.4g}, FLIP {m['flip']:.4f}")

@@ -1,0 +1,140 @@
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from skimage.metrics import peak_signal_noise_ratio
+
+from specdenoise import color, exr, metrics
+from specdenoise.__main__ import main
+from specdenoise.errors import SpecdenoiseError
+
+# The (MSE, PSNR) pairs of the seed poster's tables that we were given.
+SEED_PAIRS = [(1002.680, 22.890), (30.204, 38.101), (10133.635, 12.844)]
+
+
+def smooth(h=24, w=32):
+    yy, xx = np.mgrid[0:h, 0:w] / max(h, w)
+    return np.stack([0.2 + 0.6 * xx, 0.3 + 0.4 * yy, 0.5 - 0.3 * xx * yy], axis=-1).astype(np.float32)
+
+
+@pytest.mark.parametrize("mse_sum3,psnr", SEED_PAIRS)
+def test_seed_pairs_reproduced_to_three_decimals(mse_sum3, psnr):
+    assert round(metrics.psnr_sum3(mse_sum3), 3) == psnr
+    # The same number with the standard formula needs the per-channel MSE (a third).
+    assert round(metrics.psnr_from_mse(mse_sum3 / 3.0), 3) == psnr
+    # ...and the standard formula on the summed MSE is not the seed's convention.
+    assert round(metrics.psnr_from_mse(mse_sum3), 3) != psnr
+
+
+images8 = arrays(np.uint8, st.tuples(st.integers(1, 8), st.integers(1, 8), st.just(3)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(images8, st.data())
+def test_seed_psnr_equals_standard_per_channel_psnr(a, data):
+    b = data.draw(arrays(np.uint8, a.shape))
+    m, m3 = metrics.mse(a, b), metrics.mse_sum3(a, b)
+    assert m3 == pytest.approx(3.0 * m, rel=1e-12, abs=1e-12)
+    if m == 0.0:
+        assert metrics.psnr_sum3(m3) == metrics.psnr_from_mse(m) == math.inf
+    else:
+        assert metrics.psnr_sum3(m3) == pytest.approx(metrics.psnr_from_mse(m), abs=1e-9)
+        assert metrics.psnr_from_mse(m) == pytest.approx(peak_signal_noise_ratio(b, a, data_range=255), abs=1e-9)
+
+
+def test_known_noise_gives_known_mse_and_ordering():
+    ref = smooth()
+    rng = np.random.default_rng(1)
+    small = ref + rng.normal(0, 0.01, ref.shape).astype(np.float32)
+    large = ref + rng.normal(0, 0.05, ref.shape).astype(np.float32)
+    ms, ml = metrics.image_metrics(small, ref), metrics.image_metrics(large, ref)
+    for key in ("mse", "mse_sum3", "relmse", "flip", "luma_mse", "chroma_mse"):
+        assert ms[key] < ml[key], key
+    assert ms["psnr"] > ml["psnr"] and ms["ssim"] > ml["ssim"]
+    # relMSE of pure linear noise is σ²·mean(1/(y²+ε)).
+    expected = np.mean(0.05**2 / (ref.astype(np.float64) ** 2 + metrics.RELMSE_EPSILON))
+    assert ml["relmse"] == pytest.approx(expected, rel=0.1)
+
+
+def test_identical_images_are_perfect():
+    ref = smooth()
+    m = metrics.image_metrics(ref, ref)
+    assert m["mse"] == m["mse_sum3"] == m["relmse"] == m["flip"] == 0.0
+    assert m["psnr"] == math.inf and m["ssim"] == pytest.approx(1.0)
+
+
+def test_nonfinite_pixels_are_counted_and_cost():
+    ref = smooth()
+    broken = ref.copy()
+    broken[:4, :4, 0] = np.nan
+    broken[5, 5, 2] = np.inf
+    m = metrics.image_metrics(broken, ref)
+    assert m["nonfinite"] == 17
+    assert all(math.isfinite(m[k]) for k in ("mse", "relmse", "flip", "chroma_mse"))
+    assert m["relmse"] > 0 and m["mse"] > 0
+
+
+def test_one_pixel_and_odd_sizes():
+    ref = smooth(1, 1)
+    m = metrics.image_metrics(ref * 0.5, ref)
+    assert math.isnan(m["ssim"])  # no SSIM window fits a 1×1 image
+    assert m["mse"] > 0 and math.isfinite(m["flip"])
+    odd = smooth(5, 3)
+    assert math.isfinite(metrics.image_metrics(odd * 0.9, odd)["ssim"])
+
+
+def test_black_reference_and_huge_values_do_not_break_flip():
+    black = np.zeros((8, 8, 3), np.float32)
+    assert metrics.flip_hdr(black, black)[0] == 0.0
+    assert metrics.flip_hdr(black + 0.5, black)[0] > 0.0
+    huge = np.full((8, 8, 3), 1e6, np.float32)
+    m = metrics.image_metrics(huge * 1.1, huge)
+    assert m["mse"] == 0.0  # both clamp to white on the display
+    assert m["relmse"] == pytest.approx(0.01, rel=1e-3) and m["flip"] > 0.0
+
+
+def test_negative_values_clamped_for_flip_not_for_relmse():
+    ref = smooth()
+    neg = ref.copy()
+    neg[..., 2] = -0.1
+    clamped = ref.copy()
+    clamped[..., 2] = 0.0
+    assert metrics.flip_hdr(neg, ref)[0] == pytest.approx(metrics.flip_hdr(clamped, ref)[0])
+    assert metrics.relmse(neg, ref) > metrics.relmse(clamped, ref)
+
+
+def test_swaps_take_luma_and_chroma_from_the_named_sources():
+    ref = smooth()
+    other = ref[..., ::-1].copy()
+    s = metrics.swap(ref, other)
+    np.testing.assert_allclose(color.luminance(s), color.luminance(ref), atol=1e-5)
+    np.testing.assert_allclose(color.rgb_to_yuv(s)[..., 1:], color.rgb_to_yuv(other)[..., 1:], atol=1e-5)
+
+
+def test_cli_writes_json_with_swaps(tmp_path):
+    ref = smooth()
+    exr.write_rgb(tmp_path / "ref.exr", ref)
+    exr.write_rgb(tmp_path / "x.exr", ref * 0.8)
+    out = tmp_path / "m.json"
+    rc = main(["metrics", "--reference", str(tmp_path / "ref.exr"), "--image", f"x={tmp_path / 'x.exr'}",
+               "--swap", "x", "--scene", "s", "--view", "v000", "--out", str(out)])
+    assert rc == 0
+    data = json.loads(out.read_text())
+    assert set(data["methods"]) == {"x", "gt_l+x_c", "gt_c+x_l"}
+    assert set(data["methods"]["x"]) == set(metrics.METRICS)
+    # Scaling keeps chroma ratios: reference luma + x's chroma is close to the reference.
+    assert data["methods"]["gt_l+x_c"]["relmse"] < data["methods"]["gt_c+x_l"]["relmse"]
+
+
+def test_size_mismatch_names_the_file(tmp_path, capsys):
+    exr.write_rgb(tmp_path / "ref.exr", smooth())
+    exr.write_rgb(tmp_path / "small.exr", smooth(4, 4))
+    with pytest.raises(SpecdenoiseError, match="small.exr"):
+        metrics.view_metrics(str(tmp_path / "ref.exr"), {"x": str(tmp_path / "small.exr")}, [], 1.0)
+    rc = main(["metrics", "--reference", str(tmp_path / "ref.exr"), "--image", f"x={tmp_path / 'small.exr'}",
+               "--scene", "s", "--view", "v", "--out", str(tmp_path / "m.json")])
+    assert rc == 2 and not (tmp_path / "m.json").exists()
