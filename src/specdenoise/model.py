@@ -1,0 +1,106 @@
+"""SRd's network: the U-Net of Chaitanya et al. 2017 without its recurrent connections.
+
+Direct prediction (``head="direct"``): the decoder outputs the denoised color in the
+transformed space of :mod:`specdenoise.features`. ``head="kpcn"`` (Bako et al. 2017)
+outputs instead a k×k kernel per pixel, softmax-normalized, that is applied to the
+(transformed) noisy color, so both styles can be compared on the same data.
+
+Five encoder levels (32, 43, 57, 76, 101 channels: ≈ ×4/3 per level), 3×3 convs with
+LeakyReLU, 2×2 max-pool, nearest ×2 upsampling and skip concatenation. Four pools
+need H and W divisible by 16: the forward pass pads (replicate) and crops back, so
+any size works, 1×1 included. Built from tiny export-friendly helpers, as OIDN's
+training code is: every op maps to one ONNX op at opset 17.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from specdenoise.errors import SpecdenoiseError
+
+ENCODER_CHANNELS = (32, 43, 57, 76, 101)
+HEADS = ("direct", "kpcn")
+DOWNSAMPLING = 2 ** (len(ENCODER_CHANNELS) - 1)
+
+
+class Conv(nn.Sequential):
+    """3×3 convolution (same padding) + LeakyReLU."""
+
+    def __init__(self, in_channels: int, out_channels: int):
+        super().__init__(nn.Conv2d(in_channels, out_channels, 3, padding=1), nn.LeakyReLU(0.1))
+
+
+def pool(x: torch.Tensor) -> torch.Tensor:
+    return F.max_pool2d(x, 2, 2)
+
+
+def upsample(x: torch.Tensor) -> torch.Tensor:
+    return F.interpolate(x, scale_factor=2.0, mode="nearest")
+
+
+def concat(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    return torch.cat((a, b), dim=1)
+
+
+def apply_kernels(color: torch.Tensor, weights: torch.Tensor, size: int) -> torch.Tensor:
+    """Per-pixel filtering: out(p) = Σ_i weights_i(p) · color(p + offset_i) over a size×size window.
+
+    Written as a sum of shifted slices (not unfold) so that it exports to plain ONNX ops.
+    """
+    r = size // 2
+    h, w = color.shape[-2:]
+    padded = F.pad(color, (r, r, r, r), mode="replicate")
+    out = torch.zeros_like(color)
+    for i in range(size * size):
+        dy, dx = divmod(i, size)
+        out = out + weights[:, i : i + 1] * padded[:, :, dy : dy + h, dx : dx + w]
+    return out
+
+
+class UNet(nn.Module):
+    def __init__(self, in_channels: int, head: str = "direct", kernel_size: int = 5):
+        super().__init__()
+        if head not in HEADS:
+            raise SpecdenoiseError(f"unknown head {head!r}; known: {list(HEADS)}")
+        if kernel_size < 1 or kernel_size % 2 == 0:
+            raise SpecdenoiseError(f"kernel_size must be odd and positive, got {kernel_size}")
+        if in_channels < 3:
+            raise SpecdenoiseError(f"the first 3 input channels must be color, got {in_channels} channels")
+        self.head, self.kernel_size = head, kernel_size
+        c0, c1, c2, c3, c4 = ENCODER_CHANNELS
+        self.enc0 = nn.Sequential(Conv(in_channels, c0), Conv(c0, c0))
+        self.enc1 = nn.Sequential(Conv(c0, c1), Conv(c1, c1))
+        self.enc2 = nn.Sequential(Conv(c1, c2), Conv(c2, c2))
+        self.enc3 = nn.Sequential(Conv(c2, c3), Conv(c3, c3))
+        self.bottleneck = nn.Sequential(Conv(c3, c4), Conv(c4, c4))
+        self.dec3 = nn.Sequential(Conv(c4 + c3, c3), Conv(c3, c3))
+        self.dec2 = nn.Sequential(Conv(c3 + c2, c2), Conv(c2, c2))
+        self.dec1 = nn.Sequential(Conv(c2 + c1, c1), Conv(c1, c1))
+        self.dec0 = nn.Sequential(Conv(c1 + c0, c0), Conv(c0, c0))
+        out_channels = 3 if head == "direct" else kernel_size * kernel_size
+        self.output = nn.Conv2d(c0, out_channels, 3, padding=1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h, w = x.shape[-2:]
+        # Pad up to a multiple of 16 (replicate works even for a 1×1 image), crop at the end.
+        x = F.pad(x, (0, (-w) % DOWNSAMPLING, 0, (-h) % DOWNSAMPLING), mode="replicate")
+        s0 = self.enc0(x)
+        s1 = self.enc1(pool(s0))
+        s2 = self.enc2(pool(s1))
+        s3 = self.enc3(pool(s2))
+        y = self.bottleneck(pool(s3))
+        y = self.dec3(concat(upsample(y), s3))
+        y = self.dec2(concat(upsample(y), s2))
+        y = self.dec1(concat(upsample(y), s1))
+        y = self.dec0(concat(upsample(y), s0))
+        y = self.output(y)
+        if self.head == "kpcn":
+            y = apply_kernels(x[:, :3], torch.softmax(y, dim=1), self.kernel_size)
+        return y[:, :, :h, :w]
+
+
+def build_model(architecture: dict) -> UNet:
+    """The model described by a model folder's ``architecture`` record."""
+    return UNet(architecture["in_channels"], architecture["head"], architecture["kernel_size"])

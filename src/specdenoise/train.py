@@ -1,0 +1,281 @@
+"""``specdenoise train``: fit SRd on the training views; resumable, deterministic on CPU.
+
+The model folder gets ``config.json`` (features, transform, architecture, training
+settings: everything export and inference need), ``model.pt`` (final weights),
+``loss.csv`` / ``loss.png`` (per-epoch train and validation loss) and
+``checkpoint.pt``, rewritten atomically after every epoch (and when a step budget
+stops the run), from which a killed run resumes.
+
+Randomness: the weights' initialization and every batch derive from the config's
+root seed through :func:`specdenoise.seeds.seed_for` (batch ``s`` from
+``seed_for(root, "train", "batch", s)``), so a resumed run draws the same batches
+as an uninterrupted one and ends with the same weights.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from pytorch_msssim.ssim import _fspecial_gauss_1d, _ssim
+from tqdm import tqdm
+
+from specdenoise.dataset import centre_batch, check_crop, load_view, sample_batch
+from specdenoise.errors import SpecdenoiseError
+from specdenoise.features import DEFAULT_FEATURES, DEFAULT_TRANSFORM, check_features, input_channels
+from specdenoise.files import atomic_path, write_json_atomic, write_text_atomic
+from specdenoise.model import UNet, build_model
+from specdenoise.seeds import seed_for
+
+log = logging.getLogger(__name__)
+
+# The schema's defaults (workflow/schemas/config.schema.yaml, section ``train``).
+DEFAULTS = {
+    "features": list(DEFAULT_FEATURES),
+    "head": "direct",
+    "kernel_size": 5,
+    "epochs": 20,
+    "steps_per_epoch": 110,
+    "batch_size": 16,
+    "crop": 64,
+    "lr": 1e-3,
+    "val_views": 1,
+    "exposure": 1.0,
+}
+# Standard MS-SSIM scale weights (Wang et al. 2003), finest first.
+MS_SSIM_WEIGHTS = (0.0448, 0.2856, 0.3001, 0.2363, 0.1333)
+# Transformed colors of ordinary content lie in about [0, 2.5] (log1p of 0…10).
+SSIM_DATA_RANGE = 1.0
+
+
+def ms_ssim_settings(crop: int) -> tuple[int, list[float]]:
+    """(window size, scale weights) of MS-SSIM for square crops of side ``crop``.
+
+    The standard setting (11-px window, 5 scales) needs the coarsest scale, crop/16,
+    to hold a window: crop > 160. pytorch-msssim asserts crop > (win−1)·16 whatever
+    the number of scales, which rules out any useful window below 48 px, so
+    :func:`ms_ssim` composes its per-scale ``_ssim`` itself. For small crops the
+    window shrinks to 7 px (σ = 1.5 still fits within ±2σ) and the scales are those
+    whose side is at least one window: L = 1 + ⌊log2(crop / win)⌋ (64 px → 4 scales:
+    64, 32, 16, 8; 32 px → 3), with the first L standard weights renormalized to 1.
+    """
+    win = 11 if crop > 160 else 7
+    if crop < win:
+        raise SpecdenoiseError(f"train.crop={crop} is smaller than the MS-SSIM window ({win} px)")
+    levels = min(len(MS_SSIM_WEIGHTS), 1 + int(math.floor(math.log2(crop / win))))
+    weights = np.array(MS_SSIM_WEIGHTS[:levels])
+    return win, list(weights / weights.sum())
+
+
+def ms_ssim(x: torch.Tensor, y: torch.Tensor, win_size: int, weights: list[float]) -> torch.Tensor:
+    """Mean MS-SSIM of N×C×H×W batches, as pytorch-msssim computes it (non-negative SSIM)."""
+    win = _fspecial_gauss_1d(win_size, 1.5).repeat([x.shape[1], 1, 1, 1])
+    w = x.new_tensor(weights)
+    values = []
+    for level in range(len(weights)):
+        ssim_per_channel, cs = _ssim(x, y, data_range=SSIM_DATA_RANGE, win=win, size_average=False)
+        if level < len(weights) - 1:
+            values.append(torch.relu(cs))
+            padding = [s % 2 for s in x.shape[2:]]
+            x, y = F.avg_pool2d(x, 2, padding=padding), F.avg_pool2d(y, 2, padding=padding)
+    values.append(torch.relu(ssim_per_channel))
+    # Clamp: pow's gradient at exactly 0 is infinite.
+    stacked = torch.stack(values, dim=0).clamp_min(1e-6)
+    return torch.prod(stacked ** w.view(-1, 1, 1), dim=0).mean()
+
+
+def srd_loss(output: torch.Tensor, target: torch.Tensor, win_size: int, weights: list[float]) -> torch.Tensor:
+    """0.8·(1 − MS-SSIM) + 0.2·L1, in the transformed color space."""
+    return 0.8 * (1.0 - ms_ssim(output, target, win_size, weights)) + 0.2 * F.l1_loss(output, target)
+
+
+def run_config(train_cfg: dict, seed: int, spp: int, realizations: int, views: list[str]) -> dict:
+    """Everything that determines the result of a training run (resume must match it)."""
+    cfg = {**DEFAULTS, **train_cfg}
+    features = list(check_features(cfg["features"]))
+    return {
+        "features": features,
+        "transform": {**DEFAULT_TRANSFORM, "exposure": float(cfg["exposure"])},
+        "architecture": {"in_channels": input_channels(features), "head": cfg["head"], "kernel_size": cfg["kernel_size"]},
+        "training": {k: cfg[k] for k in ("epochs", "steps_per_epoch", "batch_size", "crop", "lr", "val_views")},
+        "seed": int(seed),
+        "data": {"spp": int(spp), "realizations": int(realizations), "views": sorted(views)},
+    }
+
+
+def split_validation(view_dirs: list[str], val_views: int, seed: int) -> tuple[list[str], list[str]]:
+    """(training, validation) view folders: a fixed, seeded subset of the training views."""
+    view_dirs = sorted(view_dirs)
+    if len(view_dirs) < val_views + 1:
+        raise SpecdenoiseError(f"need more than train.val_views={val_views} training views, got {len(view_dirs)}")
+    order = np.random.default_rng(seed_for(seed, "train", "validation")).permutation(len(view_dirs))
+    val = sorted(view_dirs[i] for i in order[:val_views])
+    return [v for v in view_dirs if v not in val], val
+
+
+def check_resumable(saved: dict, wanted: dict, path: Path) -> None:
+    if saved["features"] != wanted["features"]:
+        raise SpecdenoiseError(
+            f"{path}: checkpoint was trained on features {saved['features']}, config asks for "
+            f"{wanted['features']}; delete the checkpoint to train a new model"
+        )
+    differing = sorted(k for k in wanted if saved.get(k) != wanted[k])
+    if differing:
+        raise SpecdenoiseError(
+            f"{path}: checkpoint was made with different settings ({', '.join(differing)}); "
+            "delete it to train from scratch"
+        )
+
+
+def save_checkpoint(path: Path, state: dict) -> None:
+    with atomic_path(path) as tmp:
+        torch.save(state, tmp)
+
+
+def train(view_dirs: list[str], out_dir: str | Path, train_cfg: dict, seed: int, spp: int,
+          realizations: int, threads: int = 1, max_steps: int | None = None, progress: bool = True) -> dict:
+    """Train (or resume) into ``out_dir``; returns the run summary. ``max_steps`` stops
+    early after that many steps in total (the run is then resumable, not finished)."""
+    torch.set_num_threads(max(1, threads))
+    out_dir = Path(out_dir)
+    cfg = run_config(train_cfg, seed, spp, realizations, [str(v) for v in view_dirs])
+    features, transform, tcfg = cfg["features"], cfg["transform"], cfg["training"]
+    train_dirs, val_dirs = split_validation([str(v) for v in view_dirs], tcfg["val_views"], seed)
+    train_views = [load_view(v, spp, realizations, features, transform) for v in train_dirs]
+    val_views = [load_view(v, spp, realizations, features, transform) for v in val_dirs]
+    check_crop(train_views + val_views, tcfg["crop"])
+    win, weights = ms_ssim_settings(tcfg["crop"])
+    log.info("training on %s, validating on %s; MS-SSIM window %d, %d scales", train_dirs, val_dirs, win, len(weights))
+
+    torch.manual_seed(seed_for(seed, "train", "init"))
+    model = build_model(cfg["architecture"])
+    total = tcfg["epochs"] * tcfg["steps_per_epoch"]
+    optimizer = torch.optim.Adam(model.parameters(), lr=tcfg["lr"])
+    scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=tcfg["lr"], total_steps=total)
+    step, history, epoch_sum = 0, [], 0.0
+    checkpoint = out_dir / "checkpoint.pt"
+    if checkpoint.is_file():
+        state = torch.load(checkpoint, weights_only=False)
+        check_resumable(state["config"], cfg, checkpoint)
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        scheduler.load_state_dict(state["scheduler"])
+        torch.set_rng_state(state["rng"])
+        step, history, epoch_sum = state["step"], state["history"], state["epoch_loss_sum"]
+        log.info("resuming %s at step %d of %d", checkpoint, step, total)
+
+    def state_dict() -> dict:
+        return {"epoch": step // tcfg["steps_per_epoch"], "step": step, "model": model.state_dict(),
+                "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
+                "rng": torch.get_rng_state(), "history": history, "epoch_loss_sum": epoch_sum, "config": cfg}
+
+    stop = total if max_steps is None else min(total, max_steps)
+    bar = tqdm(total=total, initial=step, desc="train SRd", unit="step", disable=not progress)
+    model.train()
+    while step < stop:
+        rng = np.random.default_rng(seed_for(seed, "train", "batch", step))
+        x, y = sample_batch(train_views, features, tcfg["batch_size"], tcfg["crop"], rng)
+        loss = srd_loss(model(x), y, win, weights)
+        if not torch.isfinite(loss):
+            raise SpecdenoiseError(f"training loss became {loss.item()} at step {step}")
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        scheduler.step()
+        step += 1
+        epoch_sum += loss.item()
+        bar.update(1)
+        bar.set_postfix(loss=f"{loss.item():.4f}")
+        if step % tcfg["steps_per_epoch"] == 0:
+            model.eval()
+            with torch.no_grad():
+                vx, vy = centre_batch(val_views, tcfg["crop"])
+                val_loss = srd_loss(model(vx), vy, win, weights).item()
+            model.train()
+            history.append({"epoch": step // tcfg["steps_per_epoch"], "step": step,
+                            "train_loss": epoch_sum / tcfg["steps_per_epoch"], "val_loss": val_loss,
+                            "lr": scheduler.get_last_lr()[0]})
+            log.info("epoch %d: train %.4f, validation %.4f", history[-1]["epoch"], history[-1]["train_loss"], val_loss)
+            epoch_sum = 0.0
+            save_checkpoint(checkpoint, state_dict())
+    bar.close()
+    if step < total:
+        save_checkpoint(checkpoint, state_dict())
+        log.info("stopped at step %d of %d (step budget); rerun to resume", step, total)
+        return {"step": step, "total_steps": total, "finished": False, "history": history}
+    save_checkpoint(checkpoint, state_dict())
+    summary = {**cfg, "step": step, "total_steps": total, "finished": True,
+               "validation_views": [Path(v).name for v in val_dirs]}
+    with atomic_path(out_dir / "model.pt") as tmp:
+        torch.save({"model": model.state_dict(), "config": cfg}, tmp)
+    write_loss_curve(out_dir, history)
+    write_json_atomic(out_dir / "config.json", summary)
+    return {**summary, "history": history}
+
+
+def write_loss_curve(out_dir: Path, history: list[dict]) -> None:
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    columns = ["epoch", "step", "train_loss", "val_loss", "lr"]
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(history)
+    write_text_atomic(out_dir / "loss.csv", text.getvalue())
+    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
+    epochs = [h["epoch"] for h in history]
+    ax.plot(epochs, [h["train_loss"] for h in history], marker="o", label="train")
+    ax.plot(epochs, [h["val_loss"] for h in history], marker="s", label="validation (train views)")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("0.8·(1−MS-SSIM) + 0.2·L1")
+    ax.legend()
+    fig.tight_layout()
+    with atomic_path(out_dir / "loss.png") as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+
+
+def load_trained(model_dir: str | Path) -> tuple[UNet, dict]:
+    """The trained model (eval mode) and its config.json record."""
+    model_dir = Path(model_dir)
+    try:
+        cfg = json.loads((model_dir / "config.json").read_text())
+        state = torch.load(model_dir / "model.pt", weights_only=False)
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SpecdenoiseError(f"{model_dir}: not a trained SRd model folder ({exc})") from None
+    model = build_model(cfg["architecture"])
+    model.load_state_dict(state["model"])
+    return model.eval(), cfg
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("train", help="train SRd on training views (resumes from OUT/checkpoint.pt)")
+    p.add_argument("--views", nargs="+", required=True, help="training view folders (render outputs)")
+    p.add_argument("--spp", type=int, required=True, help="input spp of the noisy renders")
+    p.add_argument("--realizations", type=int, required=True, help="noisy realizations per view (incl. the main one)")
+    p.add_argument("--config", default="{}", help="JSON of the config's train section (defaults filled in)")
+    p.add_argument("--seed", type=int, required=True, help="the config's root seed")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps in total (resumable)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--out", required=True, help="model folder")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> None:
+    cfg = json.loads(args.config)
+    cfg = {k: v for k, v in cfg.items() if k in DEFAULTS}
+    train(args.views, args.out, cfg, args.seed, args.spp, args.realizations, threads=args.threads,
+          max_steps=args.max_steps, progress=not args.no_progress)
