@@ -1,0 +1,150 @@
+"""SRd inference with onnxruntime, from the ``.onnx`` file alone.
+
+::
+
+    model = load_srd("srd.onnx", threads=0)   # features/transform from the ONNX metadata
+    model.features                            # ("color", "albedo", "normal", "depth")
+    rgb = model.denoise({"color": …, "albedo": …, "normal": …, "depth": …})
+
+Inputs are H×W×3 (depth H×W×1 or H×W) float32 linear HDR; the output is H×W×3
+float32 linear HDR. Large frames go through the network in overlapping tiles whose
+outputs are blended with weights that ramp linearly across the overlap (never at
+the image border), so a 4K frame needs only one tile's activations at a time.
+The transforms (incl. depth's per-image normalization) run on the whole frame
+first, so tiling changes nothing but the network's view of its context.
+
+``specdenoise denoise-srd`` is the workflow's per-view command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+
+from specdenoise.errors import SpecdenoiseError
+from specdenoise.exr import COLOR, read_exr, read_features, stack, write_rgb
+from specdenoise.features import color_inverse, network_input
+
+DEFAULT_TILE = 512
+DEFAULT_OVERLAP = 32
+OPTIMIZATION_LEVELS = {
+    "disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
+    "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
+    "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
+    "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL,
+}
+
+
+def tile_starts(length: int, tile: int, overlap: int) -> list[int]:
+    """Tile origins along one axis: stride tile−overlap, the last tile flush with the end."""
+    if length <= tile:
+        return [0]
+    return list(range(0, length - tile, tile - overlap)) + [length - tile]
+
+
+def blend_weights(length: int, overlap: int, first: bool, last: bool) -> np.ndarray:
+    """1-D tile weights: 1 inside, a linear ramp over ``overlap`` px toward each neighbour."""
+    w = np.ones(length, dtype=np.float32)
+    n = min(overlap, length)
+    if n:
+        ramp = ((np.arange(n) + 0.5) / n).astype(np.float32)
+        if not first:
+            w[:n] = np.minimum(w[:n], ramp)
+        if not last:
+            w[-n:] = np.minimum(w[-n:], ramp[::-1])
+    return w
+
+
+def tiled(fn, image: np.ndarray, tile: int, overlap: int) -> np.ndarray:
+    """Apply ``fn`` (h×w×C → h×w×K) to overlapping tiles of ``image`` and blend the results."""
+    if tile < 1 or overlap < 0 or 2 * overlap > tile:
+        raise SpecdenoiseError(f"tile={tile}, overlap={overlap}: need tile ≥ 1 and 0 ≤ 2·overlap ≤ tile")
+    h, w = image.shape[:2]
+    ys, xs = tile_starts(h, tile, overlap), tile_starts(w, tile, overlap)
+    total, weight = None, np.zeros((h, w, 1), dtype=np.float32)
+    for i, y0 in enumerate(ys):
+        for j, x0 in enumerate(xs):
+            patch = image[y0 : y0 + tile, x0 : x0 + tile]
+            out = fn(patch)
+            th, tw = patch.shape[:2]
+            wy = blend_weights(th, overlap, i == 0, i == len(ys) - 1)
+            wx = blend_weights(tw, overlap, j == 0, j == len(xs) - 1)
+            wt = (wy[:, None] * wx[None, :])[..., None]
+            if total is None:
+                total = np.zeros((h, w, out.shape[-1]), dtype=np.float32)
+            total[y0 : y0 + th, x0 : x0 + tw] += wt * out
+            weight[y0 : y0 + th, x0 : x0 + tw] += wt
+    return total / weight
+
+
+class SRd:
+    """A loaded SRd ONNX model (see the module docstring)."""
+
+    def __init__(self, session: ort.InferenceSession, source: str):
+        self.session, self.source = session, source
+        meta = session.get_modelmeta().custom_metadata_map
+        try:
+            self.features = tuple(json.loads(meta["specdenoise:features"]))
+            self.transform = json.loads(meta["specdenoise:transform"])
+            self.architecture = json.loads(meta["specdenoise:architecture"])
+        except (KeyError, json.JSONDecodeError) as exc:
+            raise SpecdenoiseError(f"{source}: not an SRd model (metadata {exc} missing or broken)") from None
+        self.input_name = session.get_inputs()[0].name
+
+    def run_network(self, x: np.ndarray) -> np.ndarray:
+        """Transformed h×w×C input → transformed h×w×3 output."""
+        batch = np.ascontiguousarray(x.transpose(2, 0, 1)[None], dtype=np.float32)
+        return self.session.run(None, {self.input_name: batch})[0][0].transpose(1, 2, 0)
+
+    def denoise(self, inputs: dict[str, np.ndarray], tile: int = DEFAULT_TILE,
+                overlap: int = DEFAULT_OVERLAP) -> np.ndarray:
+        x = network_input(inputs, self.features, self.transform)
+        return color_inverse(tiled(self.run_network, x, tile, overlap), self.transform)
+
+
+def load_srd(onnx_path: str | Path, threads: int = 0, optimization: str = "all") -> SRd:
+    """Load ``onnx_path`` for CPU inference; ``threads=0`` lets onnxruntime choose."""
+    path = Path(onnx_path)
+    if not path.is_file():
+        raise SpecdenoiseError(f"{path}: no such model file")
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    options.graph_optimization_level = OPTIMIZATION_LEVELS[optimization]
+    try:
+        session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own exception types for unreadable files
+        raise SpecdenoiseError(f"{path}: not a loadable ONNX model ({exc})") from None
+    return SRd(session, str(path))
+
+
+def denoise_files(model: SRd, noisy: str | Path, aux: str | Path, out: str | Path,
+                  tile: int = DEFAULT_TILE, overlap: int = DEFAULT_OVERLAP) -> None:
+    inputs = {"color": stack(read_exr(noisy), COLOR, noisy)}
+    aux_features = tuple(f for f in model.features if f != "color")
+    if aux_features:
+        inputs.update(read_features(aux, aux_features))
+        if inputs[aux_features[0]].shape[:2] != inputs["color"].shape[:2]:
+            raise SpecdenoiseError(f"{aux}: size {inputs[aux_features[0]].shape[:2]} differs from "
+                                   f"{noisy}'s {inputs['color'].shape[:2]}")
+    write_rgb(out, model.denoise(inputs, tile, overlap))
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("denoise-srd", help="denoise one view with the SRd ONNX model")
+    p.add_argument("--model", required=True, help="srd.onnx")
+    p.add_argument("--noisy", required=True, help="noisy EXR (R,G,B)")
+    p.add_argument("--aux", required=True, help="aux EXR (albedo, normal, depth channels)")
+    p.add_argument("--out", required=True, help="denoised EXR (R,G,B)")
+    p.add_argument("--threads", type=int, default=0, help="onnxruntime threads (0: its default)")
+    p.add_argument("--tile", type=int, default=DEFAULT_TILE)
+    p.add_argument("--overlap", type=int, default=DEFAULT_OVERLAP)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> None:
+    denoise_files(load_srd(args.model, args.threads), args.noisy, args.aux, args.out, args.tile, args.overlap)
