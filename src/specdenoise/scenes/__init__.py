@@ -55,3 +55,6 @@ def get_scene(name: str) -> Scene:
 
 
 from specdenoise.scenes import cornell_lamp  # noqa: E402,F401  (registers its scene)
+from specdenoise.scenes import dispersion  # noqa: E402,F401
+from specdenoise.scenes import metals  # noqa: E402,F401
+from specdenoise.scenes import thin_film  # noqa: E402,F401

@@ -1,4 +1,5 @@
-"""A Cornell-style room lit by a three-line (436/546/611 nm) lamp, like a tri-phosphor fluorescent.
+"""A Cornell-style room lit by a three-line (436/546/611 nm) lamp, like a tri-phosphor fluorescent,
+with two metameric paint panels on the back wall.
 
 The lines are 10 nm wide (triangular). 3 nm lines give ~3× more chroma noise at
 every spp, and references that do not converge within the default run's budget:
@@ -9,14 +10,46 @@ Line spectra are the simplest source of spectral color noise: each path carries
 a few random wavelengths, and most of them miss the lines, so a pixel's hue
 depends on which lines its few samples hit. At 16–64 spp this gives about ten
 times the chroma noise of a smooth D65 light.
+
+Metamerism: the two panels have different reflectance spectra with the same
+colour under D65 (the second adds a *metameric black* with bumps at the lamp
+lines, see :func:`~specdenoise.scenes.materials.metameric_pair`); under the
+lamp one looks pink-grey and the other orange. In ``aux`` mode (RGB variant)
+both get their D65 sRGB colour, which is the same: albedo cannot tell them apart.
 """
 
+import numpy as np
+
 from specdenoise.scenes import register
-from specdenoise.scenes.materials import box, diffuse, line_spectrum, rectangle, room, transform
+from specdenoise.scenes.materials import (
+    GRID_NM,
+    box,
+    diffuse,
+    line_spectrum,
+    metameric_pair,
+    rectangle,
+    reflectance_srgb,
+    regular_spectrum,
+    room,
+    transform,
+)
 
 LAMP_LINES_NM = (436.0, 546.0, 611.0)
 # Relative line powers chosen so the lamp looks close to white.
 LAMP_POWERS = (1800.0, 1500.0, 1100.0)
+# A smooth, slightly warm grey: the paint both panels share under D65.
+PAINT_BASE = 0.35 + 0.15 * np.sin((GRID_NM - 360.0) / 470.0 * np.pi)
+
+
+def paints() -> tuple[np.ndarray, np.ndarray]:
+    """The two panels' reflectance spectra on GRID_NM (a D65 metameric pair for this lamp)."""
+    return metameric_pair(PAINT_BASE, line_spectrum(LAMP_LINES_NM, LAMP_POWERS))
+
+
+def paint(reflectance, mode: str) -> dict:
+    if mode == "aux":
+        return diffuse(np.clip(reflectance_srgb(reflectance), 0.0, 1.0))
+    return {"type": "diffuse", "reflectance": regular_spectrum(reflectance)}
 
 
 @register(
@@ -38,4 +71,6 @@ def build(mode: str) -> dict:
         "radius": 0.2,
         "bsdf": {"type": "roughplastic", "diffuse_reflectance": {"type": "rgb", "value": [0.9, 0.7, 0.1]}, "alpha": 0.15},
     }
+    for name, reflectance, x in zip(("paint_a", "paint_b"), paints(), (-0.28, 0.28)):
+        scene[name] = rectangle(transform().translate([x, 0.62, -0.99]).scale([0.2, 0.2, 1]), paint(reflectance, mode))
     return scene

@@ -1,0 +1,40 @@
+"""Custom Mitsuba plugins for spectral phenomena Mitsuba 3 lacks.
+
+* ``dispersive_dielectric`` (:mod:`.dispersive`): smooth glass whose index
+  follows Cauchy's law n(λ) = A + B/λ². A refraction can follow only one
+  wavelength, so it marks itself *hero-only* and needs
+* ``hero_path`` (:mod:`.hero_path`): a unidirectional path tracer with MIS,
+  like the stock ``path``, that collapses a path to its hero wavelength
+  (lane 0) once, on its first hero-only refraction.
+* ``thin_film`` (:mod:`.thin_film`): a thin dielectric film (soap bubble, or a
+  film on a dark substrate) with Airy interference reflectance per wavelength.
+
+Registration is per Mitsuba variant and must happen after the variant is set
+and before ``mi.load_dict``; :func:`register` does it once per variant. The
+plugins are spectral-only: scenes substitute built-in BSDFs in RGB (aux) mode.
+"""
+
+from __future__ import annotations
+
+_registered: set[str] = set()
+
+SPECTRAL_VARIANTS = ("llvm_ad_spectral", "scalar_spectral")
+
+
+def register() -> None:
+    """Register all plugins in the active (spectral) Mitsuba variant; idempotent."""
+    import mitsuba as mi
+
+    from specdenoise.errors import SpecdenoiseError
+
+    variant = mi.variant()
+    if variant in _registered:
+        return
+    if variant not in SPECTRAL_VARIANTS:
+        raise SpecdenoiseError(f"specdenoise plugins need a spectral variant {SPECTRAL_VARIANTS}, not {variant!r}")
+    from specdenoise.plugins import dispersive, hero_path, thin_film
+
+    mi.register_bsdf("dispersive_dielectric", lambda props: dispersive.DispersiveDielectric(props))
+    mi.register_bsdf("thin_film", lambda props: thin_film.ThinFilm(props))
+    mi.register_integrator("hero_path", lambda props: hero_path.HeroPathIntegrator(props))
+    _registered.add(variant)
