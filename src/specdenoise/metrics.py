@@ -38,6 +38,7 @@ import numpy as np
 from skimage.metrics import structural_similarity
 
 from specdenoise import color, exr
+from specdenoise.compose import DEFAULT_DOMAIN, DOMAINS, compose
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.files import write_json_atomic
 
@@ -45,7 +46,17 @@ log = logging.getLogger(__name__)
 
 RELMSE_EPSILON = 1e-2
 PEAK = 255.0
-METRICS = ("nonfinite", "mse", "mse_sum3", "psnr", "ssim", "relmse", "flip", "luma_mse", "chroma_mse")
+METRICS = (
+    "nonfinite",
+    "mse",
+    "mse_sum3",
+    "psnr",
+    "ssim",
+    "relmse",
+    "flip",
+    "luma_mse",
+    "chroma_mse",
+)
 SSIM_WINDOW = 7  # scikit-image's default (Gaussian-free 7×7 uniform window)
 
 
@@ -114,14 +125,18 @@ def flip_hdr(test: np.ndarray, ref: np.ndarray) -> tuple[float, np.ndarray]:
     parameters = {}
     if not np.any(color.luminance(y) > 0.0):
         parameters = {"startExposure": 0.0, "stopExposure": 0.0}
-    error_map, mean, _ = flip_evaluator.evaluate(y, x, "HDR", applyMagma=False, parameters=parameters)
+    error_map, mean, _ = flip_evaluator.evaluate(
+        y, x, "HDR", applyMagma=False, parameters=parameters
+    )
     return float(mean), np.asarray(error_map)[..., 0]
 
 
 def image_metrics(test: np.ndarray, ref: np.ndarray, exposure: float = 1.0) -> dict[str, float]:
     """All metrics of one H×W×3 linear image against the reference, keyed as in ``METRICS``."""
     if test.shape != ref.shape or test.ndim != 3 or test.shape[-1] != 3:
-        raise SpecdenoiseError(f"image shape {test.shape} does not match reference shape {ref.shape} (H×W×3)")
+        raise SpecdenoiseError(
+            f"image shape {test.shape} does not match reference shape {ref.shape} (H×W×3)"
+        )
     test8, ref8 = display_uint8(test, exposure), display_uint8(ref, exposure)
     per_channel = mse(test8, ref8)
     return {
@@ -137,38 +152,46 @@ def image_metrics(test: np.ndarray, ref: np.ndarray, exposure: float = 1.0) -> d
     }
 
 
-def swap(luma_source: np.ndarray, chroma_source: np.ndarray) -> np.ndarray:
-    """Y from one image, U,V from another, in linear BT.709 YUV (the seed's "A.L + B.C")."""
-    yuv = np.concatenate(
-        [color.rgb_to_yuv(luma_source)[..., :1], color.rgb_to_yuv(chroma_source)[..., 1:]], axis=-1
-    )
-    return color.yuv_to_rgb(yuv).astype(np.float32)
-
-
 def swap_names(method: str) -> tuple[str, str]:
     """Names of the two swaps of a method: reference luma + its chroma, its luma + reference chroma."""
     return f"gt_l+{method}_c", f"gt_c+{method}_l"
 
 
-def view_metrics(reference: str, images: dict[str, str], swaps: list[str], exposure: float) -> dict:
-    """Metrics of each named image file against ``reference``, plus the swap images of ``swaps``."""
+def view_metrics(
+    reference: str,
+    images: dict[str, str],
+    swaps: list[str],
+    exposure: float,
+    domain: str = DEFAULT_DOMAIN,
+) -> dict:
+    """Metrics of each named image file against ``reference``, plus the swap images of ``swaps``:
+    the seed's "GT.L + X.C" (Y from the reference, U,V from X) and "GT.C + X.L", built by the
+    composition stage's own ``compose`` in its ``domain``, as Final is."""
     ref = exr.read_rgb(reference)
     loaded = {}
     for name, path in images.items():
         loaded[name] = exr.read_rgb(path)
         if loaded[name].shape != ref.shape:
-            raise SpecdenoiseError(f"{path}: size {loaded[name].shape[:2]} differs from reference {reference} {ref.shape[:2]}")
+            raise SpecdenoiseError(
+                f"{path}: size {loaded[name].shape[:2]} differs from reference {reference} {ref.shape[:2]}"
+            )
     for method in swaps:
         if method not in loaded:
             raise SpecdenoiseError(f"--swap {method}: no --image {method}=PATH given")
         gt_luma, gt_chroma = swap_names(method)
-        loaded[gt_luma] = swap(ref, loaded[method])
-        loaded[gt_chroma] = swap(loaded[method], ref)
+        loaded[gt_luma] = compose(
+            loaded[method], ref, domain, exposure, sources=(images[method], reference)
+        )
+        loaded[gt_chroma] = compose(
+            ref, loaded[method], domain, exposure, sources=(reference, images[method])
+        )
     results = {}
     for name, image in loaded.items():
         results[name] = image_metrics(image, ref, exposure)
         if results[name]["nonfinite"]:
-            log.warning("%s: %d non-finite pixel(s)", images.get(name, name), results[name]["nonfinite"])
+            log.warning(
+                "%s: %d non-finite pixel(s)", images.get(name, name), results[name]["nonfinite"]
+            )
     return results
 
 
@@ -185,11 +208,24 @@ def parse_named(pairs: list[str], option: str) -> dict[str, str]:
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("metrics", help="metrics of named images of one view against its reference, as JSON")
+    p = sub.add_parser(
+        "metrics", help="metrics of named images of one view against its reference, as JSON"
+    )
     p.add_argument("--reference", required=True, help="reference EXR (R,G,B)")
-    p.add_argument("--image", nargs="+", required=True, metavar="NAME=PATH", help="images to evaluate")
-    p.add_argument("--swap", nargs="*", default=[], metavar="NAME", help="also evaluate GT.L + NAME.C and GT.C + NAME.L")
+    p.add_argument(
+        "--image", nargs="+", required=True, metavar="NAME=PATH", help="images to evaluate"
+    )
+    p.add_argument(
+        "--swap",
+        nargs="*",
+        default=[],
+        metavar="NAME",
+        help="also evaluate GT.L + NAME.C and GT.C + NAME.L",
+    )
     p.add_argument("--exposure", type=float, default=1.0, help="display tonemap exposure")
+    p.add_argument(
+        "--compose-domain", choices=DOMAINS, default=DEFAULT_DOMAIN, help="YUV domain of the swaps"
+    )
     p.add_argument("--scene", required=True)
     p.add_argument("--view", required=True)
     p.add_argument("--out", required=True, help="JSON path")
@@ -198,7 +234,7 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> None:
     images = parse_named(args.image, "--image")
-    results = view_metrics(args.reference, images, args.swap, args.exposure)
+    results = view_metrics(args.reference, images, args.swap, args.exposure, args.compose_domain)
     write_json_atomic(
         args.out,
         {
@@ -206,8 +242,11 @@ def run(args: argparse.Namespace) -> None:
             "view": args.view,
             "exposure": args.exposure,
             "relmse_epsilon": RELMSE_EPSILON,
+            "compose_domain": args.compose_domain,
             "methods": results,
         },
     )
     for name, m in results.items():
-        print(f"{args.scene}/{args.view} {name}: PSNR {m['psnr']:.3f} dB, relMSE {m['relmse']:.4g}, FLIP {m['flip']:.4f}")
+        print(
+            f"{args.scene}/{args.view} {name}: PSNR {m['psnr']:.3f} dB, relMSE {m['relmse']:.4g}, FLIP {m['flip']:.4f}"
+        )

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from skimage.metrics import peak_signal_noise_ratio
 
-from specdenoise import color, exr, metrics
+from specdenoise import exr, metrics
 from specdenoise.__main__ import main
 from specdenoise.errors import SpecdenoiseError
 
@@ -18,7 +18,9 @@ SEED_PAIRS = [(1002.680, 22.890), (30.204, 38.101), (10133.635, 12.844)]
 
 def smooth(h=24, w=32):
     yy, xx = np.mgrid[0:h, 0:w] / max(h, w)
-    return np.stack([0.2 + 0.6 * xx, 0.3 + 0.4 * yy, 0.5 - 0.3 * xx * yy], axis=-1).astype(np.float32)
+    return np.stack([0.2 + 0.6 * xx, 0.3 + 0.4 * yy, 0.5 - 0.3 * xx * yy], axis=-1).astype(
+        np.float32
+    )
 
 
 @pytest.mark.parametrize("mse_sum3,psnr", SEED_PAIRS)
@@ -43,7 +45,9 @@ def test_seed_psnr_equals_standard_per_channel_psnr(a, data):
         assert metrics.psnr_sum3(m3) == metrics.psnr_from_mse(m) == math.inf
     else:
         assert metrics.psnr_sum3(m3) == pytest.approx(metrics.psnr_from_mse(m), abs=1e-9)
-        assert metrics.psnr_from_mse(m) == pytest.approx(peak_signal_noise_ratio(b, a, data_range=255), abs=1e-9)
+        assert metrics.psnr_from_mse(m) == pytest.approx(
+            peak_signal_noise_ratio(b, a, data_range=255), abs=1e-9
+        )
 
 
 def test_known_noise_gives_known_mse_and_ordering():
@@ -107,12 +111,23 @@ def test_negative_values_clamped_for_flip_not_for_relmse():
     assert metrics.relmse(neg, ref) > metrics.relmse(clamped, ref)
 
 
-def test_swaps_take_luma_and_chroma_from_the_named_sources():
+@pytest.mark.parametrize("domain", ["linear", "display"])
+def test_swaps_take_luma_from_one_source_and_chroma_from_the_other(tmp_path, domain):
     ref = smooth()
     other = ref[..., ::-1].copy()
-    s = metrics.swap(ref, other)
-    np.testing.assert_allclose(color.luminance(s), color.luminance(ref), atol=1e-5)
-    np.testing.assert_allclose(color.rgb_to_yuv(s)[..., 1:], color.rgb_to_yuv(other)[..., 1:], atol=1e-5)
+    exr.write_rgb(tmp_path / "ref.exr", ref)
+    exr.write_rgb(tmp_path / "other.exr", other)
+    swapped = metrics.view_metrics(
+        str(tmp_path / "ref.exr"), {"x": str(tmp_path / "other.exr")}, ["x"], 1.0, domain
+    )
+    # Y of the reference + U,V of x keeps (almost) only x's chroma error, and vice versa.
+    # (Exactly only in the composition's own domain; the metrics are display-referred.)
+    gt_l, gt_c = metrics.swap_names("x")
+    x = swapped["x"]
+    assert swapped[gt_l]["luma_mse"] < 0.05 * x["luma_mse"]
+    assert swapped[gt_l]["chroma_mse"] == pytest.approx(x["chroma_mse"], rel=0.5)
+    assert swapped[gt_c]["chroma_mse"] < 0.05 * x["chroma_mse"]
+    assert swapped[gt_c]["luma_mse"] == pytest.approx(x["luma_mse"], rel=0.5)
 
 
 def test_cli_writes_json_with_swaps(tmp_path):
@@ -120,14 +135,30 @@ def test_cli_writes_json_with_swaps(tmp_path):
     exr.write_rgb(tmp_path / "ref.exr", ref)
     exr.write_rgb(tmp_path / "x.exr", ref * 0.8)
     out = tmp_path / "m.json"
-    rc = main(["metrics", "--reference", str(tmp_path / "ref.exr"), "--image", f"x={tmp_path / 'x.exr'}",
-               "--swap", "x", "--scene", "s", "--view", "v000", "--out", str(out)])
+    rc = main(
+        [
+            "metrics",
+            "--reference",
+            str(tmp_path / "ref.exr"),
+            "--image",
+            f"x={tmp_path / 'x.exr'}",
+            "--swap",
+            "x",
+            "--scene",
+            "s",
+            "--view",
+            "v000",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     data = json.loads(out.read_text())
     assert set(data["methods"]) == {"x", "gt_l+x_c", "gt_c+x_l"}
     assert set(data["methods"]["x"]) == set(metrics.METRICS)
-    # Scaling keeps chroma ratios: reference luma + x's chroma is close to the reference.
-    assert data["methods"]["gt_l+x_c"]["relmse"] < data["methods"]["gt_c+x_l"]["relmse"]
+    # x is the reference darkened: its chroma (a ratio-free U,V scaled by 0.8) differs less than its luma.
+    assert data["methods"]["gt_c+x_l"]["luma_mse"] > data["methods"]["gt_l+x_c"]["luma_mse"]
+    assert data["compose_domain"] == "linear"
 
 
 def test_size_mismatch_names_the_file(tmp_path, capsys):
@@ -135,6 +166,19 @@ def test_size_mismatch_names_the_file(tmp_path, capsys):
     exr.write_rgb(tmp_path / "small.exr", smooth(4, 4))
     with pytest.raises(SpecdenoiseError, match="small.exr"):
         metrics.view_metrics(str(tmp_path / "ref.exr"), {"x": str(tmp_path / "small.exr")}, [], 1.0)
-    rc = main(["metrics", "--reference", str(tmp_path / "ref.exr"), "--image", f"x={tmp_path / 'small.exr'}",
-               "--scene", "s", "--view", "v", "--out", str(tmp_path / "m.json")])
+    rc = main(
+        [
+            "metrics",
+            "--reference",
+            str(tmp_path / "ref.exr"),
+            "--image",
+            f"x={tmp_path / 'small.exr'}",
+            "--scene",
+            "s",
+            "--view",
+            "v",
+            "--out",
+            str(tmp_path / "m.json"),
+        ]
+    )
     assert rc == 2 and not (tmp_path / "m.json").exists()

@@ -1,0 +1,343 @@
+"""Error against run time: the noisy render's convergence along the spp ladder, each
+denoised method as a point at its total time, and the equal-error speedup.
+
+Times are Snakemake's ``benchmark:`` measurements, never constants: the wall-clock
+``s`` column of each job's TSV. (Its ``cpu_time`` is sampled by Snakemake's polling
+and reads 0.00 for sub-second jobs, so it is not usable at our image sizes.) Wall time
+includes process start, imports and Mitsuba's JIT, as a user would wait for them.
+Noisy and aux renders run on one thread, references on ``render.reference_threads``:
+their wall time is what it took, not core-seconds.
+
+A method's time is the sum of the jobs that made it, per view, averaged over views
+(the plan below lists them): e.g. Final = noisy input render + aux render + SRd + OIDN
++ composition. Its error is the mean of one metric (``relmse`` by default) over the
+same views.
+
+Equal-error speedup: the spp (and time) at which the noisy render would reach the
+method's error, interpolated piecewise-linearly in log–log space along the ladder;
+outside the ladder, extrapolated from the nearest rung with the least-squares log–log
+slope of the whole ladder, and flagged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+
+import numpy as np
+
+from specdenoise.errors import SpecdenoiseError
+from specdenoise.files import atomic_path, write_text_atomic
+from specdenoise.tables import NOISE_FLOOR, load_metrics, merge_views
+
+DENOISED = ("srd", "oidn", "final")
+LABELS = {"srd": "SRd", "oidn": "Intel (OIDN)", "final": "Final", "reference": "Reference"}
+COLUMNS = (
+    "scene",
+    "method",
+    "spp",
+    "seconds",
+    "error_metric",
+    "error",
+    "equal_error_spp",
+    "equal_error_seconds",
+    "speedup_spp",
+    "speedup_seconds",
+    "extrapolated",
+    "note",
+)
+
+
+def noisy_method(spp: int) -> str:
+    return f"noisy_{spp}spp"
+
+
+def read_benchmark_seconds(path: str) -> float:
+    """Wall-clock seconds (column ``s``) of a Snakemake benchmark TSV (mean of its repeats)."""
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f, delimiter="\t"))
+        values = [float(r["s"]) for r in rows]
+    except OSError as exc:
+        raise SpecdenoiseError(f"{path}: cannot read benchmark ({exc})") from exc
+    except (KeyError, TypeError, ValueError) as exc:
+        raise SpecdenoiseError(
+            f"{path}: not a Snakemake benchmark TSV (need a numeric 's' column)"
+        ) from exc
+    if not values:
+        raise SpecdenoiseError(f"{path}: benchmark TSV has no measurement rows")
+    return float(np.mean(values))
+
+
+def method_seconds(times: dict[str, list[str]]) -> float:
+    """Mean over views of the summed job times of each view."""
+    if not times:
+        raise SpecdenoiseError("runtime plan: a method lists no views")
+    return float(
+        np.mean([sum(read_benchmark_seconds(p) for p in paths) for paths in times.values()])
+    )
+
+
+def loglog_fit_slope(x: np.ndarray, y: np.ndarray) -> float:
+    return float(np.polyfit(np.log(x), np.log(y), 1)[0]) if len(x) >= 2 else math.nan
+
+
+def equal_error(xs, errors, target: float) -> tuple[float, bool]:
+    """The ``x`` (spp) at which the ladder reaches ``target``; ``(x, extrapolated)``.
+
+    NaN when the ladder cannot say: fewer than two rungs, or error not falling with x.
+    """
+    order = np.argsort(xs)
+    x, e = np.asarray(xs, float)[order], np.asarray(errors, float)[order]
+    if len(x) < 2 or not (np.all(e > 0) and target > 0 and math.isfinite(target)):
+        return math.nan, True
+    lx, le, lt = np.log(x), np.log(e), math.log(target)
+    for i in range(len(x) - 1):
+        lo, hi = sorted((le[i], le[i + 1]))
+        if lo <= lt <= hi and le[i] != le[i + 1]:
+            return float(
+                np.exp(lx[i] + (lt - le[i]) * (lx[i + 1] - lx[i]) / (le[i + 1] - le[i]))
+            ), False
+    slope = loglog_fit_slope(x, e)
+    if not slope < 0:
+        return math.nan, True
+    anchor = int(np.argmin(e)) if lt < le.min() else int(np.argmax(e))
+    return float(np.exp(lx[anchor] + (lt - le[anchor]) / slope)), True
+
+
+def interpolate_loglog(xs, ys, x_new: float) -> float:
+    """``y`` at ``x_new`` along the ladder in log–log space (fitted slope outside it)."""
+    x, y = np.asarray(xs, float), np.asarray(ys, float)
+    if not math.isfinite(x_new) or len(x) < 2:
+        return math.nan
+    order = np.argsort(x)
+    x, y = x[order], y[order]
+    if x[0] <= x_new <= x[-1]:
+        return float(np.exp(np.interp(math.log(x_new), np.log(x), np.log(y))))
+    anchor = 0 if x_new < x[0] else len(x) - 1
+    return float(y[anchor] * (x_new / x[anchor]) ** loglog_fit_slope(x, y))
+
+
+def runtime_rows(
+    scene: str, plan: dict, views: list[dict], floor: list[dict], metric: str
+) -> list[dict]:
+    """Rows of the runtime table: the ladder, the reference, and each denoised method."""
+
+    def mean_error(entries, method):
+        values = [v["methods"][method][metric] for v in entries if method in v["methods"]]
+        if not values:
+            raise SpecdenoiseError(
+                f"runtime: no {metric} of {method} for scene {scene} in the metrics files"
+            )
+        return float(np.mean(values))
+
+    base = {"scene": scene, "error_metric": metric}
+    times = plan["times"]
+    ladder = sorted(plan["ladder"])
+    rows = []
+    for spp in ladder:
+        seconds = method_seconds(times[noisy_method(spp)])
+        rows.append(
+            {
+                **base,
+                "method": noisy_method(spp),
+                "spp": spp,
+                "seconds": seconds,
+                "error": mean_error(views, noisy_method(spp)),
+                "note": "",
+            }
+        )
+    ladder_spp = [r["spp"] for r in rows]
+    ladder_err = [r["error"] for r in rows]
+    ladder_sec = [r["seconds"] for r in rows]
+    if "reference" in times and floor:
+        rows.append(
+            {
+                **base,
+                "method": "reference",
+                "spp": plan["reference_spp"],
+                "seconds": method_seconds(times["reference"]),
+                "error": mean_error(floor, NOISE_FLOOR),
+                "note": "error of reference_b against reference (the noise floor)",
+            }
+        )
+    for method in DENOISED:
+        if method not in times:
+            continue
+        error = mean_error(views, method)
+        seconds = method_seconds(times[method])
+        spp_needed, extrapolated = equal_error(ladder_spp, ladder_err, error)
+        seconds_needed = interpolate_loglog(ladder_spp, ladder_sec, spp_needed)
+        note = ""
+        if len(ladder) < 2:
+            note = "one-rung ladder: no convergence curve"
+        elif math.isnan(spp_needed):
+            note = "error does not fall along the ladder"
+        elif extrapolated:
+            note = "extrapolated beyond the spp ladder"
+        rows.append(
+            {
+                **base,
+                "method": method,
+                "spp": plan["input_spp"],
+                "seconds": seconds,
+                "error": error,
+                "equal_error_spp": spp_needed,
+                "equal_error_seconds": seconds_needed,
+                "speedup_spp": spp_needed / plan["input_spp"],
+                "speedup_seconds": seconds_needed / seconds,
+                "extrapolated": extrapolated,
+                "note": note,
+            }
+        )
+    return rows
+
+
+def to_csv(rows: list[dict]) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=COLUMNS, restval="", lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def to_markdown(rows: list[dict]) -> str:
+    def num(v, f):
+        return "–" if v == "" or v is None else format(v, f)
+
+    metric = rows[0]["error_metric"] if rows else ""
+    lines = [
+        f"# Error ({metric}) against run time",
+        "",
+        "| method | spp | seconds | error | equal-error spp | equal-error s | speedup (spp) | speedup (time) | note |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {LABELS.get(r['method'], r['method'])} | {r['spp']} | {r['seconds']:.2f} | {r['error']:.3e} | "
+            f"{num(r.get('equal_error_spp'), '.0f')} | {num(r.get('equal_error_seconds'), '.2f')} | "
+            f"{num(r.get('speedup_spp'), '.2f')} | {num(r.get('speedup_seconds'), '.2f')} | {r['note']} |"
+        )
+    lines += [
+        "",
+        "Seconds: wall-clock `s` of the Snakemake benchmark TSVs, summed over the jobs that make a method",
+        "(Final = noisy input + aux + SRd + OIDN + composition), averaged over test views.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def plot(rows: list[dict], scene: str, png: str, svg: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    metric = rows[0]["error_metric"]
+    ladder = [r for r in rows if r["method"].startswith("noisy_")]
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    ax.plot(
+        [r["seconds"] for r in ladder],
+        [r["error"] for r in ladder],
+        "o-",
+        color="0.3",
+        label="noisy (spp ladder)",
+    )
+    for r in ladder:
+        ax.annotate(
+            f"{r['spp']} spp",
+            (r["seconds"], r["error"]),
+            textcoords="offset points",
+            xytext=(4, 4),
+            fontsize=8,
+        )
+    markers = {
+        "reference": ("k", "*"),
+        "srd": ("tab:blue", "s"),
+        "oidn": ("tab:orange", "^"),
+        "final": ("tab:red", "D"),
+    }
+    for r in rows:
+        if r["method"] in markers:
+            c, m = markers[r["method"]]
+            ax.plot(
+                r["seconds"],
+                r["error"],
+                m,
+                color=c,
+                markersize=8,
+                linestyle="none",
+                label=LABELS[r["method"]],
+            )
+            if r["method"] == "final" and math.isfinite(r["equal_error_seconds"]):
+                ax.plot([r["seconds"], r["equal_error_seconds"]], [r["error"]] * 2, ":", color=c)
+                ax.plot(
+                    r["equal_error_seconds"],
+                    r["error"],
+                    "o",
+                    mfc="none",
+                    color=c,
+                    label=f"noisy at equal error (×{r['speedup_seconds']:.1f}{', extrapolated' if r['extrapolated'] else ''})",
+                )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("wall-clock seconds (render + denoise)")
+    ax.set_ylabel(f"{metric} vs reference")
+    ax.set_title(f"{scene}: error against run time")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    for path in (png, svg):
+        with atomic_path(path) as tmp:
+            fig.savefig(
+                tmp,
+                format=path.rsplit(".", 1)[-1],
+                dpi=150,
+                metadata={"Date": None} if path.endswith(".svg") else None,
+            )
+    plt.close(fig)
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "runtime", help="error against run time for one scene: table (CSV, MD) and plot (PNG, SVG)"
+    )
+    p.add_argument("--scene", required=True)
+    p.add_argument(
+        "--plan",
+        required=True,
+        help='JSON {"input_spp", "reference_spp", "ladder": [...], "times": {method: {view: [benchmark TSV, ...]}}}',
+    )
+    p.add_argument(
+        "--metrics", nargs="+", required=True, help="metrics JSON of the scene's test views"
+    )
+    p.add_argument(
+        "--noise-floor", nargs="*", default=[], help="metrics JSON of reference_b vs reference"
+    )
+    p.add_argument("--metric", default="relmse", help="error metric (a key of the metrics files)")
+    p.add_argument("--csv", required=True)
+    p.add_argument("--md", required=True)
+    p.add_argument("--png", required=True)
+    p.add_argument("--svg", required=True)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> None:
+    try:
+        plan = json.loads(args.plan)
+        plan["times"], plan["ladder"], plan["input_spp"]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise SpecdenoiseError(f"--plan: not a runtime plan ({exc})") from exc
+    views = merge_views(load_metrics(args.metrics))
+    rows = runtime_rows(args.scene, plan, views, load_metrics(args.noise_floor), args.metric)
+    write_text_atomic(args.csv, to_csv(rows))
+    write_text_atomic(args.md, to_markdown(rows))
+    plot(rows, args.scene, args.png, args.svg)
+    for r in rows:
+        if r["method"] == "final":
+            print(
+                f"{args.scene}: Final {r['seconds']:.2f} s, equal-error speedup ×{r['speedup_seconds']:.2f} (time), ×{r['speedup_spp']:.2f} (spp)"
+            )

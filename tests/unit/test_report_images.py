@@ -1,0 +1,72 @@
+import numpy as np
+import pytest
+
+from specdenoise import exr, report_images
+from specdenoise.__main__ import main
+
+
+def test_most_chromatic_crop_finds_the_coloured_patch():
+    ref = np.full((30, 40, 3), 0.5, np.float32)
+    ref[18:28, 25:35] = (0.9, 0.1, 0.1)
+    ys, xs = report_images.most_chromatic_crop(ref, 1.0)
+    assert ys.stop - ys.start == 10 and xs.stop - xs.start == 10
+    assert (ys.start, xs.start) == (18, 25)
+
+
+def test_crop_of_a_one_pixel_image():
+    ys, xs = report_images.most_chromatic_crop(np.ones((1, 1, 3), np.float32), 1.0)
+    assert (ys, xs) == (slice(0, 1), slice(0, 1))
+
+
+def test_error_maps_split_luma_and_chroma():
+    ref = np.full((4, 4, 3), 0.5, np.float32)
+    brighter = ref * 1.5  # grey stays grey: luma error only
+    luma, chroma = report_images.error_maps(brighter, ref, 1.0)
+    assert luma.min() > 0.05 and chroma.max() < 1e-9
+    tinted = ref.copy()
+    tinted[..., 0] += 0.1
+    tinted[..., 1] -= 0.1 * 0.2126 / 0.7152  # same luminance, shifted hue
+    assert report_images.error_maps(tinted, ref, 1.0)[1].min() > 0.01
+
+
+@pytest.mark.parametrize("shape", [(32, 48), (1, 1), (5, 3)])
+def test_figure_cli_writes_png_including_nan_and_tiny_images(tmp_path, shape):
+    ref = np.random.default_rng(0).random((*shape, 3)).astype(np.float32)
+    bad = ref.copy()
+    bad[0, 0] = np.nan
+    exr.write_rgb(tmp_path / "ref.exr", ref)
+    exr.write_rgb(tmp_path / "a.exr", ref * 0.7)
+    exr.write_rgb(tmp_path / "b.exr", bad)
+    out = tmp_path / "fig.png"
+    rc = main(
+        [
+            "figures",
+            "--reference",
+            str(tmp_path / "ref.exr"),
+            "--image",
+            f"a={tmp_path / 'a.exr'}",
+            f"b={tmp_path / 'b.exr'}",
+            "--title",
+            "s/v000",
+            "--out",
+            str(out),
+        ]
+    )
+    assert rc == 0 and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_figure_size_mismatch_is_an_error(tmp_path, capsys):
+    exr.write_rgb(tmp_path / "ref.exr", np.ones((4, 4, 3), np.float32))
+    exr.write_rgb(tmp_path / "a.exr", np.ones((2, 4, 3), np.float32))
+    rc = main(
+        [
+            "figures",
+            "--reference",
+            str(tmp_path / "ref.exr"),
+            "--image",
+            f"a={tmp_path / 'a.exr'}",
+            "--out",
+            str(tmp_path / "f.png"),
+        ]
+    )
+    assert rc == 2 and "a.exr" in capsys.readouterr().err and not (tmp_path / "f.png").exists()

@@ -1,0 +1,164 @@
+import csv
+import json
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from specdenoise import runtime
+from specdenoise.__main__ import main
+from specdenoise.errors import SpecdenoiseError
+
+HEADER = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
+
+
+def tsv(path, seconds):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(
+        HEADER + f"{seconds:.2f}\t0:00:00\t100.0\t200.0\t50.0\t60.0\t0.00\t0.00\t0.00\t0.00\n"
+    )
+    return str(path)
+
+
+def test_benchmark_reads_wall_seconds_not_cpu_time(tmp_path):
+    assert runtime.read_benchmark_seconds(tsv(tmp_path / "a.tsv", 1.25)) == 1.25
+    bad = tmp_path / "bad.tsv"
+    bad.write_text("x\ty\n1\t2\n")
+    with pytest.raises(SpecdenoiseError, match="bad.tsv"):
+        runtime.read_benchmark_seconds(str(bad))
+    empty = tmp_path / "empty.tsv"
+    empty.write_text(HEADER)
+    with pytest.raises(SpecdenoiseError, match="no measurement"):
+        runtime.read_benchmark_seconds(str(empty))
+
+
+def test_equal_error_interpolates_inside_and_extrapolates_outside():
+    spp, err = [4, 16, 64], [1.0, 0.25, 0.0625]  # exact 1/spp
+    x, extrapolated = runtime.equal_error(spp, err, 0.5)
+    assert x == pytest.approx(8.0) and not extrapolated
+    x, extrapolated = runtime.equal_error(spp, err, 0.01)
+    assert x == pytest.approx(400.0) and extrapolated
+    x, extrapolated = runtime.equal_error(spp, err, 4.0)
+    assert x == pytest.approx(1.0) and extrapolated
+    assert math.isnan(runtime.equal_error([16], [0.1], 0.05)[0])
+    assert math.isnan(runtime.equal_error([4, 16], [0.1, 0.2], 0.01)[0])  # error rising with spp
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(-3.0, -0.2), st.floats(1e-4, 1e2), st.floats(-6, 6))
+def test_equal_error_inverts_a_power_law(slope, scale, log_target):
+    spp = [4, 16, 64, 256]
+    err = [scale * s**slope for s in spp]
+    target = scale * math.exp(log_target) ** slope  # the error at spp = e^log_target
+    x, _ = runtime.equal_error(spp, err, target)
+    assert x == pytest.approx(math.exp(log_target), rel=1e-6)
+
+
+def test_interpolate_loglog():
+    assert runtime.interpolate_loglog([1, 4], [2.0, 8.0], 2.0) == pytest.approx(4.0)
+    assert runtime.interpolate_loglog([1, 4], [2.0, 8.0], 16.0) == pytest.approx(32.0)
+    assert math.isnan(runtime.interpolate_loglog([1, 4], [2.0, 8.0], math.nan))
+
+
+def metrics_file(path, view, methods):
+    path.write_text(
+        json.dumps(
+            {"scene": "s", "view": view, "methods": {m: {"relmse": e} for m, e in methods.items()}}
+        )
+    )
+    return str(path)
+
+
+def test_runtime_cli_end_to_end(tmp_path):
+    b = tmp_path / "benchmarks"
+    views = ["v001", "v002"]
+    times = {
+        f"noisy_{spp}spp": {v: [tsv(b / "render_noisy" / v / f"{spp}.tsv", sec)] for v in views}
+        for spp, sec in ((4, 1.0), (16, 4.0))
+    }
+    common = {
+        v: [tsv(b / "render_noisy" / v / "16.tsv", 4.0), tsv(b / "render_aux" / f"{v}.tsv", 0.5)]
+        for v in views
+    }
+    times["srd"] = {v: common[v] + [tsv(b / "srd" / f"{v}.tsv", 1.0)] for v in views}
+    times["oidn"] = {v: [common[v][0], tsv(b / "oidn" / f"{v}.tsv", 1.5)] for v in views}
+    times["final"] = {
+        v: times["srd"][v] + [times["oidn"][v][1], tsv(b / "compose" / f"{v}.tsv", 0.5)]
+        for v in views
+    }
+    times["reference"] = {"v000": [tsv(b / "render_reference" / "v000.tsv", 20.0)]}
+    plan = {"input_spp": 16, "reference_spp": 256, "ladder": [4, 16], "times": times}
+    files = [
+        metrics_file(
+            tmp_path / f"{v}.json",
+            v,
+            {"noisy_4spp": 0.4, "noisy_16spp": 0.1, "srd": 0.05, "oidn": 0.02, "final": 0.01},
+        )
+        for v in views
+    ]
+    floor = [metrics_file(tmp_path / "floor.json", "v000", {"reference_b": 0.006})]
+    out = tmp_path / "out"
+    rc = main(
+        [
+            "runtime",
+            "--scene",
+            "s",
+            "--plan",
+            json.dumps(plan),
+            "--metrics",
+            *files,
+            "--noise-floor",
+            *floor,
+            "--csv",
+            str(out / "r.csv"),
+            "--md",
+            str(out / "r.md"),
+            "--png",
+            str(out / "r.png"),
+            "--svg",
+            str(out / "r.svg"),
+        ]
+    )
+    assert rc == 0
+    with open(out / "r.csv", newline="") as f:
+        rows = {r["method"]: r for r in csv.DictReader(f)}
+    final = rows["final"]
+    assert float(final["seconds"]) == pytest.approx(4.0 + 0.5 + 1.0 + 1.5 + 0.5)
+    # Error ∝ 1/spp on this ladder: 0.01 needs 160 spp, 10× the input, extrapolated.
+    assert float(final["equal_error_spp"]) == pytest.approx(160.0)
+    assert float(final["speedup_spp"]) == pytest.approx(10.0)
+    assert float(final["equal_error_seconds"]) == pytest.approx(40.0)  # time ∝ spp on this ladder
+    assert float(final["speedup_seconds"]) == pytest.approx(40.0 / 7.5)
+    assert final["extrapolated"] == "True" and "extrapolated" in final["note"]
+    assert rows["oidn"]["extrapolated"] == "True"
+    assert (
+        float(rows["reference"]["error"]) == 0.006 and float(rows["reference"]["seconds"]) == 20.0
+    )
+    assert (out / "r.png").stat().st_size > 1000 and (
+        out / "r.svg"
+    ).read_text().lstrip().startswith("<?xml")
+    assert "| Final |" in (out / "r.md").read_text()
+
+
+def test_bad_plan_is_a_clear_error(tmp_path, capsys):
+    rc = main(
+        [
+            "runtime",
+            "--scene",
+            "s",
+            "--plan",
+            "{}",
+            "--metrics",
+            "x.json",
+            "--csv",
+            "a",
+            "--md",
+            "b",
+            "--png",
+            "c.png",
+            "--svg",
+            "d.svg",
+        ]
+    )
+    assert rc == 2 and "--plan" in capsys.readouterr().err

@@ -1,0 +1,129 @@
+import csv
+import json
+import math
+
+import pytest
+
+from specdenoise import tables
+from specdenoise.__main__ import main
+from specdenoise.errors import SpecdenoiseError
+from specdenoise.metrics import METRICS, psnr_sum3
+
+
+def entry(mse, **extra):
+    m = {k: 0.1 for k in METRICS}
+    m.update(nonfinite=0, mse=mse, mse_sum3=3 * mse, psnr=0.0, **extra)
+    return m
+
+
+def write_view(path, scene, view, methods):
+    path.write_text(json.dumps({"scene": scene, "view": view, "methods": methods}))
+    return str(path)
+
+
+@pytest.fixture
+def metric_files(tmp_path):
+    files = []
+    for scene, scale in (("a", 1.0), ("b", 4.0)):
+        for i, view in enumerate(("v001", "v002")):
+            noisy = {"noisy_16spp": entry(100.0 * scale * (i + 1))}
+            denoised = {
+                name: entry(k * scale * (i + 1))
+                for k, name in enumerate(
+                    (
+                        "srd",
+                        "oidn",
+                        "final",
+                        "gt_l+oidn_c",
+                        "gt_l+srd_c",
+                        "gt_c+oidn_l",
+                        "gt_c+srd_l",
+                    ),
+                    start=1,
+                )
+            }
+            if scene == "b" and view == "v002":
+                denoised["final"]["nonfinite"] = 7
+            files.append(write_view(tmp_path / f"{scene}_{view}_noisy.json", scene, view, noisy))
+            files.append(
+                write_view(tmp_path / f"{scene}_{view}_denoised.json", scene, view, denoised)
+            )
+    floor = [write_view(tmp_path / "a_floor.json", "a", "v000", {"reference_b": entry(0.5)})]
+    return files, floor
+
+
+def read(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_tables_cli(tmp_path, metric_files):
+    files, floor = metric_files
+    out = tmp_path / "out"
+    rc = main(
+        [
+            "tables",
+            "--metrics",
+            *files,
+            "--noise-floor",
+            *floor,
+            "--input-spp",
+            "16",
+            "--table1",
+            str(out / "t1.csv"),
+            str(out / "t1.md"),
+            "--table2",
+            str(out / "t2.csv"),
+            str(out / "t2.md"),
+            "--summary",
+            str(out / "summary.md"),
+        ]
+    )
+    assert rc == 0
+    t1, t2 = read(out / "t1.csv"), read(out / "t2.csv")
+    assert [r["scope"] for r in t1] == ["a"] * 4 + ["b"] * 4 + ["all"] * 4
+    assert [r["method"] for r in t1[:4]] == [
+        "GT.L + Intel.C",
+        "GT.L + SRd.C",
+        "GT.C + Intel.L",
+        "GT.C + SRd.L",
+    ]
+    rows = {(r["scope"], r["method"]): r for r in t2}
+    # Mean over the two views of a: (1 + 2) / 2 for SRd; over all four views (1+2+4+8)/4.
+    assert float(rows[("a", "SRd")]["mse"]) == pytest.approx(1.5)
+    assert float(rows[("all", "SRd")]["mse"]) == pytest.approx(3.75)
+    # Every row keeps the seed's identity PSNR = 10·log10(3·255²/MSE_sum3).
+    for r in t1 + t2:
+        if r["n_views"] != "0":
+            assert float(r["psnr"]) == pytest.approx(psnr_sum3(float(r["mse_sum3"])))
+    assert (
+        rows[("all", "OptiX")]["note"] == tables.OPTIX_MISSING
+        and rows[("all", "OptiX")]["n_views"] == "0"
+    )
+    assert rows[("b", "Final (OIDN.L + SRd.C)")]["nonfinite"] == "7"
+    assert "non-finite" in rows[("b", "Final (OIDN.L + SRd.C)")]["note"]
+    floor_label = tables.table2_rows(16)[-1][0]
+    assert rows[("a", floor_label)]["n_views"] == "1" and rows[("b", floor_label)]["n_views"] == "0"
+    assert [r["method"] for r in t2 if r["scope"] == "a"][-1] == floor_label
+    md = (out / "t2.md").read_text()
+    assert "## Scene `a`" in md and "## All test views" in md and "| Noisy (16 spp) |" in md
+    assert "PSNR" in (out / "summary.md").read_text()
+
+
+def test_aggregate_psnr_from_mean_mse():
+    row = tables.aggregate([entry(10.0), entry(30.0)])
+    assert row["mse"] == 20.0 and row["psnr"] == pytest.approx(10 * math.log10(255**2 / 20.0))
+
+
+def test_bad_metrics_file_names_it(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    with pytest.raises(SpecdenoiseError, match="bad.json"):
+        tables.load_metrics([str(bad)])
+
+
+def test_duplicate_method_of_a_view_is_an_error(tmp_path):
+    a = write_view(tmp_path / "a.json", "s", "v000", {"srd": entry(1.0)})
+    b = write_view(tmp_path / "b.json", "s", "v000", {"srd": entry(2.0)})
+    with pytest.raises(SpecdenoiseError, match="b.json"):
+        tables.merge_views(tables.load_metrics([a, b]))
