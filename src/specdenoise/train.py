@@ -213,11 +213,17 @@ def train(view_dirs: list[str], out_dir: str | Path, train_cfg: dict, seed: int,
     save_checkpoint(checkpoint, state_dict())
     summary = {**cfg, "step": step, "total_steps": total, "finished": True,
                "validation_views": [Path(v).name for v in val_dirs]}
-    with atomic_path(out_dir / "model.pt") as tmp:
-        torch.save({"model": model.state_dict(), "config": cfg}, tmp)
+    save_model(out_dir, model, summary)
     write_loss_curve(out_dir, history)
-    write_json_atomic(out_dir / "config.json", summary)
     return {**summary, "history": history}
+
+
+def save_model(out_dir: Path, model: UNet, record: dict) -> None:
+    """``model.pt`` (weights) and ``config.json`` (``record``: features, transform,
+    architecture, …), the pair that :func:`load_trained` and export read."""
+    with atomic_path(Path(out_dir) / "model.pt") as tmp:
+        torch.save({"model": model.state_dict()}, tmp)
+    write_json_atomic(Path(out_dir) / "config.json", record)
 
 
 def write_loss_curve(out_dir: Path, history: list[dict]) -> None:

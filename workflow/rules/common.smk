@@ -143,10 +143,56 @@ def split_of(scene):
 
 
 # --- SRd stage (train.smk): input functions below this line -------------------
+import os
+
+SRD_MODEL = f"{RESULTS}/model"
+# What train_srd leaves in the model folder (its resumable checkpoint.pt is not an
+# output: Snakemake would delete it when a killed job fails).
+SRD_MODEL_FILES = [
+    f"{SRD_MODEL}/{name}"
+    for name in ("config.json", "model.pt", "loss.csv", "loss.png")
+]
+SRD_ONNX = f"{SRD_MODEL}/srd.onnx"
+SRD_NOISY = f"{RENDERS}/noisy_{config['render']['input_spp']}spp.exr"
+SRD_DENOISED = f"{RESULTS}/denoised/{{scene}}/{{view}}/srd.exr"
+
+
+def srd_train_view_dirs():
+    """Render folders of every training view of the train_test scenes (never a test view)."""
+    return [RENDERS.format(scene=s, view=v) for s in SCENES for v in train_views(s)]
+
+
+def get_srd_training_inputs(wildcards):
+    """Per training view: the input-spp noisy render, its extra realizations, aux and reference."""
+    spp = config["render"]["input_spp"]
+    files = []
+    for base in srd_train_view_dirs():
+        files += [
+            f"{base}/noisy_{spp}spp.exr",
+            f"{base}/aux.exr",
+            f"{base}/reference.exr",
+        ]
+        files += [
+            f"{base}/noisy_{spp}spp_r{k}.exr"
+            for k in range(1, config["render"]["train_realizations"])
+        ]
+    return files
+
+
+def srd_model_dir(wildcards, output):
+    """The model folder: the one holding the rule's first output."""
+    return os.path.dirname(output[0])
+
+
+def srd_train_config_json():
+    return json.dumps(config["train"], sort_keys=True)
 
 
 def srd_outputs():
-    return []
+    denoised = [
+        SRD_DENOISED.format(scene=s, view=v) for s in SCENES for v in test_views(s)
+    ]
+    return SRD_MODEL_FILES + [SRD_ONNX] + denoised
 
 
 # --- OIDN + composition stage (denoise.smk): input functions below this line --

@@ -1,1 +1,75 @@
 # Stage rules: see workflow/rules/common.smk for input functions.
+# SRd: train the U-Net on the training views, export it to ONNX, denoise each test view.
+
+
+rule train_srd:
+    input:
+        get_srd_training_inputs,
+    output:
+        SRD_MODEL_FILES,
+    log:
+        f"{LOGS}/train_srd/train_srd.log",
+    benchmark:
+        f"{BENCHMARKS}/train_srd/train_srd.tsv"
+    conda:
+        "../../envs/train.yaml"
+    threads: config["train"]["threads"]
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    params:
+        views=srd_train_view_dirs(),
+        spp=config["render"]["input_spp"],
+        realizations=config["render"]["train_realizations"],
+        seed=config["seed"],
+        train=srd_train_config_json(),
+        model_dir=srd_model_dir,
+    shell:
+        "specdenoise train --views {params.views} --spp {params.spp}"
+        " --realizations {params.realizations} --config '{params.train}' --seed {params.seed}"
+        " --threads {threads} --out {params.model_dir} > {log} 2>&1"
+
+
+rule export_srd:
+    input:
+        SRD_MODEL_FILES,
+    output:
+        SRD_ONNX,
+    log:
+        f"{LOGS}/export_srd/export_srd.log",
+    conda:
+        "../../envs/train.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    params:
+        model_dir=srd_model_dir,
+    shell:
+        "specdenoise export --model-dir {params.model_dir} --out {output} > {log} 2>&1"
+
+
+rule denoise_srd:
+    input:
+        model=SRD_ONNX,
+        noisy=SRD_NOISY,
+        aux=f"{RENDERS}/aux.exr",
+    output:
+        SRD_DENOISED,
+    log:
+        f"{LOGS}/denoise_srd/{{scene}}/{{view}}.log",
+    benchmark:
+        f"{BENCHMARKS}/denoise_srd/{{scene}}/{{view}}.tsv"
+    conda:
+        "../../envs/train.yaml"
+    threads: config["train"]["infer_threads"]
+    resources:
+        mem_mb=4000,
+        runtime=10,
+    params:
+        tile=config["train"]["tile"],
+        overlap=config["train"]["tile_overlap"],
+    shell:
+        "specdenoise denoise-srd --model {input.model} --noisy {input.noisy} --aux {input.aux}"
+        " --out {output} --threads {threads} --tile {params.tile} --overlap {params.overlap}"
+        " > {log} 2>&1"

@@ -116,7 +116,27 @@ properties:
     additionalProperties: false
     default: {}
     description: SRd training, export and inference.
-    properties: {}
+    properties:
+      features:
+        type: array
+        items: {type: string, enum: [color, albedo, normal, depth]}
+        minItems: 1
+        uniqueItems: true
+        default: [color, albedo, normal, depth]
+        description: Network input features, in order; must start with color. Recorded in the model (config.json and ONNX metadata); resuming with another set is refused.
+      head: {type: string, enum: [direct, kpcn], default: direct, description: "direct: the U-Net predicts the color; kpcn: it predicts per-pixel softmax kernels applied to the noisy color (Bako et al. 2017)."}
+      kernel_size: {type: integer, minimum: 1, default: 5, description: Side of the kpcn head's per-pixel kernels (odd).}
+      epochs: {type: integer, minimum: 1, default: 20, description: Training epochs (validation and a checkpoint after each).}
+      steps_per_epoch: {type: integer, minimum: 1, default: 110, description: "Optimizer steps per epoch (default: 2200 steps in total, about 10 minutes on 2 cores)."}
+      batch_size: {type: integer, minimum: 1, default: 16, description: Crops per step.}
+      crop: {type: integer, minimum: 16, default: 64, description: Side of the square training and validation crops in pixels; sets the MS-SSIM window and scales (see specdenoise.train.ms_ssim_settings).}
+      lr: {type: number, exclusiveMinimum: 0, default: 0.001, description: Peak learning rate of Adam's one-cycle schedule.}
+      val_views: {type: integer, minimum: 1, default: 1, description: Training views held out (seeded choice) for per-epoch validation; never test views.}
+      exposure: {type: number, exclusiveMinimum: 0, default: 1.0, description: "Fixed exposure of the color transform sign(x)·log1p(|x|·exposure), stored with the model."}
+      threads: {type: integer, minimum: 1, default: 2, description: Torch threads of the training job.}
+      infer_threads: {type: integer, minimum: 1, default: 1, description: onnxruntime threads of one per-view SRd denoising job.}
+      tile: {type: integer, minimum: 16, default: 512, description: Tile side of SRd inference in pixels (bounds memory on large frames).}
+      tile_overlap: {type: integer, minimum: 0, default: 32, description: Overlap of neighbouring inference tiles in pixels, blended with linear ramps (at most tile/2).}
   denoise:
     # Section owned by the OIDN + composition stage (workflow/rules/denoise.smk).
     type: object

@@ -1,0 +1,67 @@
+"""SRd's U-Net: any image size, both heads, the kernel filter."""
+
+import pytest
+import torch
+
+from specdenoise.errors import SpecdenoiseError
+from specdenoise.model import UNet, apply_kernels
+
+
+@pytest.mark.parametrize("head", ["direct", "kpcn"])
+@pytest.mark.parametrize("size", [(1, 1), (17, 33), (16, 16), (5, 40)])
+def test_output_has_input_size(head, size):
+    torch.manual_seed(0)
+    model = UNet(10, head).eval()
+    with torch.no_grad():
+        y = model(torch.rand(2, 10, *size))
+    assert y.shape == (2, 3, *size)
+    assert torch.isfinite(y).all()
+
+
+def test_parameter_count_matches_the_architecture():
+    # 32/43/57/76/101 channels, two 3×3 convs per level: ≈ 0.7 M parameters.
+    n = sum(p.numel() for p in UNet(10).parameters())
+    assert 650_000 < n < 750_000
+
+
+def test_padding_does_not_leak_between_batch_items():
+    torch.manual_seed(0)
+    model = UNet(4).eval()
+    a, b = torch.rand(1, 4, 9, 13), torch.rand(1, 4, 9, 13)
+    with torch.no_grad():
+        both = model(torch.cat([a, b]))
+        alone = model(a)
+    torch.testing.assert_close(both[:1], alone, rtol=1e-5, atol=1e-6)
+
+
+def test_one_hot_kernels_shift_or_keep_the_image():
+    color = torch.rand(1, 3, 6, 7)
+    centre = torch.zeros(1, 9, 6, 7)
+    centre[:, 4] = 1.0
+    torch.testing.assert_close(apply_kernels(color, centre, 3), color)
+    right = torch.zeros(1, 9, 6, 7)
+    right[:, 5] = 1.0  # offset (0, +1): each pixel takes its right neighbour
+    out = apply_kernels(color, right, 3)
+    torch.testing.assert_close(out[..., :-1], color[..., 1:])
+
+
+def test_kpcn_output_is_a_convex_combination_of_noisy_color():
+    torch.manual_seed(1)
+    model = UNet(10, "kpcn", kernel_size=5).eval()
+    x = torch.rand(1, 10, 20, 20)
+    with torch.no_grad():
+        y = model(x)
+    assert y.min() >= x[:, :3].min() - 1e-6 and y.max() <= x[:, :3].max() + 1e-6
+    flat = torch.rand(1, 10, 20, 20)
+    flat[:, :3] = 0.7
+    with torch.no_grad():
+        torch.testing.assert_close(model(flat), torch.full((1, 3, 20, 20), 0.7))
+
+
+def test_bad_architecture_is_refused():
+    with pytest.raises(SpecdenoiseError):
+        UNet(10, "recurrent")
+    with pytest.raises(SpecdenoiseError):
+        UNet(10, "kpcn", kernel_size=4)
+    with pytest.raises(SpecdenoiseError):
+        UNet(2)

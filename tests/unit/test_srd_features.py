@@ -1,0 +1,121 @@
+"""SRd's input/output transforms: exact inversion, bounded outputs, sanitizing."""
+
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from specdenoise.errors import SpecdenoiseError
+from specdenoise.features import (
+    DEFAULT_FEATURES,
+    DEFAULT_TRANSFORM,
+    check_features,
+    color_forward,
+    color_inverse,
+    depth_forward,
+    input_channels,
+    network_input,
+    normal_forward,
+)
+
+EXTREMES = np.array([0.0, 1e-8, 1e-3, 1.0, 1e3, 1e6, -1e-8, -0.2, -1e6], dtype=np.float32)
+
+
+def test_color_transform_inverts_extremes_and_stays_bounded():
+    y = color_forward(EXTREMES)
+    assert np.all(np.isfinite(y))
+    assert np.abs(y).max() <= np.log1p(1e6) + 1e-5
+    np.testing.assert_allclose(color_inverse(y), EXTREMES, rtol=2e-6, atol=1e-12)
+
+
+def test_negative_values_keep_their_sign():
+    # Out-of-gamut spectral samples: clamping would bias the noisy mean.
+    assert color_forward(np.float32(-0.2)) < 0 < color_forward(np.float32(0.2))
+    assert color_forward(np.float32(-0.2)) == -color_forward(np.float32(0.2))
+
+
+@settings(max_examples=50, deadline=None)
+@given(arrays(np.float32, (4, 3), elements=st.floats(-1e6, 1e6, width=32)),
+       st.floats(0.01, 100.0))
+def test_color_round_trip_any_finite_value(rgb, exposure):
+    transform = {**DEFAULT_TRANSFORM, "exposure": exposure}
+    back = color_inverse(color_forward(rgb, transform), transform)
+    np.testing.assert_allclose(back, rgb, rtol=1e-5, atol=1e-6)
+
+
+def test_inverse_clamps_wild_network_outputs():
+    out = color_inverse(np.array([1e4, -1e4, 88.0], dtype=np.float32))
+    assert np.all(np.isfinite(out))
+    assert np.abs(out).max() <= 1e6 * (1 + 1e-5)
+
+
+def test_normals_map_to_unit_interval_and_background_is_distinct():
+    n = np.array([[[1, 0, 0], [0, -1, 0], [0, 0, 0]]], dtype=np.float32)
+    m = normal_forward(n)
+    assert m.min() >= 0 and m.max() <= 1
+    # A unit normal has some component at distance 0.5 from 0.5; background has none.
+    assert np.abs(m[0, 2] - 0.5).max() == 0
+    assert np.abs(m[0, :2] - 0.5).max(axis=-1).min() == 0.5
+
+
+def test_depth_is_log_normalized_per_image_and_handles_all_zero():
+    d = np.array([[[0.0], [1.0], [1e6]]], dtype=np.float32)
+    out = depth_forward(d)
+    assert out.max() == pytest.approx(1.0) and out.min() == 0.0
+    assert np.all(depth_forward(np.zeros((2, 2, 1), np.float32)) == 0)
+    # Scale invariance of the relative depth order.
+    assert np.all(np.diff(out[0, :, 0]) > 0)
+
+
+def inputs(h=4, w=5, value=0.5):
+    return {
+        "color": np.full((h, w, 3), value, np.float32),
+        "albedo": np.full((h, w, 3), 2.0, np.float32),
+        "normal": np.zeros((h, w, 3), np.float32),
+        "depth": np.full((h, w, 1), 3.0, np.float32),
+    }
+
+
+def test_network_input_stacks_features_in_order():
+    x = network_input(inputs(), DEFAULT_FEATURES)
+    assert x.shape == (4, 5, input_channels(DEFAULT_FEATURES)) == (4, 5, 10)
+    assert np.all(x[..., 3:6] == 1.0)  # albedo clamped
+    assert np.all(x[..., 6:9] == 0.5)  # background normal
+    assert x.dtype == np.float32
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_nan_and_inf_are_replaced_with_a_counting_warning(bad):
+    data = inputs()
+    data["color"][0, 0, 1] = bad
+    data["depth"][1, 1, 0] = bad
+    with pytest.warns(UserWarning, match="replaced 1 NaN/Inf"):
+        x = network_input(data, DEFAULT_FEATURES)
+    assert np.all(np.isfinite(x))
+
+
+def test_clean_input_does_not_warn():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        network_input(inputs(1, 1), DEFAULT_FEATURES)
+
+
+def test_missing_feature_and_bad_shapes_are_named():
+    data = inputs()
+    del data["normal"]
+    with pytest.raises(SpecdenoiseError, match="normal"):
+        network_input(data, DEFAULT_FEATURES)
+    data = inputs()
+    data["albedo"] = data["albedo"][:3]
+    with pytest.raises(SpecdenoiseError, match="albedo"):
+        network_input(data, DEFAULT_FEATURES)
+
+
+def test_feature_list_validation():
+    assert check_features(["color", "depth"]) == ("color", "depth")
+    for bad in (["albedo", "color"], ["color", "color"], ["color", "uv"], []):
+        with pytest.raises(SpecdenoiseError):
+            check_features(bad)
