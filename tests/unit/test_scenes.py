@@ -1,0 +1,119 @@
+"""The scene library: every scene loads and renders in its variant and in aux mode; spectra are right."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from specdenoise.render import render
+from specdenoise.scenes import SCENES, get_scene
+from specdenoise.views import scene_cameras
+from specdenoise.variant import mitsuba
+
+LIBRARY = ("cornell_lamp", "dispersion", "metals", "thin_film")
+
+
+@pytest.mark.parametrize("name", LIBRARY)
+def test_scene_is_registered_with_its_own_orbit(name):
+    scene = get_scene(name)
+    assert scene.variant.endswith("spectral")
+    assert {"radius", "azimuth", "elevation", "target", "fov"} <= set(scene.camera)
+    assert len(scene_cameras(scene.camera, {"count": 3})) == 3
+
+
+def test_each_scene_shows_a_different_phenomenon():
+    assert len({get_scene(n).description for n in LIBRARY}) == len(LIBRARY)
+    # Only dispersion needs the hero collapse.
+    assert get_scene("dispersion").integrator["type"] == "hero_path"
+    assert all(get_scene(n).integrator["type"] == "path" for n in LIBRARY if n != "dispersion")
+
+
+@pytest.mark.parametrize("name", LIBRARY)
+@pytest.mark.parametrize("role", ["noisy", "aux"])
+def test_tiny_render_is_finite(name, role):
+    cam = scene_cameras(get_scene(name).camera, {"count": 1})[0]
+    channels, _, variant = render(name, cam, 8, 6, 2, seed=3, role=role)
+    assert variant == ("llvm_ad_rgb" if role == "aux" else get_scene(name).variant)
+    image = np.stack(list(channels.values()), axis=-1)
+    assert image.shape[:2] == (6, 8)
+    assert np.isfinite(image).all()
+    if role == "aux":
+        assert image.any()
+    else:
+        assert image.mean() > 0.005  # lit: the tonemapped preview is not black
+
+
+def test_one_pixel_render_of_a_plugin_scene():
+    cam = scene_cameras(get_scene("dispersion").camera, {"count": 1})[0]
+    channels, _, _ = render("dispersion", cam, 1, 1, 4, seed=1, role="reference")
+    assert all(np.isfinite(c).all() and c.shape == (1, 1) for c in channels.values())
+
+
+def test_plugin_bsdfs_are_swapped_for_builtins_in_aux_mode():
+    mitsuba("llvm_ad_rgb")
+    for name in ("dispersion", "thin_film"):
+        types = {v["bsdf"]["type"] for v in get_scene(name).build("aux").values() if isinstance(v, dict) and "bsdf" in v}
+        assert not types & {"dispersive_dielectric", "thin_film"}, name
+
+
+@pytest.fixture(scope="module")
+def colour():
+    mitsuba("llvm_ad_spectral")
+    from specdenoise.scenes import cornell_lamp, materials
+
+    lamp = materials.illuminant_on_fine_grid(materials.line_spectrum(cornell_lamp.LAMP_LINES_NM, cornell_lamp.LAMP_POWERS))
+    return materials, cornell_lamp, lamp
+
+
+def test_paints_are_metamers_under_d65_but_not_under_the_lamp(colour):
+    materials, cornell_lamp, lamp = colour
+    a, b = cornell_lamp.paints()
+    assert np.all((a >= 0.0) & (a <= 1.0) & (b >= 0.0) & (b <= 1.0))
+    assert np.abs(a - b).max() > 0.2  # genuinely different spectra
+    np.testing.assert_allclose(materials.reflectance_srgb(a), materials.reflectance_srgb(b), atol=1e-6)
+    under_lamp = materials.reflectance_srgb(a, lamp), materials.reflectance_srgb(b, lamp)
+    assert np.abs(under_lamp[0] - under_lamp[1]).max() > 0.2
+
+
+def test_reflectance_srgb_of_white_is_white(colour):
+    materials, _, _ = colour
+    np.testing.assert_allclose(materials.reflectance_srgb(np.ones_like(materials.GRID_NM)), 1.0, atol=0.01)
+
+
+def test_metameric_pair_needs_room_inside_the_bounds(colour):
+    materials, cornell_lamp, _ = colour
+    lamp = materials.line_spectrum(cornell_lamp.LAMP_LINES_NM, cornell_lamp.LAMP_POWERS)
+    with pytest.raises(ValueError, match="bounds"):
+        materials.metameric_pair(np.full(materials.GRID_NM.shape, 0.95), lamp)
+
+
+def test_regular_spectrum_checks_its_length(colour):
+    materials, _, _ = colour
+    with pytest.raises(ValueError, match="samples"):
+        materials.regular_spectrum([0.5, 0.5])
+
+
+def test_blackbody_shape_peaks_where_wien_says(colour):
+    materials, _, _ = colour
+    spectrum = materials.blackbody_spectrum(6000.0, 2.0)
+    values = np.array([float(v) for v in spectrum["values"].split(",")])
+    assert values.max() == pytest.approx(2.0)
+    peak_nm = materials.GRID_NM[values.argmax()]
+    assert abs(peak_nm - 2.897771955e6 / 6000.0) <= 10.0
+
+
+def test_prism_mesh_is_closed_and_outward(colour):
+    materials, _, _ = colour
+    mi = mitsuba("llvm_ad_spectral")
+    mesh = materials.triangular_prism(1.0, 2.0, {"type": "diffuse"})
+    assert mesh.face_count() == 8
+    # Closed with outward faces: the divergence theorem gives the prism's volume.
+    area = np.sqrt(3.0) / 4.0
+    v = np.array(mi.traverse(mesh)["vertex_positions"]).reshape(-1, 3)
+    f = np.array(mi.traverse(mesh)["faces"]).reshape(-1, 3)
+    volume = np.einsum("ij,ij->i", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])).sum() / 6.0
+    assert volume == pytest.approx(area * 2.0, rel=1e-5)
+
+
+def test_library_scenes_are_all_imported():
+    assert set(LIBRARY) <= set(SCENES)
