@@ -1,0 +1,180 @@
+"""SRd training: the MS-SSIM settings, the loss, determinism, resume after a stop."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+import pytorch_msssim
+import torch
+
+from specdenoise.errors import SpecdenoiseError
+from specdenoise.exr import ExrError, write_exr
+from specdenoise.model import UNet
+from specdenoise.train import (
+    MS_SSIM_WEIGHTS,
+    load_trained,
+    ms_ssim,
+    ms_ssim_settings,
+    split_validation,
+    srd_loss,
+    train,
+)
+
+SPP = 4
+CONFIG = {"epochs": 2, "steps_per_epoch": 3, "batch_size": 2, "crop": 16, "lr": 2e-3}
+
+
+def write_view(folder, seed, size=(20, 24), realizations=2):
+    """A synthetic view: a coloured gradient reference, noisy copies, flat aux."""
+    rng = np.random.default_rng(seed)
+    h, w = size
+    yy, xx = np.mgrid[0:h, 0:w] / max(h, w)
+    reference = np.stack([xx, yy, 0.5 * np.ones_like(xx)], axis=-1).astype(np.float32) * 2.0
+    channels = lambda rgb: {c: rgb[..., i] for i, c in enumerate("RGB")}  # noqa: E731
+    write_exr(folder / "reference.exr", channels(reference))
+    for k in range(realizations):
+        noisy = reference * rng.exponential(1.0, reference.shape).astype(np.float32) - 0.01
+        name = f"noisy_{SPP}spp.exr" if k == 0 else f"noisy_{SPP}spp_r{k}.exr"
+        write_exr(folder / name, channels(noisy))
+    aux = {f"albedo.{c}": np.full((h, w), 0.6, np.float32) for c in "RGB"}
+    aux |= {"N.X": np.zeros((h, w), np.float32), "N.Y": np.zeros((h, w), np.float32),
+            "N.Z": np.ones((h, w), np.float32), "Z": (1.0 + xx).astype(np.float32)}
+    write_exr(folder / "aux.exr", aux)
+    return str(folder)
+
+
+@pytest.fixture(scope="module")
+def views(tmp_path_factory):
+    root = tmp_path_factory.mktemp("renders")
+    dirs = []
+    for i in range(3):
+        (root / f"v{i:03d}").mkdir()
+        dirs.append(write_view(root / f"v{i:03d}", seed=i))
+    return dirs
+
+
+def run(views, out, **overrides):
+    kwargs = {"seed": 3, "spp": SPP, "realizations": 2, "threads": 1, "progress": False}
+    kwargs |= overrides
+    cfg = kwargs.pop("cfg", CONFIG)
+    return train(views, out, cfg, **kwargs)
+
+
+def weights(out):
+    return load_trained(out)[0].state_dict()
+
+
+def test_ms_ssim_settings_arithmetic():
+    win, w = ms_ssim_settings(64)
+    assert (win, len(w)) == (7, 4)  # 64/8 = 8 ≥ 7 px at the coarsest scale
+    assert ms_ssim_settings(32)[0] == 7 and len(ms_ssim_settings(32)[1]) == 3
+    assert ms_ssim_settings(16)[0] == 7 and len(ms_ssim_settings(16)[1]) == 2
+    win, w = ms_ssim_settings(176)
+    assert win == 11 and len(w) == 5
+    assert sum(ms_ssim_settings(64)[1]) == pytest.approx(1.0)
+    with pytest.raises(SpecdenoiseError):
+        ms_ssim_settings(6)
+
+
+def test_ms_ssim_matches_pytorch_msssim_where_it_applies():
+    torch.manual_seed(0)
+    x = torch.rand(2, 3, 176, 176)
+    y = (x + 0.1 * torch.randn_like(x)).clamp(0, 1)
+    ours = ms_ssim(x, y, 11, list(MS_SSIM_WEIGHTS))
+    theirs = pytorch_msssim.ms_ssim(x, y, data_range=1.0, win_size=11)
+    assert ours.item() == pytest.approx(theirs.item(), rel=1e-5)
+
+
+def test_loss_is_zero_for_a_perfect_output_and_finite_on_extremes():
+    win, w = ms_ssim_settings(32)
+    x = torch.rand(2, 3, 32, 32)
+    assert srd_loss(x, x, win, w).item() == pytest.approx(0.0, abs=1e-5)
+    huge = torch.full((1, 3, 32, 32), float(np.log1p(1e6)))
+    zero = torch.zeros(1, 3, 32, 32)
+    for a, b in [(huge, zero), (zero, zero), (zero, huge), (-huge, huge)]:
+        value = srd_loss(a.clone().requires_grad_(), b, win, w)
+        value.backward()
+        assert torch.isfinite(value)
+
+
+def test_loss_decreases_on_a_tiny_overfit():
+    torch.manual_seed(0)
+    model = UNet(10)
+    x = torch.rand(2, 10, 32, 32)
+    target = x[:, :3] * 0.5 + 0.2
+    win, w = ms_ssim_settings(32)
+    optimizer = torch.optim.Adam(model.parameters(), lr=2e-3)
+    losses = []
+    for _ in range(25):
+        loss = srd_loss(model(x), target, win, w)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(loss.item())
+    assert all(np.isfinite(losses))
+    assert losses[-1] < 0.5 * losses[0]
+
+
+def test_validation_views_are_a_fixed_subset_of_training_views():
+    views = [f"v{i:03d}" for i in range(7)]
+    train_a, val_a = split_validation(views, 2, seed=5)
+    assert split_validation(list(reversed(views)), 2, seed=5) == (train_a, val_a)
+    assert len(val_a) == 2 and not set(val_a) & set(train_a)
+    assert sorted(train_a + val_a) == views
+    with pytest.raises(SpecdenoiseError, match="val_views"):
+        split_validation(views[:2], 2, seed=5)
+
+
+def test_training_writes_the_model_folder(views, tmp_path):
+    summary = run(views, tmp_path)
+    assert summary["finished"] and summary["step"] == 6
+    for name in ("config.json", "model.pt", "loss.csv", "loss.png", "checkpoint.pt"):
+        assert (tmp_path / name).is_file()
+    cfg = json.loads((tmp_path / "config.json").read_text())
+    assert cfg["features"] == ["color", "albedo", "normal", "depth"]
+    assert cfg["architecture"] == {"in_channels": 10, "head": "direct", "kernel_size": 5}
+    rows = list(csv.DictReader((tmp_path / "loss.csv").open()))
+    assert [int(r["epoch"]) for r in rows] == [1, 2]
+    assert all(np.isfinite(float(r["val_loss"])) for r in rows)
+
+
+def test_training_is_deterministic_and_resumes_to_the_same_weights(views, tmp_path):
+    full = run(views, tmp_path / "full")
+    stopped = run(views, tmp_path / "resumed", max_steps=4)  # mid-epoch stop
+    assert not stopped["finished"] and stopped["step"] == 4
+    assert not (tmp_path / "resumed" / "model.pt").exists()
+    resumed = run(views, tmp_path / "resumed")
+    assert resumed["step"] == full["step"] == 6
+    a, b = weights(tmp_path / "full"), weights(tmp_path / "resumed")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert [h["val_loss"] for h in resumed["history"]] == [h["val_loss"] for h in full["history"]]
+
+
+def test_different_seed_gives_different_weights(views, tmp_path):
+    cfg = {**CONFIG, "epochs": 1, "steps_per_epoch": 1}
+    run(views, tmp_path / "a", cfg=cfg, seed=1)
+    run(views, tmp_path / "b", cfg=cfg, seed=2)
+    a, b = weights(tmp_path / "a"), weights(tmp_path / "b")
+    assert not all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_resume_with_another_feature_set_is_refused(views, tmp_path):
+    run(views, tmp_path, max_steps=1)
+    with pytest.raises(SpecdenoiseError, match="features"):
+        run(views, tmp_path, cfg={**CONFIG, "features": ["color", "albedo"]})
+    with pytest.raises(SpecdenoiseError, match="training"):
+        run(views, tmp_path, cfg={**CONFIG, "lr": 1e-4})
+
+
+def test_kpcn_head_and_reduced_features_train(views, tmp_path):
+    cfg = {**CONFIG, "epochs": 1, "steps_per_epoch": 1, "head": "kpcn", "features": ["color", "depth"]}
+    summary = run(views, tmp_path, cfg=cfg)
+    assert summary["architecture"]["in_channels"] == 4 and summary["architecture"]["head"] == "kpcn"
+
+
+def test_bad_inputs_are_named(views, tmp_path):
+    with pytest.raises(SpecdenoiseError, match="smaller than train.crop"):
+        run(views, tmp_path / "a", cfg={**CONFIG, "crop": 48})
+    with pytest.raises(ExrError, match="noisy_4spp_r2.exr"):
+        run(views, tmp_path / "b", realizations=3)
