@@ -1,0 +1,155 @@
+"""Composition: luminance from MCd (OIDN), chroma from SRd, in BT.709 YUV.
+
+Why BT.709 (:mod:`specdenoise.color`): Mitsuba's RGB output uses the sRGB /
+Rec. 709 primaries, and under those primaries BT.709's luma weights make Y the
+luminance of a linear pixel; U, V then carry only chroma.
+
+Two domains, chosen by ``denoise.compose_domain``:
+
+* ``linear``: YUV of the linear HDR values; ``Y`` is physical luminance.
+* ``display``: YUV of display-encoded values, recombined, then decoded back to
+  linear, so the output is still a linear EXR. The display encoding is the
+  evaluation's tonemap (exposure, then the sRGB OETF) made invertible: the
+  usual tonemap clamps at 1 and below 0, and a clamped value cannot be decoded.
+  Here the OETF's linear toe continues below 0 and above 1 a log segment
+  ``1 + (1.055/2.4)·ln(x)`` joins it with the same value and slope, so every
+  finite value, 1e6 included, round-trips. On [0, 1] it equals ``color.tonemap``.
+
+Negative RGB after recombination is kept, not clamped: the renders themselves
+hold out-of-gamut values (≈10% of the channel values of the lamp scene's
+reference are negative), and clamping would bias chroma against the reference.
+Where OIDN's Y is 0 the output is SRd's chroma at zero luminance, as composed.
+Outputs are clipped to ±``sanitize.MAX_ABS`` (only a display-domain decode of
+an extreme mix can exceed it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+
+import numpy as np
+
+from specdenoise import color, exr
+from specdenoise.errors import SpecdenoiseError
+from specdenoise.sanitize import MAX_ABS, sanitize
+
+log = logging.getLogger(__name__)
+
+DOMAINS = ("linear", "display")
+DEFAULT_DOMAIN = "linear"
+
+# sRGB OETF: linear toe below TOE, power segment up to 1, then our log shoulder.
+TOE = 0.0031308
+TOE_SLOPE = 12.92
+SHOULDER_SLOPE = 1.055 / 2.4  # d/dx (1.055·x^(1/2.4) − 0.055) at x = 1
+
+
+def display_encode(rgb: np.ndarray, exposure: float = 1.0) -> np.ndarray:
+    """Invertible display encoding of linear values (float64); ``color.tonemap`` on [0, 1]."""
+    x = np.asarray(rgb, dtype=np.float64) * exposure
+    power = color.srgb_oetf(np.clip(x, 0.0, 1.0))
+    shoulder = 1.0 + SHOULDER_SLOPE * np.log(np.maximum(x, 1.0))
+    return np.where(x > 1.0, shoulder, np.where(x < TOE, TOE_SLOPE * x, power))
+
+
+def display_decode(encoded: np.ndarray, exposure: float = 1.0) -> np.ndarray:
+    """The inverse of :func:`display_encode`, clipped to ±MAX_ABS (float64)."""
+    v = np.asarray(encoded, dtype=np.float64)
+    power = ((np.clip(v, TOE * TOE_SLOPE, 1.0) + 0.055) / 1.055) ** 2.4
+    with np.errstate(over="ignore"):  # exp overflow → inf → clipped below
+        shoulder = np.exp((np.maximum(v, 1.0) - 1.0) / SHOULDER_SLOPE)
+    x = np.where(v > 1.0, shoulder, np.where(v < TOE * TOE_SLOPE, v / TOE_SLOPE, power))
+    return np.clip(x / exposure, -MAX_ABS, MAX_ABS)
+
+
+def require_same_size(images: dict[str, np.ndarray]) -> None:
+    """Images combined pixel by pixel must be the same size; the error names each file."""
+    sizes = {source: np.shape(image)[:2] for source, image in images.items()}
+    if len(set(sizes.values())) > 1:
+        described = ", ".join(f"{source} is {w}×{h}" for source, (h, w) in sizes.items())
+        raise SpecdenoiseError(f"image sizes differ: {described} (width×height)")
+
+
+def compose(
+    srd: np.ndarray,
+    oidn: np.ndarray,
+    domain: str = DEFAULT_DOMAIN,
+    exposure: float = 1.0,
+    sources: tuple[str, str] = ("SRd output", "OIDN output"),
+) -> np.ndarray:
+    """H×W×3 float32 linear RGB with Y from ``oidn`` and U, V from ``srd``, in ``domain``.
+
+    ``sources`` name the two inputs in warnings and errors.
+    """
+    if domain not in DOMAINS:
+        raise ValueError(f"composition domain {domain!r} is not one of {DOMAINS}")
+    if not exposure > 0:
+        raise ValueError(f"exposure must be > 0, got {exposure}")
+    require_same_size(dict(zip(sources, (srd, oidn), strict=True)))
+    srd, _ = sanitize(srd, sources[0])
+    oidn, _ = sanitize(oidn, sources[1])
+    if domain == "display":
+        srd, oidn = display_encode(srd, exposure), display_encode(oidn, exposure)
+    yuv = np.concatenate([color.rgb_to_yuv(oidn)[..., :1], color.rgb_to_yuv(srd)[..., 1:]], axis=-1)
+    rgb = color.yuv_to_rgb(yuv)
+    if domain == "display":
+        rgb = display_decode(rgb, exposure)
+    return np.clip(rgb, -MAX_ABS, MAX_ABS).astype(np.float32)
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "compose",
+        help="combine SRd (chroma) and OIDN (luminance) outputs in BT.709 YUV",
+        description="Write R,G,B whose Y comes from --oidn and whose U,V come from --srd, "
+        "composed in the linear or the (invertible) display domain.",
+    )
+    p.add_argument("--srd", required=True, help="SRd output EXR (R,G,B): supplies chroma U,V")
+    p.add_argument("--oidn", required=True, help="OIDN output EXR (R,G,B): supplies luminance Y")
+    p.add_argument(
+        "--domain",
+        choices=DOMAINS,
+        default=DEFAULT_DOMAIN,
+        help=f"YUV of linear or display-encoded values (default: {DEFAULT_DOMAIN})",
+    )
+    p.add_argument(
+        "--exposure",
+        type=float,
+        default=1.0,
+        help="exposure of the display encoding (display domain only; default 1)",
+    )
+    p.add_argument("--out", required=True, help="output EXR path (R,G,B, linear)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> None:
+    if not args.exposure > 0:
+        raise SpecdenoiseError(f"--exposure must be > 0, got {args.exposure}")
+    srd, oidn = exr.read_rgb(args.srd), exr.read_rgb(args.oidn)
+    start = time.perf_counter()
+    final = compose(srd, oidn, args.domain, args.exposure, sources=(args.srd, args.oidn))
+    seconds = time.perf_counter() - start
+    srd_meta, oidn_meta = exr.read_metadata(args.srd), exr.read_metadata(args.oidn)
+    meta = {
+        **{k: v for k, v in oidn_meta.items() if k in ("scene", "spp")},
+        "method": "final",
+        "compose_domain": args.domain,
+        "compose_exposure": args.exposure,
+        "compose_seconds": seconds,
+    }
+    if "denoise_seconds" in srd_meta and "denoise_seconds" in oidn_meta:
+        # The whole method's cost: both denoisers plus this step.
+        meta["denoise_seconds"] = (
+            float(srd_meta["denoise_seconds"]) + float(oidn_meta["denoise_seconds"]) + seconds
+        )
+    exr.write_exr(args.out, exr.unstack(final, exr.COLOR), meta)
+    log.info(
+        "composed %s (Y) + %s (UV) in the %s domain in %.3f s -> %s",
+        args.oidn,
+        args.srd,
+        args.domain,
+        seconds,
+        args.out,
+    )

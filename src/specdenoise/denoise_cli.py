@@ -1,0 +1,205 @@
+"""``specdenoise denoise``: denoise an EXR from any renderer with SRd, OIDN, or both.
+
+Input channels (OpenEXR names): color ``R, G, B`` (linear, HDR); aux ``albedo.R,
+albedo.G, albedo.B``, ``N.X, N.Y, N.Z`` (unit shading normals), ``Z`` (distance
+along the ray), in the color file or in a second file (``--aux``). The SRd
+model's ONNX metadata says which aux features it needs.
+
+Methods: ``oidn`` (MCd alone), ``srd`` (the network alone), ``final`` (Y from
+OIDN, U, V from SRd; see :mod:`specdenoise.compose`). Every input problem is one
+error line naming the file; nothing is written unless everything succeeded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from specdenoise import color, exr
+from specdenoise.compose import DEFAULT_DOMAIN, DOMAINS, compose, require_same_size
+from specdenoise.errors import SpecdenoiseError
+from specdenoise.files import atomic_path
+from specdenoise.oidn import QUALITIES, denoise_oidn, set_threads
+from specdenoise.sanitize import sanitize
+
+log = logging.getLogger(__name__)
+
+METHODS = ("final", "srd", "oidn")
+OIDN_AUX = ("albedo", "normal")
+
+
+def read_inputs(
+    color_path: str, aux_path: str | None, features: tuple[str, ...]
+) -> dict[str, np.ndarray]:
+    """Color from ``color_path``, each other feature from ``aux_path`` (or the color file), all one size."""
+    color_channels = exr.read_exr(color_path)
+    inputs = {"color": exr.stack(color_channels, exr.COLOR, color_path)}
+    aux_features = [f for f in features if f != "color"]
+    if aux_features:
+        aux_source = aux_path or color_path
+        aux_channels = exr.read_exr(aux_path) if aux_path else color_channels
+        for feature in aux_features:
+            try:
+                inputs[feature] = exr.stack(aux_channels, exr.FEATURE_CHANNELS[feature], aux_source)
+            except exr.ExrError as exc:
+                hint = (
+                    "" if aux_path else "; pass --aux FILE if the aux features are in another file"
+                )
+                raise exr.ExrError(f"{exc}; needed for the '{feature}' feature{hint}") from None
+        require_same_size({color_path: inputs["color"], aux_source: inputs[aux_features[0]]})
+    return inputs
+
+
+def denoise_image(
+    inputs: dict[str, np.ndarray],
+    method: str,
+    model=None,
+    domain: str = DEFAULT_DOMAIN,
+    exposure: float = 1.0,
+    quality: str = "high",
+    oidn_aux: bool = False,
+    source: str = "input",
+) -> tuple[np.ndarray, dict[str, float]]:
+    """The denoised H×W×3 image and the seconds each step took."""
+    seconds = {}
+    finite = {f: sanitize(a, f"{source} {f}")[0] for f, a in inputs.items()}
+    if method in ("oidn", "final"):
+        aux = {f: finite[f] for f in OIDN_AUX} if oidn_aux else {}
+        oidn, seconds["oidn_seconds"] = denoise_oidn(
+            finite["color"], **aux, quality=quality, source=source
+        )
+    if method in ("srd", "final"):
+        start = time.perf_counter()
+        srd = model.denoise({f: finite[f] for f in model.features})
+        seconds["srd_seconds"] = time.perf_counter() - start
+    if method == "oidn":
+        return oidn, seconds
+    if method == "srd":
+        return srd, seconds
+    start = time.perf_counter()
+    final = compose(
+        srd, oidn, domain, exposure, sources=(f"SRd output of {source}", f"OIDN output of {source}")
+    )
+    seconds["compose_seconds"] = time.perf_counter() - start
+    return final, seconds
+
+
+def write_outputs(
+    out_path: str, rgb: np.ndarray, meta: dict, preview_path: str | None, exposure: float
+) -> None:
+    """The EXR and, if asked, a tonemapped 8-bit sRGB PNG (the evaluation's tonemap).
+
+    The PNG is renamed into place only after the EXR is written, so a failure leaves neither.
+    """
+    channels = exr.unstack(rgb, exr.COLOR)
+    if not preview_path:
+        exr.write_exr(out_path, channels, meta)
+        return
+    from matplotlib.image import imsave
+
+    with atomic_path(preview_path, suffix=".png") as tmp:
+        imsave(tmp, color.to_uint8(color.tonemap(rgb, exposure)), format="png")
+        exr.write_exr(out_path, channels, meta)
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "denoise",
+        help="denoise an EXR from any renderer (SRd chroma + OIDN luminance, or either alone)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--color",
+        required=True,
+        metavar="EXR",
+        help="noisy render with channels R,G,B (linear HDR)",
+    )
+    p.add_argument(
+        "--aux",
+        metavar="EXR",
+        help="aux features (albedo.R/G/B, N.X/Y/Z, Z) if they are not in --color's file",
+    )
+    p.add_argument(
+        "--model",
+        metavar="ONNX",
+        help="SRd model (srd.onnx from specdenoise export); required for srd and final",
+    )
+    p.add_argument(
+        "--method",
+        choices=METHODS,
+        default="final",
+        help="final: Y from OIDN + U,V from SRd (default); srd or oidn alone",
+    )
+    p.add_argument("--out", required=True, metavar="EXR", help="output EXR (R,G,B, linear)")
+    p.add_argument(
+        "--preview", metavar="PNG", help="also write a tonemapped sRGB PNG of the output"
+    )
+    p.add_argument(
+        "--exposure",
+        type=float,
+        default=1.0,
+        help="exposure of the preview and of the display composition domain (default 1)",
+    )
+    p.add_argument(
+        "--domain",
+        choices=DOMAINS,
+        default=DEFAULT_DOMAIN,
+        help=f"composition domain of final (default: {DEFAULT_DOMAIN})",
+    )
+    p.add_argument(
+        "--quality", choices=QUALITIES, default="high", help="OIDN filter quality (default: high)"
+    )
+    p.add_argument(
+        "--oidn-aux",
+        action="store_true",
+        help="give OIDN albedo and normal too (default: noisy color only)",
+    )
+    p.add_argument(
+        "--threads", type=int, default=0, help="CPU threads for OIDN and onnxruntime (0: all cores)"
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> None:
+    if not args.exposure > 0:
+        raise SpecdenoiseError(f"--exposure must be > 0, got {args.exposure}")
+    features = ("color",) + (OIDN_AUX if args.oidn_aux and args.method != "srd" else ())
+    model = None
+    if args.method in ("srd", "final"):
+        if not args.model:
+            raise SpecdenoiseError(
+                f"--method {args.method} needs --model (the SRd network, srd.onnx)"
+            )
+        if not Path(args.model).is_file():
+            raise SpecdenoiseError(f"{args.model}: no such model file")
+        from specdenoise.infer import load_srd
+
+        model = load_srd(args.model, threads=args.threads)
+        features = tuple(dict.fromkeys(features + tuple(model.features)))
+    set_threads(args.threads)
+    inputs = read_inputs(args.color, args.aux, features)
+    out, seconds = denoise_image(
+        inputs,
+        args.method,
+        model,
+        args.domain,
+        args.exposure,
+        args.quality,
+        args.oidn_aux,
+        source=args.color,
+    )
+    meta = {
+        "method": args.method,
+        "source": Path(args.color).name,
+        "denoise_seconds": sum(seconds.values()),
+        **seconds,
+    }
+    if args.method == "final":
+        meta["compose_domain"] = args.domain
+    write_outputs(args.out, out, meta, args.preview, args.exposure)
+    log.info("%s: %s in %.3f s -> %s", args.color, args.method, meta["denoise_seconds"], args.out)

@@ -1,0 +1,189 @@
+"""MCd: Intel Open Image Denoise (through ``pyoidn``) on the noisy color, for luminance.
+
+OIDN runs on the CPU with the weights shipped in the wheel, in HDR mode, given
+by default only the noisy color (``oidn_aux=true`` adds albedo and normal, for
+comparison). The composition keeps only its luminance.
+
+Inputs are made finite first (:mod:`specdenoise.sanitize`). OIDN's HDR mode
+takes non-negative color and clamps negative channels to 0 itself (measured:
+an image with 20% negative blue values comes out with none), which *adds*
+luminance. Spectral renders have many (a three-line lamp scene: ~30% of the
+channel values at 16 spp, ~10% even in the 2048-spp reference). So each pixel
+with a negative channel is first pulled toward its own gray (Y, Y, Y) just far
+enough that no channel is negative: its BT.709 luminance is kept exactly, only
+saturation is lost, and only OIDN's output (whose chroma the composition drops)
+sees it.
+
+OptiX: Mitsuba's ``mi.OptixDenoiser`` exists only in ``cuda_*`` variants;
+:func:`optix_available` probes for it honestly so that tables can say so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from specdenoise import color, exr
+from specdenoise.compose import require_same_size
+from specdenoise.sanitize import sanitize
+
+log = logging.getLogger(__name__)
+
+QUALITIES = ("high", "balanced", "fast", "default")
+
+
+def into_nonnegative_gamut(rgb: np.ndarray) -> np.ndarray:
+    """Move each pixel toward (Y, Y, Y) until no channel is negative; Y is unchanged.
+
+    Pixels with Y <= 0 (no non-negative color has their luminance) become black.
+    """
+    rgb = np.asarray(rgb, dtype=np.float64)
+    y = color.luminance(rgb)[..., None]
+    # Largest t in [0, 1] with y + t·(c − y) >= 0 for every channel c.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        limit = np.where(rgb < 0.0, y / (y - rgb), 1.0)
+    t = np.clip(np.min(limit, axis=-1, keepdims=True), 0.0, 1.0)
+    mapped = np.where(y > 0.0, np.maximum(y + t * (rgb - y), 0.0), 0.0)  # max: -1e-17 roundoff
+    inside = np.all(rgb >= 0.0, axis=-1, keepdims=True)
+    return np.where(inside, rgb, mapped).astype(np.float32)
+
+
+def denoise_oidn(
+    noisy: np.ndarray,
+    albedo: np.ndarray | None = None,
+    normal: np.ndarray | None = None,
+    quality: str = "high",
+    source: str = "color",
+) -> tuple[np.ndarray, float]:
+    """OIDN-denoised H×W×3 float32 image of the linear HDR ``noisy`` color, and its seconds.
+
+    ``albedo`` and ``normal`` (H×W×3, optional, normal only with albedo, as in
+    OIDN) are the aux features; ``source`` names the input in warnings. The
+    seconds are the wall time of input preparation and OIDN, including OIDN's
+    one-time device setup but not the Python import (pyoidn imports torch when
+    it is installed: ~2 s here).
+    """
+    import pyoidn
+
+    start = time.perf_counter()
+
+    if quality not in QUALITIES:
+        raise ValueError(f"OIDN quality {quality!r} is not one of {QUALITIES}")
+    if normal is not None and albedo is None:
+        raise ValueError("OIDN takes a normal image only together with an albedo image")
+    finite, _ = sanitize(noisy, f"{source} color")
+    aux = {}
+    if albedo is not None:
+        aux["albedo"] = np.clip(sanitize(albedo, f"{source} albedo")[0], 0.0, 1.0)
+    if normal is not None:
+        aux["normal"] = np.clip(sanitize(normal, f"{source} normal")[0], -1.0, 1.0)
+    # clean_aux=False: our aux is a 32-spp anti-aliased render, not noise-free; OIDN prefilters it.
+    out = pyoidn.denoise(
+        into_nonnegative_gamut(finite), **aux, hdr=True, clean_aux=False, quality=quality
+    )
+    return out, time.perf_counter() - start
+
+
+@dataclass(frozen=True)
+class Availability:
+    """Whether a denoiser can run on this machine, and why (truthy when it can)."""
+
+    available: bool
+    reason: str
+
+    def __bool__(self) -> bool:
+        return self.available
+
+
+OPTIX_PROBE = (
+    "from specdenoise.variant import mitsuba\n"
+    "mi = mitsuba('cuda_ad_rgb')\n"
+    "mi.OptixDenoiser(input_size=[8, 8])\n"
+)
+
+
+def optix_available(timeout: float = 120.0) -> Availability:
+    """Can Mitsuba's OptiX denoiser (``cuda_*`` variants only) be built here?
+
+    Probed in a child process: a failed CUDA initialisation must not leave this
+    process's Mitsuba variant or Dr.Jit state half set.
+    """
+    try:
+        probe = subprocess.run(
+            [sys.executable, "-c", OPTIX_PROBE],
+            check=False,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+        )
+    except subprocess.TimeoutExpired:
+        return Availability(
+            False, f"not available on this machine: the OptiX probe timed out after {timeout:g} s"
+        )
+    if probe.returncode == 0:
+        return Availability(True, "mi.OptixDenoiser built in Mitsuba's cuda_ad_rgb variant")
+    lines = probe.stderr.strip().splitlines()
+    why = lines[-1] if lines else f"probe exited with code {probe.returncode}"
+    return Availability(False, f"not available on this machine (Mitsuba cuda_ad_rgb: {why})")
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "denoise-oidn",
+        help="denoise a noisy EXR with Intel OIDN (HDR, CPU); the pipeline keeps its luminance",
+        description="Denoise R,G,B of --noisy with OIDN in HDR mode and write R,G,B to --out; "
+        "the wall time of the OIDN call goes into the header as specdenoise:denoise_seconds.",
+    )
+    p.add_argument("--noisy", required=True, help="input EXR with channels R,G,B (linear HDR)")
+    p.add_argument(
+        "--aux", help="EXR with albedo.R/G/B and N.X/Y/Z: pass them to OIDN (default: color only)"
+    )
+    p.add_argument(
+        "--quality", choices=QUALITIES, default="high", help="OIDN filter quality (default: high)"
+    )
+    p.add_argument("--threads", type=int, default=0, help="OIDN worker threads (0: all cores)")
+    p.add_argument("--out", required=True, help="output EXR path (R,G,B)")
+    p.set_defaults(func=run)
+
+
+def set_threads(threads: int) -> None:
+    """OIDN reads OIDN_NUM_THREADS when pyoidn creates its device, on the first call."""
+    if threads > 0:
+        os.environ["OIDN_NUM_THREADS"] = str(threads)
+
+
+def run(args: argparse.Namespace) -> None:
+    set_threads(args.threads)
+    noisy = exr.read_rgb(args.noisy)
+    aux = {}
+    if args.aux:
+        aux = exr.read_features(args.aux, ("albedo", "normal"))
+        require_same_size({args.noisy: noisy, args.aux: aux["albedo"]})
+    out, seconds = denoise_oidn(noisy, **aux, quality=args.quality, source=args.noisy)
+    inherited = {k: v for k, v in exr.read_metadata(args.noisy).items() if k in ("scene", "spp")}
+    meta = {
+        **inherited,
+        "method": "oidn",
+        "denoise_seconds": seconds,
+        "oidn_quality": args.quality,
+        "oidn_aux": int(bool(args.aux)),
+        "threads": args.threads,
+    }
+    exr.write_exr(args.out, exr.unstack(out, exr.COLOR), meta)
+    h, w = noisy.shape[:2]
+    log.info(
+        "OIDN %s (%d×%d) in %.3f s (%.3f s/MP) -> %s",
+        args.noisy,
+        w,
+        h,
+        seconds,
+        seconds / (w * h / 1e6),
+        args.out,
+    )

@@ -1,0 +1,173 @@
+"""YUV composition: round trips, identities, Y from OIDN / chroma from SRd, extremes, CLI."""
+
+import logging
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from specdenoise import color, exr
+from specdenoise.__main__ import main
+from specdenoise.compose import DOMAINS, compose, display_decode, display_encode
+from specdenoise.errors import SpecdenoiseError
+
+# Radiance as renders produce it: mostly positive, some negative (out-of-gamut), up to 1e6.
+radiance = st.floats(-1e3, 1e6, allow_nan=False, width=32)
+images = st.tuples(st.integers(1, 6), st.integers(1, 6)).flatmap(
+    lambda hw: arrays(np.float32, (*hw, 3), elements=radiance)
+)
+image_pairs = st.tuples(st.integers(1, 6), st.integers(1, 6)).flatmap(
+    lambda hw: st.tuples(
+        arrays(np.float32, (*hw, 3), elements=radiance),
+        arrays(np.float32, (*hw, 3), elements=radiance),
+    )
+)
+exposures = st.sampled_from([0.25, 1.0, 3.0])
+
+
+def scale_of(*arrays_):
+    return 1.0 + max(float(np.abs(a).max()) for a in arrays_)
+
+
+@settings(max_examples=60, deadline=None)
+@given(images)
+def test_rgb_yuv_round_trip_within_1e_6(rgb):
+    back = color.yuv_to_rgb(color.rgb_to_yuv(rgb))
+    np.testing.assert_allclose(back, rgb, rtol=1e-6, atol=1e-6)
+
+
+@settings(max_examples=60, deadline=None)
+@given(images, exposures)
+def test_display_encoding_round_trips_every_finite_value(rgb, exposure):
+    back = display_decode(display_encode(rgb, exposure), exposure)
+    np.testing.assert_allclose(back, rgb, rtol=1e-6, atol=1e-6)
+
+
+def test_display_encoding_is_the_evaluation_tonemap_on_the_display_range():
+    x = np.linspace(0.0, 0.5, 1001).reshape(1, -1, 1).repeat(3, axis=-1)  # [0, 1] after exposure 2
+    np.testing.assert_allclose(display_encode(x, 2.0), color.tonemap(x, 2.0), rtol=0, atol=0)
+    # The log shoulder joins at 1 with the same value and slope, and is monotone beyond.
+    eps = 1e-7
+    left = (display_encode(np.array(1.0)) - display_encode(np.array(1.0 - eps))) / eps
+    right = (display_encode(np.array(1.0 + eps)) - display_encode(np.array(1.0))) / eps
+    assert abs(left - right) < 1e-4
+    high = display_encode(np.array([1.0, 10.0, 1e3, 1e6]))
+    assert np.all(np.diff(high) > 0) and high[-1] < 10.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(images, st.sampled_from(DOMAINS), exposures)
+def test_composing_an_image_with_itself_returns_it(rgb, domain, exposure):
+    out = compose(rgb, rgb, domain, exposure)
+    assert out.dtype == np.float32 and out.shape == rgb.shape
+    np.testing.assert_allclose(out, rgb, rtol=1e-5, atol=1e-6)
+
+
+@settings(max_examples=80, deadline=None)
+@given(image_pairs, exposures)
+def test_linear_output_has_oidn_luminance_and_srd_chroma(pair, exposure):
+    srd, oidn = pair
+    out = color.rgb_to_yuv(compose(srd, oidn, "linear", exposure))
+    atol = 1e-6 * scale_of(srd, oidn)  # the float32 output's rounding
+    np.testing.assert_allclose(out[..., 0], color.rgb_to_yuv(oidn)[..., 0], rtol=0, atol=atol)
+    np.testing.assert_allclose(out[..., 1:], color.rgb_to_yuv(srd)[..., 1:], rtol=0, atol=atol)
+
+
+@settings(max_examples=80, deadline=None)
+@given(image_pairs, exposures)
+def test_display_output_has_oidn_luminance_and_srd_chroma_in_the_display_domain(pair, exposure):
+    srd, oidn = pair
+    out = color.rgb_to_yuv(display_encode(compose(srd, oidn, "display", exposure), exposure))
+    expected_y = color.rgb_to_yuv(display_encode(oidn, exposure))[..., 0]
+    expected_uv = color.rgb_to_yuv(display_encode(srd, exposure))[..., 1:]
+    # The float32 output's rounding, seen through the encoding (linear below 0, log above 1).
+    np.testing.assert_allclose(out[..., 0], expected_y, rtol=1e-6, atol=1e-5)
+    np.testing.assert_allclose(out[..., 1:], expected_uv, rtol=1e-6, atol=1e-5)
+
+
+def test_the_two_domains_differ_when_the_inputs_do():
+    srd = np.full((2, 2, 3), [0.8, 0.2, 0.1], np.float32)
+    oidn = np.full((2, 2, 3), 0.05, np.float32)
+    assert not np.allclose(compose(srd, oidn, "linear"), compose(srd, oidn, "display"), rtol=1e-3)
+
+
+@pytest.mark.parametrize("domain", DOMAINS)
+def test_zero_luminance_keeps_srd_chroma_and_its_negative_channels(domain):
+    srd = np.full((3, 4, 3), [0.9, 0.1, 0.05], np.float32)
+    oidn = np.zeros((3, 4, 3), np.float32)
+    out = compose(srd, oidn, domain)
+    assert np.isfinite(out).all()
+    # Zero Y with a red chroma needs a negative G/B: kept, as documented, not clamped.
+    assert out.min() < 0
+    encode = display_encode if domain == "display" else np.asarray
+    np.testing.assert_allclose(color.rgb_to_yuv(encode(out))[..., 0], 0.0, atol=1e-6)
+
+
+@pytest.mark.parametrize("domain", DOMAINS)
+def test_1e6_radiance_composes_finite_with_oidn_luminance(domain):
+    srd = np.full((1, 1, 3), [1e6, 5e5, 2e5], np.float32)
+    oidn = np.full((1, 1, 3), [8e5, 8e5, 8e5], np.float32)
+    out = compose(srd, oidn, domain)
+    assert np.isfinite(out).all()
+    encode = display_encode if domain == "display" else np.asarray
+    expected = color.luminance(encode(oidn))[0, 0]
+    assert color.luminance(encode(out))[0, 0] == pytest.approx(expected, rel=1e-6)
+
+
+def test_extreme_mix_is_clipped_not_infinite():
+    srd = np.full((1, 1, 3), [1e30, 0.0, 0.0], np.float32)
+    oidn = np.full((1, 1, 3), 1e30, np.float32)
+    assert np.isfinite(compose(srd, oidn, "display")).all()
+
+
+@pytest.mark.parametrize("domain", DOMAINS)
+def test_nan_and_inf_inputs_are_replaced_and_counted(domain, caplog):
+    srd = np.full((4, 4, 3), 0.5, np.float32)
+    oidn = np.full((4, 4, 3), 0.5, np.float32)
+    srd[1, 1, 0], oidn[2, 2, 1], oidn[0, 0, 2] = np.nan, np.inf, -np.inf
+    with caplog.at_level(logging.WARNING):
+        out = compose(srd, oidn, domain, sources=("s.exr", "o.exr"))
+    np.testing.assert_allclose(out, 0.5, atol=1e-6)  # filled from the neighbours
+    assert "s.exr: 1 NaN" in caplog.text and "o.exr: 0 NaN, 1 +Inf, 1 -Inf" in caplog.text
+
+
+def test_size_mismatch_names_both_inputs():
+    with pytest.raises(SpecdenoiseError, match=r"a\.exr is 3×2, b\.exr is 2×3"):
+        compose(np.zeros((2, 3, 3)), np.zeros((3, 2, 3)), sources=("a.exr", "b.exr"))
+
+
+def test_bad_domain_and_exposure_are_refused():
+    x = np.zeros((1, 1, 3), np.float32)
+    with pytest.raises(ValueError, match="domain"):
+        compose(x, x, "log")
+    with pytest.raises(ValueError, match="exposure"):
+        compose(x, x, "display", 0.0)
+
+
+def test_compose_cli_writes_composed_exr_with_metadata(tmp_path):
+    rng = np.random.default_rng(3)
+    srd, oidn = rng.uniform(0, 2, (5, 7, 3)), rng.uniform(0, 2, (5, 7, 3))
+    exr.write_exr(tmp_path / "srd.exr", exr.unstack(srd, exr.COLOR), {"denoise_seconds": 0.5})
+    exr.write_exr(
+        tmp_path / "oidn.exr", exr.unstack(oidn, exr.COLOR), {"denoise_seconds": 0.25, "scene": "s"}
+    )
+    out = tmp_path / "final.exr"
+    argv = ["compose", "--srd", str(tmp_path / "srd.exr"), "--oidn", str(tmp_path / "oidn.exr")]
+    assert main([*argv, "--domain", "display", "--exposure", "2", "--out", str(out)]) == 0
+    np.testing.assert_allclose(exr.read_rgb(out), compose(srd, oidn, "display", 2.0), atol=1e-6)
+    meta = exr.read_metadata(out)
+    assert meta["compose_domain"] == "display" and meta["scene"] == "s"
+    assert meta["denoise_seconds"] == pytest.approx(0.75 + meta["compose_seconds"])
+
+
+def test_compose_cli_size_mismatch_exits_2_without_output(tmp_path, capsys):
+    exr.write_rgb(tmp_path / "srd.exr", np.zeros((4, 4, 3)))
+    exr.write_rgb(tmp_path / "oidn.exr", np.zeros((4, 5, 3)))
+    out = tmp_path / "final.exr"
+    argv = ["compose", "--srd", str(tmp_path / "srd.exr"), "--oidn", str(tmp_path / "oidn.exr")]
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "srd.exr is 4×4" in err and "oidn.exr is 5×4" in err
+    assert not out.exists()

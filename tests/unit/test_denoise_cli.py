@@ -1,0 +1,197 @@
+"""``specdenoise denoise`` on EXRs written by hand with OpenEXR, as another renderer would."""
+
+import subprocess
+import sys
+
+import numpy as np
+import OpenEXR
+import pytest
+
+from specdenoise import exr
+from specdenoise.__main__ import main
+
+H, W = 24, 40
+
+
+def write_by_hand(path, channels):
+    """Write with OpenEXR directly (not our exr.py), PIZ, as a foreign renderer might."""
+    header = {"compression": OpenEXR.PIZ_COMPRESSION, "type": OpenEXR.scanlineimage}
+    payload = {n: np.ascontiguousarray(a, dtype=np.float32) for n, a in channels.items()}
+    OpenEXR.File(header, payload).write(str(path))
+
+
+def scene_channels(h=H, w=W, seed=0):
+    """A noisy two-colour wall with its aux features, named as the OpenEXR convention says."""
+    rng = np.random.default_rng(seed)
+    base = np.where(np.arange(w)[None, :, None] < w // 2, [0.8, 0.3, 0.1], [0.1, 0.4, 0.9])
+    clean = np.broadcast_to(base, (h, w, 3)).astype(np.float32)
+    noisy = clean * rng.gamma(2.0, 0.5, (h, w, 1)).astype(np.float32)
+    color = {"R": noisy[..., 0], "G": noisy[..., 1], "B": noisy[..., 2]}
+    aux = {
+        "albedo.R": clean[..., 0],
+        "albedo.G": clean[..., 1],
+        "albedo.B": clean[..., 2],
+        "N.X": np.zeros((h, w)),
+        "N.Y": np.zeros((h, w)),
+        "N.Z": np.ones((h, w)),
+        "Z": np.full((h, w), 3.0),
+    }
+    return clean, color, aux
+
+
+def test_hand_written_exr_is_denoised_through_the_cli_subprocess(tmp_path, venv_env):
+    clean, color, aux = scene_channels()
+    src = tmp_path / "foreign.exr"
+    write_by_hand(src, {**color, **aux})
+    out, png = tmp_path / "out.exr", tmp_path / "out.png"
+    cmd = [sys.executable, "-m", "specdenoise", "denoise", "--color", str(src), "--method", "oidn"]
+    cmd += ["--out", str(out), "--preview", str(png), "--exposure", "1.5", "--threads", "1"]
+    subprocess.run(cmd, check=True, env=venv_env, capture_output=True, timeout=120)
+    denoised = exr.read_rgb(out)
+    noisy = np.dstack([color["R"], color["G"], color["B"]])
+    assert np.mean((denoised - clean) ** 2) < np.mean((noisy - clean) ** 2) / 4
+    assert exr.read_metadata(out)["method"] == "oidn"
+    from matplotlib.image import imread
+
+    preview = imread(png)
+    assert preview.shape[:2] == (H, W)
+
+
+def test_oidn_aux_from_a_second_file(tmp_path):
+    clean, color, aux = scene_channels()
+    write_by_hand(tmp_path / "color.exr", color)
+    write_by_hand(tmp_path / "aux.exr", aux)
+    out = tmp_path / "out.exr"
+    argv = ["denoise", "--color", str(tmp_path / "color.exr"), "--aux", str(tmp_path / "aux.exr")]
+    assert main([*argv, "--method", "oidn", "--oidn-aux", "--out", str(out)]) == 0
+    noisy = np.dstack([color["R"], color["G"], color["B"]])
+    assert np.mean((exr.read_rgb(out) - clean) ** 2) < np.mean((noisy - clean) ** 2) / 4
+
+
+def run_failing(argv, capsys):
+    """Run the CLI expecting exit code 2; return its single stderr line."""
+    assert main(argv) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    return lines[0]
+
+
+@pytest.mark.parametrize("method", ["final", "srd"])
+def test_model_is_required_for_srd_and_final(tmp_path, capsys, method):
+    _, color, _ = scene_channels()
+    write_by_hand(tmp_path / "c.exr", color)
+    out = tmp_path / "out.exr"
+    line = run_failing(
+        ["denoise", "--color", str(tmp_path / "c.exr"), "--method", method, "--out", str(out)],
+        capsys,
+    )
+    assert f"--method {method} needs --model" in line and not out.exists()
+
+
+def test_missing_model_file_is_named(tmp_path, capsys):
+    _, color, _ = scene_channels()
+    write_by_hand(tmp_path / "c.exr", color)
+    out = tmp_path / "out.exr"
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--model", str(tmp_path / "nope.onnx")]
+    line = run_failing([*argv, "--out", str(out)], capsys)
+    assert "nope.onnx: no such model file" in line and not out.exists()
+
+
+def test_wrong_channel_names_are_listed(tmp_path, capsys):
+    h = np.zeros((4, 4))
+    write_by_hand(tmp_path / "lower.exr", {"r": h, "g": h, "b": h})
+    out = tmp_path / "out.exr"
+    argv = [
+        "denoise",
+        "--color",
+        str(tmp_path / "lower.exr"),
+        "--method",
+        "oidn",
+        "--out",
+        str(out),
+    ]
+    line = run_failing(argv, capsys)
+    assert "lower.exr: missing channel(s) R, G, B (file has: b, g, r)" in line and not out.exists()
+
+
+def test_missing_oidn_aux_feature_names_file_feature_and_hint(tmp_path, capsys):
+    _, color, aux = scene_channels()
+    write_by_hand(tmp_path / "c.exr", {**color, "albedo.R": aux["albedo.R"]})
+    out = tmp_path / "out.exr"
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn", "--oidn-aux"]
+    line = run_failing([*argv, "--out", str(out)], capsys)
+    assert "c.exr: missing channel(s) albedo.G, albedo.B" in line
+    assert "'albedo' feature" in line and "--aux" in line and not out.exists()
+
+
+def test_size_mismatch_between_color_and_aux(tmp_path, capsys):
+    _, color, _ = scene_channels()
+    _, _, aux = scene_channels(h=H + 1)
+    write_by_hand(tmp_path / "c.exr", color)
+    write_by_hand(tmp_path / "a.exr", aux)
+    out = tmp_path / "out.exr"
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--aux", str(tmp_path / "a.exr")]
+    line = run_failing([*argv, "--method", "oidn", "--oidn-aux", "--out", str(out)], capsys)
+    assert f"c.exr is {W}×{H}" in line and f"a.exr is {W}×{H + 1}" in line and not out.exists()
+
+
+def test_unreadable_and_missing_files(tmp_path, capsys):
+    bad = tmp_path / "garbage.exr"
+    bad.write_bytes(b"not an exr at all")
+    out = tmp_path / "out.exr"
+    line = run_failing(
+        ["denoise", "--color", str(bad), "--method", "oidn", "--out", str(out)], capsys
+    )
+    assert "garbage.exr: not a readable EXR file" in line
+    line = run_failing(
+        ["denoise", "--color", str(tmp_path / "none.exr"), "--method", "oidn", "--out", str(out)],
+        capsys,
+    )
+    assert "none.exr: no such file" in line and not out.exists()
+
+
+def test_failed_preview_leaves_no_exr(tmp_path):
+    _, color, _ = scene_channels()
+    write_by_hand(tmp_path / "c.exr", color)
+    out = tmp_path / "out.exr"
+    (tmp_path / "blocked").write_text("a file where the preview's folder should be")
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn", "--out", str(out)]
+    with pytest.raises(OSError):
+        main([*argv, "--preview", str(tmp_path / "blocked" / "p.png")])
+    assert not out.exists()
+
+
+def test_nan_in_foreign_input_is_counted_and_output_finite(tmp_path, caplog):
+    _, color, _ = scene_channels()
+    color["G"] = color["G"].copy()
+    color["G"][3, 3] = np.nan
+    write_by_hand(tmp_path / "c.exr", color)
+    out = tmp_path / "out.exr"
+    assert (
+        main(["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn", "--out", str(out)])
+        == 0
+    )
+    assert "c.exr color: 1 NaN" in caplog.text
+    assert np.isfinite(exr.read_rgb(out)).all()
+
+
+def test_help_lists_every_option(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["denoise", "--help"])
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    for option in (
+        "--color",
+        "--aux",
+        "--model",
+        "--method",
+        "--out",
+        "--preview",
+        "--exposure",
+        "--domain",
+        "--quality",
+        "--oidn-aux",
+        "--threads",
+    ):
+        assert option in text
+    assert "albedo.R" in text and "N.X" in text

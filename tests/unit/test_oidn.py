@@ -1,0 +1,170 @@
+"""MCd (OIDN): sanitizing, the luminance-preserving gamut map, denoising, the CLI, OptiX probe."""
+
+import logging
+import os
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from specdenoise import color, exr
+from specdenoise.__main__ import main
+from specdenoise.oidn import denoise_oidn, into_nonnegative_gamut, optix_available
+from specdenoise.sanitize import MAX_ABS, sanitize
+
+pixels = st.integers(1, 40).flatmap(
+    lambda n: arrays(np.float32, (1, n, 3), elements=st.floats(-50, 1e6, width=32))
+)
+
+
+def test_sanitize_fills_non_finite_values_from_their_neighbourhood(caplog):
+    image = np.arange(48, dtype=np.float32).reshape(4, 4, 3)
+    image[1, 1, 0], image[2, 2, 1], image[3, 0, 2] = np.nan, np.inf, -np.inf
+    original = image.copy()
+    with caplog.at_level(logging.WARNING):
+        clean, replaced = sanitize(image, "x.exr color")
+    assert (replaced.nan, replaced.posinf, replaced.neginf, replaced.clipped) == (1, 1, 1, 0)
+    assert "x.exr color: 1 NaN, 1 +Inf, 1 -Inf" in caplog.text
+    finite = np.where(np.isfinite(original), original, np.nan)
+    assert clean[1, 1, 0] == np.nanmedian(finite[0:3, 0:3, 0])
+    assert clean[2, 2, 1] == np.nanmedian(finite[1:4, 1:4, 1])
+    assert clean[3, 0, 2] == np.nanmedian(finite[2:4, 0:2, 2])  # a corner: 3 neighbours
+    assert np.array_equal(np.isnan(image), np.isnan(original))  # input untouched
+    ok = np.isfinite(original)
+    assert np.array_equal(clean[ok], original[ok])
+
+
+def test_sanitize_all_nan_becomes_zero_and_huge_values_are_clipped():
+    clean, replaced = sanitize(np.full((1, 1, 3), np.nan), "x")
+    assert np.array_equal(clean, np.zeros((1, 1, 3))) and replaced.nan == 3
+    clean, replaced = sanitize(np.array([[3e38, -3e38, 1e6]], np.float32), "x")  # H×W
+    assert replaced.clipped == 2 and replaced.total == 2
+    assert np.array_equal(clean, np.array([[MAX_ABS, -MAX_ABS, 1e6]], np.float32))
+
+
+def test_sanitize_clean_image_is_silent_and_unchanged(caplog):
+    image = np.random.default_rng(0).normal(size=(3, 5, 3)).astype(np.float32)
+    with caplog.at_level(logging.WARNING):
+        clean, replaced = sanitize(image, "x")
+    assert replaced.total == 0 and caplog.text == "" and np.array_equal(clean, image)
+
+
+@settings(max_examples=80, deadline=None)
+@given(pixels)
+def test_gamut_map_keeps_luminance_and_removes_negatives(rgb):
+    mapped = into_nonnegative_gamut(rgb)
+    y = color.luminance(rgb)
+    assert mapped.min() >= 0
+    positive = y > 0
+    np.testing.assert_allclose(color.luminance(mapped)[positive], y[positive], rtol=1e-5, atol=1e-5)
+    assert np.all(mapped[~positive] == 0)
+    inside = (rgb >= 0).all(axis=-1)
+    np.testing.assert_allclose(mapped[inside], rgb[inside], rtol=1e-6)
+
+
+def test_gamut_map_only_desaturates_toward_gray():
+    rgb = np.array([[[1.0, 0.2, -0.3]]], np.float32)
+    mapped = into_nonnegative_gamut(rgb)[0, 0]
+    y = color.luminance(rgb)[0, 0]
+    assert mapped[2] == pytest.approx(0.0, abs=1e-7)
+    # Same direction from gray, shorter: mapped − Y = t·(rgb − Y) with 0 < t < 1.
+    t = (mapped - y) / (rgb[0, 0] - y)
+    assert np.allclose(t, t[0], atol=1e-6) and 0 < t[0] < 1
+
+
+def noisy_constant(value=0.5, shape=(48, 64), sigma=0.2, seed=0):
+    rng = np.random.default_rng(seed)
+    clean = np.full((*shape, 3), value, np.float32)
+    return clean, (clean + rng.normal(0, sigma, clean.shape)).astype(np.float32)
+
+
+def test_oidn_removes_most_of_the_noise_and_keeps_the_level():
+    clean, noisy = noisy_constant()
+    out, seconds = denoise_oidn(noisy)
+    assert out.shape == noisy.shape and out.dtype == np.float32 and seconds > 0
+    assert np.mean((out - clean) ** 2) < np.mean((noisy - clean) ** 2) / 4
+    assert float(out.mean()) == pytest.approx(0.5, rel=0.05)
+
+
+def test_oidn_with_albedo_and_normal_runs_and_denoises():
+    clean, noisy = noisy_constant()
+    albedo = np.full_like(noisy, 0.7)
+    normal = np.zeros_like(noisy)
+    normal[..., 2] = 1.0
+    out, _ = denoise_oidn(noisy, albedo, normal, quality="fast")
+    assert np.mean((out - clean) ** 2) < np.mean((noisy - clean) ** 2) / 4
+
+
+def test_oidn_input_with_nan_inf_gives_finite_output_and_a_warning(caplog):
+    clean, noisy = noisy_constant()
+    noisy[5, 5, 0], noisy[10, 10, :], noisy[20, 30, 2] = np.nan, np.inf, -np.inf
+    with caplog.at_level(logging.WARNING):
+        out, _ = denoise_oidn(noisy, source="n.exr")
+    assert np.isfinite(out).all()
+    assert "n.exr color: 1 NaN, 3 +Inf, 1 -Inf" in caplog.text
+    # No blob where the +Inf pixel was (a large finite cap would leave one).
+    assert float(out[5:16, 5:16].mean()) == pytest.approx(0.5, abs=0.05)
+    assert (
+        np.mean((out - clean) ** 2)
+        < np.mean((np.nan_to_num(noisy, posinf=0.0, neginf=0.0) - clean) ** 2) / 4
+    )
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 7), (5, 1), (3, 2), (17, 9)])
+def test_oidn_odd_sizes(shape):
+    out, _ = denoise_oidn(np.full((*shape, 3), 0.3, np.float32))
+    assert out.shape == (*shape, 3) and np.isfinite(out).all()
+
+
+def test_oidn_hdr_1e6_and_all_negative_input():
+    out, _ = denoise_oidn(np.full((8, 8, 3), 1e6, np.float32))
+    assert float(out.mean()) == pytest.approx(1e6, rel=0.01)
+    out, _ = denoise_oidn(np.full((8, 8, 3), -1.0, np.float32))  # Y < 0: black, not an error
+    assert np.isfinite(out).all() and np.abs(out).max() < 1e-3
+
+
+def test_oidn_argument_errors():
+    x = np.zeros((2, 2, 3), np.float32)
+    with pytest.raises(ValueError, match="quality"):
+        denoise_oidn(x, quality="best")
+    with pytest.raises(ValueError, match="albedo"):
+        denoise_oidn(x, normal=x)
+
+
+def test_denoise_oidn_cli_writes_exr_with_time_and_inherited_metadata(tmp_path):
+    _, noisy = noisy_constant(shape=(12, 20))
+    src = tmp_path / "noisy.exr"
+    exr.write_exr(
+        src, exr.unstack(noisy, exr.COLOR), {"scene": "box", "spp": 64, "render_seconds": 9.0}
+    )
+    aux = tmp_path / "aux.exr"
+    albedo = exr.unstack(np.full_like(noisy, 0.5), exr.ALBEDO)
+    normal = exr.unstack(np.dstack([np.zeros((12, 20, 2)), np.ones((12, 20, 1))]), exr.NORMAL)
+    exr.write_exr(aux, {**albedo, **normal, "Z": np.ones((12, 20))})
+    out = tmp_path / "oidn.exr"
+    argv = ["denoise-oidn", "--noisy", str(src), "--aux", str(aux), "--threads", "1"]
+    assert main([*argv, "--quality", "fast", "--out", str(out)]) == 0
+    meta = exr.read_metadata(out)
+    assert meta["denoise_seconds"] > 0 and meta["method"] == "oidn" and meta["oidn_aux"] == 1
+    assert (meta["scene"], meta["spp"], meta["oidn_quality"]) == ("box", 64, "fast")
+    assert "render_seconds" not in meta
+    assert exr.read_rgb(out).shape == (12, 20, 3)
+
+
+def test_denoise_oidn_cli_bad_input_exits_2_without_output(tmp_path, capsys):
+    src = tmp_path / "gray.exr"
+    exr.write_exr(src, {"Y": np.zeros((4, 4))})
+    out = tmp_path / "oidn.exr"
+    assert main(["denoise-oidn", "--noisy", str(src), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "gray.exr" in err and "R, G, B" in err
+    assert not out.exists()
+
+
+def test_optix_probe_answers_truthfully():
+    status = optix_available()
+    assert bool(status) is status.available and status.reason
+    if not os.path.exists("/dev/nvidiactl"):  # no NVIDIA driver: OptiX cannot be there
+        assert not status and status.reason.startswith("not available on this machine")
