@@ -15,6 +15,7 @@ STAGES = {
     "render": "specdenoise.render",
     "split": "specdenoise.split",
     "noise-floor": "specdenoise.noise_floor",
+    "preview": "specdenoise.preview",
     "denoise-oidn": "specdenoise.oidn",
     "compose": "specdenoise.compose",
     "denoise": "specdenoise.denoise_cli",

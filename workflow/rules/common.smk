@@ -212,8 +212,17 @@ def evaluate_outputs():
 # --- Scene previews (preview.smk): input functions below this line ------------
 
 
+def get_preview_inputs(wildcards):
+    """The first view's noisy render at the scene's lowest spp, and its reference."""
+    base = RENDERS.format(scene=wildcards.scene, view=views_of(wildcards.scene)[0])
+    return {
+        "noisy": f"{base}/noisy_{spp_ladder_of(wildcards.scene)[0]}spp.exr",
+        "reference": f"{base}/reference.exr",
+    }
+
+
 def preview_outputs():
-    return []
+    return [f"{RESULTS}/previews/{scene}.png" for scene in SCENES]
 
 
 # --- All targets ----------------------------------------------------------------
