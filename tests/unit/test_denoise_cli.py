@@ -7,6 +7,7 @@ import numpy as np
 import OpenEXR
 import pytest
 
+from specdenoise import color as colour
 from specdenoise import exr
 from specdenoise.__main__ import main
 
@@ -66,6 +67,70 @@ def test_oidn_aux_from_a_second_file(tmp_path):
     assert main([*argv, "--method", "oidn", "--oidn-aux", "--out", str(out)]) == 0
     noisy = np.dstack([color["R"], color["G"], color["B"]])
     assert np.mean((exr.read_rgb(out) - clean) ** 2) < np.mean((noisy - clean) ** 2) / 4
+
+
+@pytest.fixture(scope="module")
+def onnx_path(tmp_path_factory):
+    """A small untrained SRd model exported through the SRd stage's own API."""
+    import torch
+
+    from specdenoise.export import export
+    from specdenoise.model import build_model
+    from specdenoise.train import run_config, save_model
+
+    folder = tmp_path_factory.mktemp("model")
+    cfg = run_config({}, seed=0, spp=1, realizations=1, views=[])
+    torch.manual_seed(0)
+    save_model(folder, build_model(cfg["architecture"]), cfg)
+    export(folder, folder / "srd.onnx")
+    return folder / "srd.onnx"
+
+
+def test_final_takes_luminance_from_oidn_and_chroma_from_srd(tmp_path, onnx_path):
+    _, color, aux = scene_channels()
+    src = tmp_path / "c.exr"
+    write_by_hand(src, {**color, **aux})
+    outs = {m: tmp_path / f"{m}.exr" for m in ("final", "srd", "oidn")}
+    for method, out in outs.items():
+        argv = ["denoise", "--color", str(src), "--model", str(onnx_path), "--method", method]
+        assert main([*argv, "--domain", "linear", "--threads", "1", "--out", str(out)]) == 0
+    final, srd, oidn = (colour.rgb_to_yuv(exr.read_rgb(outs[m])) for m in ("final", "srd", "oidn"))
+    np.testing.assert_allclose(final[..., 0], oidn[..., 0], atol=1e-5)
+    np.testing.assert_allclose(final[..., 1:], srd[..., 1:], atol=1e-5)
+    meta = exr.read_metadata(outs["final"])
+    assert meta["method"] == "final" and meta["compose_domain"] == "linear"
+    parts = meta["srd_seconds"] + meta["oidn_seconds"] + meta["compose_seconds"]
+    assert meta["denoise_seconds"] == pytest.approx(parts)
+
+
+def test_srd_method_matches_the_model_and_reads_aux_from_a_second_file(tmp_path, onnx_path):
+    from specdenoise.infer import load_srd
+
+    _, color, aux = scene_channels()
+    write_by_hand(tmp_path / "c.exr", color)
+    write_by_hand(tmp_path / "a.exr", aux)
+    out = tmp_path / "srd.exr"
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--aux", str(tmp_path / "a.exr")]
+    assert main([*argv, "--model", str(onnx_path), "--method", "srd", "--out", str(out)]) == 0
+    model = load_srd(onnx_path, threads=1)
+    inputs = exr.read_features(tmp_path / "a.exr", model.features[1:])
+    inputs["color"] = exr.read_rgb(tmp_path / "c.exr")
+    np.testing.assert_allclose(exr.read_rgb(out), model.denoise(inputs), rtol=1e-5, atol=1e-6)
+
+
+def test_feature_the_model_needs_is_missing(tmp_path, capsys, onnx_path):
+    _, color, aux = scene_channels()
+    write_by_hand(tmp_path / "c.exr", color)
+    out = tmp_path / "out.exr"
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--model", str(onnx_path)]
+    line = run_failing([*argv, "--out", str(out)], capsys)
+    assert "c.exr: missing channel(s) albedo.R, albedo.G, albedo.B" in line
+    assert "'albedo' feature" in line and "pass --aux" in line and not out.exists()
+    del aux["Z"]
+    write_by_hand(tmp_path / "a.exr", aux)
+    line = run_failing([*argv, "--aux", str(tmp_path / "a.exr"), "--out", str(out)], capsys)
+    assert "a.exr: missing channel(s) Z" in line and "'depth' feature" in line
+    assert "pass --aux" not in line and not out.exists()
 
 
 def run_failing(argv, capsys):
