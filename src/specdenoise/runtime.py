@@ -235,6 +235,7 @@ def plot(rows: list[dict], scene: str, png: str, svg: str) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     metric = rows[0]["error_metric"]
     ladder = [r for r in rows if r["method"].startswith("noisy_")]
@@ -274,6 +275,14 @@ def plot(rows: list[dict], scene: str, png: str, svg: str) -> None:
             )
             if r["method"] == "final" and math.isfinite(r["equal_error_seconds"]):
                 ax.plot([r["seconds"], r["equal_error_seconds"]], [r["error"]] * 2, ":", color=c)
+                if r["extrapolated"]:  # the fitted-slope continuation of the ladder
+                    end = min(ladder, key=lambda p: abs(math.log(p["error"] / r["error"])))
+                    ax.plot(
+                        [end["seconds"], r["equal_error_seconds"]],
+                        [end["error"], r["error"]],
+                        "--",
+                        color="0.3",
+                    )
                 ax.plot(
                     r["equal_error_seconds"],
                     r["error"],
@@ -284,6 +293,9 @@ def plot(rows: list[dict], scene: str, png: str, svg: str) -> None:
                 )
     ax.set_xscale("log")
     ax.set_yscale("log")
+    ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+    ax.xaxis.set_minor_locator(matplotlib.ticker.LogLocator(subs=(2.0, 5.0)))
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
     ax.set_xlabel("wall-clock seconds (render + denoise)")
     ax.set_ylabel(f"{metric} vs reference")
     ax.set_title(f"{scene}: error against run time")

@@ -143,11 +143,35 @@ properties:
     additionalProperties: false
     default: {}
     description: OIDN luminance denoising and YUV composition.
-    properties: {}
+    properties:
+      oidn_quality:
+        type: string
+        enum: [high, balanced, fast, default]
+        default: high
+        description: OIDN filter quality (pyoidn's quality argument; CPU "default" is high).
+      oidn_aux:
+        type: boolean
+        default: false
+        description: Also give OIDN the albedo and normal features (for comparison); false is the method as designed, OIDN on the noisy color alone.
+      oidn_threads:
+        type: integer
+        minimum: 1
+        default: 1
+        description: Threads of one denoise_oidn job (views are small; jobs run side by side).
+      compose_domain:
+        type: string
+        enum: [linear, display]
+        default: linear
+        description: "YUV of the linear HDR values, or of display-encoded values (the scene's exposure + sRGB OETF, with an invertible log shoulder above 1), decoded back to linear."
   evaluate:
     # Section owned by the evaluation stage (workflow/rules/evaluate.smk).
     type: object
     additionalProperties: false
     default: {}
     description: Metrics, tables, error against run time and the report.
-    properties: {}
+    properties:
+      runtime_metric:
+        type: string
+        enum: [mse, mse_sum3, relmse, flip, luma_mse, chroma_mse]
+        default: relmse
+        description: "Error of the error-against-run-time study and the equal-error speedup: one of the per-view metrics (relmse: linear relative MSE, ε = 0.01)."
