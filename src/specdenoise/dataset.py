@@ -78,7 +78,9 @@ def check_crop(views: list[View], crop: int) -> None:
     for view in views:
         h, w = view.target.shape[:2]
         if h < crop or w < crop:
-            raise SpecdenoiseError(f"view {view.name} is {w}×{h} px, smaller than train.crop={crop}")
+            raise SpecdenoiseError(
+                f"view {view.name} is {w}×{h} px, smaller than train.crop={crop}"
+            )
 
 
 def sample_batch(views: list[View], features, batch_size: int, crop: int, rng: np.random.Generator):
@@ -115,4 +117,6 @@ def centre_batch(views: list[View], crop: int):
 
 def to_tensor(images: list[np.ndarray]) -> torch.Tensor:
     """List of H×W×C arrays → N×C×H×W float32 tensor."""
-    return torch.from_numpy(np.ascontiguousarray(np.stack(images).transpose(0, 3, 1, 2), dtype=np.float32))
+    return torch.from_numpy(
+        np.ascontiguousarray(np.stack(images).transpose(0, 3, 1, 2), dtype=np.float32)
+    )

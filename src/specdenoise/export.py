@@ -39,9 +39,16 @@ def to_onnx_bytes(model: torch.nn.Module, in_channels: int) -> bytes:
     with warnings.catch_warnings():
         # The TorchScript exporter (no onnxscript dependency) warns about its own deprecation.
         warnings.simplefilter("ignore")
-        torch.onnx.export(model, (example,), buffer, dynamo=False, opset_version=OPSET,
-                          input_names=[INPUT], output_names=[OUTPUT],
-                          dynamic_axes={INPUT: dynamic, OUTPUT: dynamic})
+        torch.onnx.export(
+            model,
+            (example,),
+            buffer,
+            dynamo=False,
+            opset_version=OPSET,
+            input_names=[INPUT],
+            output_names=[OUTPUT],
+            dynamic_axes={INPUT: dynamic, OUTPUT: dynamic},
+        )
     return buffer.getvalue()
 
 
@@ -66,7 +73,9 @@ def export(model_dir: str | Path, out_path: str | Path, seed: int = 0) -> float:
     x = np.random.default_rng(seed).uniform(0.0, 1.0, (1, in_channels, 45, 70)).astype(np.float32)
     diff = parity(model, onnx_bytes, x)
     if diff > PARITY_TOLERANCE:
-        raise SpecdenoiseError(f"{out_path}: onnxruntime differs from torch by {diff:.3g} (> {PARITY_TOLERANCE})")
+        raise SpecdenoiseError(
+            f"{out_path}: onnxruntime differs from torch by {diff:.3g} (> {PARITY_TOLERANCE})"
+        )
     with atomic_path(out_path) as tmp:
         tmp.write_bytes(onnx_bytes)
     log.info("wrote %s (opset %d); torch vs onnxruntime max abs diff %.3g", out_path, OPSET, diff)

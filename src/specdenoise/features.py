@@ -99,7 +99,9 @@ def check_shapes(inputs: dict[str, np.ndarray], features) -> tuple[int, int]:
     """(H, W) shared by all features; a missing feature or a wrong shape is a clear error."""
     missing = [f for f in features if f not in inputs]
     if missing:
-        raise SpecdenoiseError(f"missing input feature(s) {missing}; this model needs {list(features)}")
+        raise SpecdenoiseError(
+            f"missing input feature(s) {missing}; this model needs {list(features)}"
+        )
     shape = None
     for f in features:
         a = np.asarray(inputs[f])
@@ -107,14 +109,20 @@ def check_shapes(inputs: dict[str, np.ndarray], features) -> tuple[int, int]:
         if a.ndim == 2 and expected_c == 1:
             a = a[..., None]
         if a.ndim != 3 or a.shape[-1] != expected_c or a.shape[0] < 1 or a.shape[1] < 1:
-            raise SpecdenoiseError(f"feature {f!r}: expected an H×W×{expected_c} image, got shape {np.shape(inputs[f])}")
+            raise SpecdenoiseError(
+                f"feature {f!r}: expected an H×W×{expected_c} image, got shape {np.shape(inputs[f])}"
+            )
         if shape is not None and a.shape[:2] != shape:
-            raise SpecdenoiseError(f"feature {f!r} is {a.shape[:2]}, but {features[0]!r} is {shape}")
+            raise SpecdenoiseError(
+                f"feature {f!r} is {a.shape[:2]}, but {features[0]!r} is {shape}"
+            )
         shape = a.shape[:2]
     return shape
 
 
-def network_input(inputs: dict[str, np.ndarray], features, transform: dict = DEFAULT_TRANSFORM) -> np.ndarray:
+def network_input(
+    inputs: dict[str, np.ndarray], features, transform: dict = DEFAULT_TRANSFORM
+) -> np.ndarray:
     """Sanitize, transform and stack the features into one H×W×C float32 array."""
     check_shapes(inputs, features)
     parts = []

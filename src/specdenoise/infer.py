@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import onnxruntime as ort
+from onnxruntime.capi.onnxruntime_pybind11_state import Fail, InvalidProtobuf
 
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.exr import COLOR, read_exr, read_features, stack, write_rgb
@@ -62,7 +63,9 @@ def blend_weights(length: int, overlap: int, first: bool, last: bool) -> np.ndar
 def tiled(fn, image: np.ndarray, tile: int, overlap: int) -> np.ndarray:
     """Apply ``fn`` (h×w×C → h×w×K) to overlapping tiles of ``image`` and blend the results."""
     if tile < 1 or overlap < 0 or 2 * overlap > tile:
-        raise SpecdenoiseError(f"tile={tile}, overlap={overlap}: need tile ≥ 1 and 0 ≤ 2·overlap ≤ tile")
+        raise SpecdenoiseError(
+            f"tile={tile}, overlap={overlap}: need tile ≥ 1 and 0 ≤ 2·overlap ≤ tile"
+        )
     h, w = image.shape[:2]
     ys, xs = tile_starts(h, tile, overlap), tile_starts(w, tile, overlap)
     total, weight = None, np.zeros((h, w, 1), dtype=np.float32)
@@ -92,7 +95,9 @@ class SRd:
             self.transform = json.loads(meta["specdenoise:transform"])
             self.architecture = json.loads(meta["specdenoise:architecture"])
         except (KeyError, json.JSONDecodeError) as exc:
-            raise SpecdenoiseError(f"{source}: not an SRd model (metadata {exc} missing or broken)") from None
+            raise SpecdenoiseError(
+                f"{source}: not an SRd model (metadata {exc} missing or broken)"
+            ) from None
         self.input_name = session.get_inputs()[0].name
 
     def run_network(self, x: np.ndarray) -> np.ndarray:
@@ -100,8 +105,12 @@ class SRd:
         batch = np.ascontiguousarray(x.transpose(2, 0, 1)[None], dtype=np.float32)
         return self.session.run(None, {self.input_name: batch})[0][0].transpose(1, 2, 0)
 
-    def denoise(self, inputs: dict[str, np.ndarray], tile: int = DEFAULT_TILE,
-                overlap: int = DEFAULT_OVERLAP) -> np.ndarray:
+    def denoise(
+        self,
+        inputs: dict[str, np.ndarray],
+        tile: int = DEFAULT_TILE,
+        overlap: int = DEFAULT_OVERLAP,
+    ) -> np.ndarray:
         x = network_input(inputs, self.features, self.transform)
         return color_inverse(tiled(self.run_network, x, tile, overlap), self.transform)
 
@@ -117,20 +126,28 @@ def load_srd(onnx_path: str | Path, threads: int = 0, optimization: str = "all")
     options.graph_optimization_level = OPTIMIZATION_LEVELS[optimization]
     try:
         session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-    except Exception as exc:  # onnxruntime raises its own exception types for unreadable files
+    except (InvalidProtobuf, Fail) as exc:
         raise SpecdenoiseError(f"{path}: not a loadable ONNX model ({exc})") from None
     return SRd(session, str(path))
 
 
-def denoise_files(model: SRd, noisy: str | Path, aux: str | Path, out: str | Path,
-                  tile: int = DEFAULT_TILE, overlap: int = DEFAULT_OVERLAP) -> None:
+def denoise_files(
+    model: SRd,
+    noisy: str | Path,
+    aux: str | Path,
+    out: str | Path,
+    tile: int = DEFAULT_TILE,
+    overlap: int = DEFAULT_OVERLAP,
+) -> None:
     inputs = {"color": stack(read_exr(noisy), COLOR, noisy)}
     aux_features = tuple(f for f in model.features if f != "color")
     if aux_features:
         inputs.update(read_features(aux, aux_features))
         if inputs[aux_features[0]].shape[:2] != inputs["color"].shape[:2]:
-            raise SpecdenoiseError(f"{aux}: size {inputs[aux_features[0]].shape[:2]} differs from "
-                                   f"{noisy}'s {inputs['color'].shape[:2]}")
+            raise SpecdenoiseError(
+                f"{aux}: size {inputs[aux_features[0]].shape[:2]} differs from "
+                f"{noisy}'s {inputs['color'].shape[:2]}"
+            )
     write_rgb(out, model.denoise(inputs, tile, overlap))
 
 
@@ -147,4 +164,6 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    denoise_files(load_srd(args.model, args.threads), args.noisy, args.aux, args.out, args.tile, args.overlap)
+    denoise_files(
+        load_srd(args.model, args.threads), args.noisy, args.aux, args.out, args.tile, args.overlap
+    )

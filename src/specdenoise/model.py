@@ -67,7 +67,9 @@ class UNet(nn.Module):
         if kernel_size < 1 or kernel_size % 2 == 0:
             raise SpecdenoiseError(f"kernel_size must be odd and positive, got {kernel_size}")
         if in_channels < 3:
-            raise SpecdenoiseError(f"the first 3 input channels must be color, got {in_channels} channels")
+            raise SpecdenoiseError(
+                f"the first 3 input channels must be color, got {in_channels} channels"
+            )
         self.head, self.kernel_size = head, kernel_size
         c0, c1, c2, c3, c4 = ENCODER_CHANNELS
         self.enc0 = nn.Sequential(Conv(in_channels, c0), Conv(c0, c0))

@@ -69,7 +69,7 @@ def ms_ssim_settings(crop: int) -> tuple[int, list[float]]:
     win = 11 if crop > 160 else 7
     if crop < win:
         raise SpecdenoiseError(f"train.crop={crop} is smaller than the MS-SSIM window ({win} px)")
-    levels = min(len(MS_SSIM_WEIGHTS), 1 + int(math.floor(math.log2(crop / win))))
+    levels = min(len(MS_SSIM_WEIGHTS), 1 + math.floor(math.log2(crop / win)))
     weights = np.array(MS_SSIM_WEIGHTS[:levels])
     return win, list(weights / weights.sum())
 
@@ -91,9 +91,13 @@ def ms_ssim(x: torch.Tensor, y: torch.Tensor, win_size: int, weights: list[float
     return torch.prod(stacked ** w.view(-1, 1, 1), dim=0).mean()
 
 
-def srd_loss(output: torch.Tensor, target: torch.Tensor, win_size: int, weights: list[float]) -> torch.Tensor:
+def srd_loss(
+    output: torch.Tensor, target: torch.Tensor, win_size: int, weights: list[float]
+) -> torch.Tensor:
     """0.8·(1 − MS-SSIM) + 0.2·L1, in the transformed color space."""
-    return 0.8 * (1.0 - ms_ssim(output, target, win_size, weights)) + 0.2 * F.l1_loss(output, target)
+    return 0.8 * (1.0 - ms_ssim(output, target, win_size, weights)) + 0.2 * F.l1_loss(
+        output, target
+    )
 
 
 def run_config(train_cfg: dict, seed: int, spp: int, realizations: int, views: list[str]) -> dict:
@@ -103,18 +107,29 @@ def run_config(train_cfg: dict, seed: int, spp: int, realizations: int, views: l
     return {
         "features": features,
         "transform": {**DEFAULT_TRANSFORM, "exposure": float(cfg["exposure"])},
-        "architecture": {"in_channels": input_channels(features), "head": cfg["head"], "kernel_size": cfg["kernel_size"]},
-        "training": {k: cfg[k] for k in ("epochs", "steps_per_epoch", "batch_size", "crop", "lr", "val_views")},
+        "architecture": {
+            "in_channels": input_channels(features),
+            "head": cfg["head"],
+            "kernel_size": cfg["kernel_size"],
+        },
+        "training": {
+            k: cfg[k]
+            for k in ("epochs", "steps_per_epoch", "batch_size", "crop", "lr", "val_views")
+        },
         "seed": int(seed),
         "data": {"spp": int(spp), "realizations": int(realizations), "views": sorted(views)},
     }
 
 
-def split_validation(view_dirs: list[str], val_views: int, seed: int) -> tuple[list[str], list[str]]:
+def split_validation(
+    view_dirs: list[str], val_views: int, seed: int
+) -> tuple[list[str], list[str]]:
     """(training, validation) view folders: a fixed, seeded subset of the training views."""
     view_dirs = sorted(view_dirs)
     if len(view_dirs) < val_views + 1:
-        raise SpecdenoiseError(f"need more than train.val_views={val_views} training views, got {len(view_dirs)}")
+        raise SpecdenoiseError(
+            f"need more than train.val_views={val_views} training views, got {len(view_dirs)}"
+        )
     order = np.random.default_rng(seed_for(seed, "train", "validation")).permutation(len(view_dirs))
     val = sorted(view_dirs[i] for i in order[:val_views])
     return [v for v in view_dirs if v not in val], val
@@ -139,8 +154,17 @@ def save_checkpoint(path: Path, state: dict) -> None:
         torch.save(state, tmp)
 
 
-def train(view_dirs: list[str], out_dir: str | Path, train_cfg: dict, seed: int, spp: int,
-          realizations: int, threads: int = 1, max_steps: int | None = None, progress: bool = True) -> dict:
+def train(
+    view_dirs: list[str],
+    out_dir: str | Path,
+    train_cfg: dict,
+    seed: int,
+    spp: int,
+    realizations: int,
+    threads: int = 1,
+    max_steps: int | None = None,
+    progress: bool = True,
+) -> dict:
     """Train (or resume) into ``out_dir``; returns the run summary. ``max_steps`` stops
     early after that many steps in total (the run is then resumable, not finished)."""
     torch.set_num_threads(max(1, threads))
@@ -152,7 +176,13 @@ def train(view_dirs: list[str], out_dir: str | Path, train_cfg: dict, seed: int,
     val_views = [load_view(v, spp, realizations, features, transform) for v in val_dirs]
     check_crop(train_views + val_views, tcfg["crop"])
     win, weights = ms_ssim_settings(tcfg["crop"])
-    log.info("training on %s, validating on %s; MS-SSIM window %d, %d scales", train_dirs, val_dirs, win, len(weights))
+    log.info(
+        "training on %s, validating on %s; MS-SSIM window %d, %d scales",
+        train_dirs,
+        val_dirs,
+        win,
+        len(weights),
+    )
 
     torch.manual_seed(seed_for(seed, "train", "init"))
     model = build_model(cfg["architecture"])
@@ -172,9 +202,17 @@ def train(view_dirs: list[str], out_dir: str | Path, train_cfg: dict, seed: int,
         log.info("resuming %s at step %d of %d", checkpoint, step, total)
 
     def state_dict() -> dict:
-        return {"epoch": step // tcfg["steps_per_epoch"], "step": step, "model": model.state_dict(),
-                "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
-                "rng": torch.get_rng_state(), "history": history, "epoch_loss_sum": epoch_sum, "config": cfg}
+        return {
+            "epoch": step // tcfg["steps_per_epoch"],
+            "step": step,
+            "model": model.state_dict(),
+            "optimizer": optimizer.state_dict(),
+            "scheduler": scheduler.state_dict(),
+            "rng": torch.get_rng_state(),
+            "history": history,
+            "epoch_loss_sum": epoch_sum,
+            "config": cfg,
+        }
 
     stop = total if max_steps is None else min(total, max_steps)
     bar = tqdm(total=total, initial=step, desc="train SRd", unit="step", disable=not progress)
@@ -199,10 +237,21 @@ def train(view_dirs: list[str], out_dir: str | Path, train_cfg: dict, seed: int,
                 vx, vy = centre_batch(val_views, tcfg["crop"])
                 val_loss = srd_loss(model(vx), vy, win, weights).item()
             model.train()
-            history.append({"epoch": step // tcfg["steps_per_epoch"], "step": step,
-                            "train_loss": epoch_sum / tcfg["steps_per_epoch"], "val_loss": val_loss,
-                            "lr": scheduler.get_last_lr()[0]})
-            log.info("epoch %d: train %.4f, validation %.4f", history[-1]["epoch"], history[-1]["train_loss"], val_loss)
+            history.append(
+                {
+                    "epoch": step // tcfg["steps_per_epoch"],
+                    "step": step,
+                    "train_loss": epoch_sum / tcfg["steps_per_epoch"],
+                    "val_loss": val_loss,
+                    "lr": scheduler.get_last_lr()[0],
+                }
+            )
+            log.info(
+                "epoch %d: train %.4f, validation %.4f",
+                history[-1]["epoch"],
+                history[-1]["train_loss"],
+                val_loss,
+            )
             epoch_sum = 0.0
             save_checkpoint(checkpoint, state_dict())
     bar.close()
@@ -211,8 +260,13 @@ def train(view_dirs: list[str], out_dir: str | Path, train_cfg: dict, seed: int,
         log.info("stopped at step %d of %d (step budget); rerun to resume", step, total)
         return {"step": step, "total_steps": total, "finished": False, "history": history}
     save_checkpoint(checkpoint, state_dict())
-    summary = {**cfg, "step": step, "total_steps": total, "finished": True,
-               "validation_views": [Path(v).name for v in val_dirs]}
+    summary = {
+        **cfg,
+        "step": step,
+        "total_steps": total,
+        "finished": True,
+        "validation_views": [Path(v).name for v in val_dirs],
+    }
     save_model(out_dir, model, summary)
     write_loss_curve(out_dir, history)
     return {**summary, "history": history}
@@ -268,13 +322,27 @@ def load_trained(model_dir: str | Path) -> tuple[UNet, dict]:
 
 def add_parser(sub) -> None:
     p = sub.add_parser("train", help="train SRd on training views (resumes from OUT/checkpoint.pt)")
-    p.add_argument("--views", nargs="+", required=True, help="training view folders (render outputs)")
+    p.add_argument(
+        "--views", nargs="+", required=True, help="training view folders (render outputs)"
+    )
     p.add_argument("--spp", type=int, required=True, help="input spp of the noisy renders")
-    p.add_argument("--realizations", type=int, required=True, help="noisy realizations per view (incl. the main one)")
-    p.add_argument("--config", default="{}", help="JSON of the config's train section (defaults filled in)")
+    p.add_argument(
+        "--realizations",
+        type=int,
+        required=True,
+        help="noisy realizations per view (incl. the main one)",
+    )
+    p.add_argument(
+        "--config", default="{}", help="JSON of the config's train section (defaults filled in)"
+    )
     p.add_argument("--seed", type=int, required=True, help="the config's root seed")
     p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps in total (resumable)")
+    p.add_argument(
+        "--max-steps",
+        type=int,
+        default=None,
+        help="stop after this many steps in total (resumable)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--out", required=True, help="model folder")
     p.set_defaults(func=run)
@@ -283,5 +351,14 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> None:
     cfg = json.loads(args.config)
     cfg = {k: v for k, v in cfg.items() if k in DEFAULTS}
-    train(args.views, args.out, cfg, args.seed, args.spp, args.realizations, threads=args.threads,
-          max_steps=args.max_steps, progress=not args.no_progress)
+    train(
+        args.views,
+        args.out,
+        cfg,
+        args.seed,
+        args.spp,
+        args.realizations,
+        threads=args.threads,
+        max_steps=args.max_steps,
+        progress=not args.no_progress,
+    )

@@ -38,8 +38,7 @@ def test_negative_values_keep_their_sign():
 
 
 @settings(max_examples=50, deadline=None)
-@given(arrays(np.float32, (4, 3), elements=st.floats(-1e6, 1e6, width=32)),
-       st.floats(0.01, 100.0))
+@given(arrays(np.float32, (4, 3), elements=st.floats(-1e6, 1e6, width=32)), st.floats(0.01, 100.0))
 def test_color_round_trip_any_finite_value(rgb, exposure):
     transform = {**DEFAULT_TRANSFORM, "exposure": exposure}
     back = color_inverse(color_forward(rgb, transform), transform)

@@ -25,21 +25,28 @@ SPP = 4
 CONFIG = {"epochs": 2, "steps_per_epoch": 3, "batch_size": 2, "crop": 16, "lr": 2e-3}
 
 
+def rgb_channels(rgb):
+    return {c: rgb[..., i] for i, c in enumerate("RGB")}
+
+
 def write_view(folder, seed, size=(20, 24), realizations=2):
     """A synthetic view: a coloured gradient reference, noisy copies, flat aux."""
     rng = np.random.default_rng(seed)
     h, w = size
     yy, xx = np.mgrid[0:h, 0:w] / max(h, w)
     reference = np.stack([xx, yy, 0.5 * np.ones_like(xx)], axis=-1).astype(np.float32) * 2.0
-    channels = lambda rgb: {c: rgb[..., i] for i, c in enumerate("RGB")}  # noqa: E731
-    write_exr(folder / "reference.exr", channels(reference))
+    write_exr(folder / "reference.exr", rgb_channels(reference))
     for k in range(realizations):
         noisy = reference * rng.exponential(1.0, reference.shape).astype(np.float32) - 0.01
         name = f"noisy_{SPP}spp.exr" if k == 0 else f"noisy_{SPP}spp_r{k}.exr"
-        write_exr(folder / name, channels(noisy))
+        write_exr(folder / name, rgb_channels(noisy))
     aux = {f"albedo.{c}": np.full((h, w), 0.6, np.float32) for c in "RGB"}
-    aux |= {"N.X": np.zeros((h, w), np.float32), "N.Y": np.zeros((h, w), np.float32),
-            "N.Z": np.ones((h, w), np.float32), "Z": (1.0 + xx).astype(np.float32)}
+    aux |= {
+        "N.X": np.zeros((h, w), np.float32),
+        "N.Y": np.zeros((h, w), np.float32),
+        "N.Z": np.ones((h, w), np.float32),
+        "Z": (1.0 + xx).astype(np.float32),
+    }
     write_exr(folder / "aux.exr", aux)
     return str(folder)
 
@@ -168,7 +175,13 @@ def test_resume_with_another_feature_set_is_refused(views, tmp_path):
 
 
 def test_kpcn_head_and_reduced_features_train(views, tmp_path):
-    cfg = {**CONFIG, "epochs": 1, "steps_per_epoch": 1, "head": "kpcn", "features": ["color", "depth"]}
+    cfg = {
+        **CONFIG,
+        "epochs": 1,
+        "steps_per_epoch": 1,
+        "head": "kpcn",
+        "features": ["color", "depth"],
+    }
     summary = run(views, tmp_path, cfg=cfg)
     assert summary["architecture"]["in_channels"] == 4 and summary["architecture"]["head"] == "kpcn"
 

@@ -1,0 +1,180 @@
+"""SRd export and onnxruntime inference: parity, metadata, tiling, robustness."""
+
+import itertools
+
+import numpy as np
+import onnx
+import pytest
+import torch
+
+from specdenoise.__main__ import main
+from specdenoise.errors import SpecdenoiseError
+from specdenoise.export import PARITY_TOLERANCE, export
+from specdenoise.exr import read_rgb, write_exr
+from specdenoise.features import DEFAULT_FEATURES, network_input
+from specdenoise.infer import blend_weights, load_srd, tile_starts, tiled
+from specdenoise.model import build_model
+from specdenoise.train import load_trained, run_config, save_model
+
+
+def make_model_dir(folder, **train_cfg):
+    cfg = run_config(train_cfg, seed=0, spp=1, realizations=1, views=[])
+    torch.manual_seed(0)
+    save_model(folder, build_model(cfg["architecture"]), cfg)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def onnx_path(tmp_path_factory):
+    folder = make_model_dir(tmp_path_factory.mktemp("model"))
+    export(folder, folder / "srd.onnx")
+    return folder / "srd.onnx"
+
+
+def scene(h, w, seed=0):
+    """A synthetic render: smooth colours with multiplicative noise, plain aux."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:h, 0:w] / max(h, w, 1)
+    clean = np.stack([xx, yy, 1 - xx], axis=-1) * 3.0
+    return {
+        "color": (clean * rng.exponential(1.0, clean.shape)).astype(np.float32),
+        "albedo": np.full((h, w, 3), 0.5, np.float32),
+        "normal": np.dstack([np.zeros((h, w)), np.zeros((h, w)), np.ones((h, w))]).astype(
+            np.float32
+        ),
+        "depth": (2.0 + yy[..., None]).astype(np.float32),
+    }
+
+
+@pytest.mark.parametrize("head", ["direct", "kpcn"])
+def test_export_parity_on_random_input(tmp_path, head):
+    diff = export(make_model_dir(tmp_path, head=head), tmp_path / "m.onnx")
+    assert diff <= PARITY_TOLERANCE
+
+
+def test_parity_on_a_synthetic_render(onnx_path):
+    model = load_srd(onnx_path, threads=1)
+    torch_model, _ = load_trained(onnx_path.parent)
+    x = network_input(scene(37, 61), model.features, model.transform)
+    with torch.no_grad():
+        expected = (
+            torch_model(torch.from_numpy(x.transpose(2, 0, 1)[None].copy()))[0]
+            .numpy()
+            .transpose(1, 2, 0)
+        )
+    assert np.abs(model.run_network(x) - expected).max() <= PARITY_TOLERANCE
+
+
+def test_metadata_alone_describes_the_model(onnx_path):
+    props = {p.key: p.value for p in onnx.load(str(onnx_path)).metadata_props}
+    assert {"specdenoise:features", "specdenoise:transform", "specdenoise:architecture"} <= set(
+        props
+    )
+    assert onnx.load(str(onnx_path)).opset_import[0].version == 17
+    model = load_srd(onnx_path)
+    assert model.features == DEFAULT_FEATURES
+    assert model.transform["color"] == "signed_log1p"
+
+
+def test_denoise_shapes_and_odd_sizes(onnx_path):
+    model = load_srd(onnx_path, threads=1)
+    for h, w in [(1, 1), (3, 50), (33, 17)]:
+        out = model.denoise(scene(h, w))
+        assert out.shape == (h, w, 3) and out.dtype == np.float32
+        assert np.all(np.isfinite(out))
+
+
+def test_missing_features_are_named(onnx_path):
+    inputs = scene(8, 8)
+    del inputs["albedo"], inputs["depth"]
+    with pytest.raises(SpecdenoiseError, match="albedo.*depth"):
+        load_srd(onnx_path).denoise(inputs)
+
+
+def test_nan_inf_and_huge_values_give_finite_output(onnx_path):
+    inputs = scene(20, 20)
+    inputs["color"][0, 0] = np.nan
+    inputs["color"][1, 1] = np.inf
+    inputs["color"][2, 2] = 1e6
+    with pytest.warns(UserWarning, match="replaced 6 NaN/Inf"):
+        out = load_srd(onnx_path).denoise(inputs)
+    assert np.all(np.isfinite(out))
+
+
+@pytest.mark.parametrize(
+    "length,tile,overlap", [(100, 32, 8), (32, 32, 8), (7, 32, 8), (65, 16, 8)]
+)
+def test_tiles_cover_the_axis(length, tile, overlap):
+    starts = tile_starts(length, tile, overlap)
+    covered = np.zeros(length, bool)
+    for s in starts:
+        covered[s : s + tile] = True
+    assert covered.all() and starts[-1] + min(tile, length) == length
+    assert all(b - a <= tile - overlap for a, b in itertools.pairwise(starts))
+
+
+def test_blend_weights_ramp_only_toward_neighbours():
+    w = blend_weights(32, 8, first=True, last=False)
+    assert w[0] == 1.0 and w[-1] < 0.1 and w.min() > 0
+    assert np.all(blend_weights(32, 8, first=True, last=True) == 1.0)
+
+
+def test_tiling_is_exact_for_a_pointwise_function():
+    image = np.random.default_rng(0).random((45, 70, 4)).astype(np.float32)
+    out = tiled(lambda t: t[..., :3] * 2.0 + 1.0, image, tile=16, overlap=4)
+    np.testing.assert_allclose(out, image[..., :3] * 2.0 + 1.0, rtol=1e-6)
+
+
+def test_tiny_tiles_match_one_tile(onnx_path):
+    model = load_srd(onnx_path, threads=1)
+    inputs = scene(64, 80, seed=1)
+    whole = model.denoise(inputs, tile=512, overlap=32)
+    tiles = model.denoise(inputs, tile=48, overlap=16)
+    # Tiles see less context than the whole frame, so they agree closely, not exactly.
+    rel = np.abs(tiles - whole).mean() / np.abs(whole).mean()
+    assert rel < 0.02
+
+
+def test_bad_tiling_is_refused(onnx_path):
+    with pytest.raises(SpecdenoiseError, match="overlap"):
+        load_srd(onnx_path).denoise(scene(8, 8), tile=16, overlap=9)
+
+
+def test_denoise_srd_cli(onnx_path, tmp_path, capsys):
+    inputs = scene(12, 18)
+    write_exr(tmp_path / "noisy.exr", {c: inputs["color"][..., i] for i, c in enumerate("RGB")})
+    aux = {f"albedo.{c}": inputs["albedo"][..., i] for i, c in enumerate("RGB")}
+    aux |= {f"N.{c}": inputs["normal"][..., i] for i, c in enumerate("XYZ")} | {
+        "Z": inputs["depth"][..., 0]
+    }
+    write_exr(tmp_path / "aux.exr", aux)
+    argv = [
+        "denoise-srd",
+        "--model",
+        str(onnx_path),
+        "--noisy",
+        str(tmp_path / "noisy.exr"),
+        "--aux",
+        str(tmp_path / "aux.exr"),
+        "--out",
+        str(tmp_path / "out.exr"),
+        "--threads",
+        "1",
+    ]
+    assert main(argv) == 0
+    np.testing.assert_allclose(
+        read_rgb(tmp_path / "out.exr"), load_srd(onnx_path).denoise(inputs), rtol=1e-6
+    )
+    # An aux file without the normal channels: a one-line error naming file and channels.
+    del aux["N.X"]
+    write_exr(tmp_path / "aux.exr", aux)
+    assert main(argv) == 2
+    assert "aux.exr" in capsys.readouterr().err and not (tmp_path / "out2.exr").exists()
+
+
+def test_not_a_model_file(tmp_path):
+    with pytest.raises(SpecdenoiseError, match="no such"):
+        load_srd(tmp_path / "missing.onnx")
+    (tmp_path / "junk.onnx").write_bytes(b"not onnx")
+    with pytest.raises(SpecdenoiseError, match="junk.onnx"):
+        load_srd(tmp_path / "junk.onnx")
