@@ -196,10 +196,33 @@ def srd_outputs():
 
 
 # --- OIDN + composition stage (denoise.smk): input functions below this line --
+DENOISED = f"{RESULTS}/denoised/{{scene}}/{{view}}"
+
+
+def get_oidn_inputs(wildcards):
+    """The input-spp noisy render, and the aux render when OIDN also gets albedo + normal."""
+    base = RENDERS.format(scene=wildcards.scene, view=wildcards.view)
+    files = {"noisy": f"{base}/noisy_{config['render']['input_spp']}spp.exr"}
+    if config["denoise"]["oidn_aux"]:
+        files["aux"] = f"{base}/aux.exr"
+    return files
+
+
+def oidn_aux_option(wildcards, input):
+    return f"--aux {input.aux}" if config["denoise"]["oidn_aux"] else ""
+
+
+def scene_exposure(wildcards):
+    return scene_config(wildcards.scene)["exposure"]
 
 
 def denoise_outputs():
-    return []
+    return [
+        f"{DENOISED.format(scene=s, view=v)}/{method}.exr"
+        for s in SCENES
+        for v in test_views(s)
+        for method in ("oidn", "final")
+    ]
 
 
 # --- Evaluation stage (evaluate.smk): input functions below this line ---------

@@ -1,1 +1,50 @@
 # Stage rules: see workflow/rules/common.smk for input functions.
+# MCd: OIDN on the noisy color of each test view (luminance), then the YUV
+# composition with SRd's output (chroma): Y from oidn.exr, U,V from srd.exr.
+
+
+rule denoise_oidn:
+    input:
+        unpack(get_oidn_inputs),
+    output:
+        f"{DENOISED}/oidn.exr",
+    log:
+        f"{LOGS}/denoise_oidn/{{scene}}/{{view}}.log",
+    benchmark:
+        f"{BENCHMARKS}/denoise_oidn/{{scene}}/{{view}}.tsv"
+    conda:
+        "../../envs/denoise.yaml"
+    threads: config["denoise"]["oidn_threads"]
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    params:
+        aux=oidn_aux_option,
+        quality=config["denoise"]["oidn_quality"],
+    shell:
+        "specdenoise denoise-oidn --noisy {input.noisy} {params.aux} --quality {params.quality}"
+        " --threads {threads} --out {output} > {log} 2>&1"
+
+
+rule compose:
+    input:
+        srd=SRD_DENOISED,
+        oidn=f"{DENOISED}/oidn.exr",
+    output:
+        f"{DENOISED}/final.exr",
+    log:
+        f"{LOGS}/compose/{{scene}}/{{view}}.log",
+    benchmark:
+        f"{BENCHMARKS}/compose/{{scene}}/{{view}}.tsv"
+    conda:
+        "../../envs/denoise.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    params:
+        domain=config["denoise"]["compose_domain"],
+        exposure=scene_exposure,
+    shell:
+        "specdenoise compose --srd {input.srd} --oidn {input.oidn} --domain {params.domain}"
+        " --exposure {params.exposure} --out {output} > {log} 2>&1"
