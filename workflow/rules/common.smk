@@ -226,10 +226,128 @@ def denoise_outputs():
 
 
 # --- Evaluation stage (evaluate.smk): input functions below this line ---------
+# Also used here: DENOISED and scene_exposure (denoise section), SRD_MODEL (SRd section).
+EVAL_METRICS = f"{RESULTS}/metrics/{{scene}}/{{view}}"
+TABLES = f"{RESULTS}/tables"
+DENOISED_METHODS = ("srd", "oidn", "final")
+
+
+def get_ladder_renders(wildcards):
+    return [
+        f"{RENDERS.format(**wildcards)}/noisy_{spp}spp.exr"
+        for spp in spp_ladder_of(wildcards.scene)
+    ]
+
+
+def ladder_images(wildcards, input):
+    """NAME=PATH arguments of the noisy ladder, e.g. noisy_64spp=…/noisy_64spp.exr."""
+    return " ".join(
+        f"noisy_{spp}spp={path}"
+        for spp, path in zip(spp_ladder_of(wildcards.scene), input.noisy, strict=True)
+    )
+
+
+def get_denoised(wildcards):
+    return {m: f"{DENOISED.format(**wildcards)}/{m}.exr" for m in DENOISED_METHODS}
+
+
+def view_metrics_files(scene):
+    files = []
+    for view in test_views(scene):
+        base = EVAL_METRICS.format(scene=scene, view=view)
+        files += [f"{base}/noisy.json", f"{base}/denoised.json"]
+    return files
+
+
+def noise_floor_metrics_files(scene):
+    return [
+        f"{EVAL_METRICS.format(scene=scene, view=view)}/noise_floor.json"
+        for view in noise_floor_views(scene)
+    ]
+
+
+def get_scene_metrics(wildcards):
+    return {
+        "metrics": view_metrics_files(wildcards.scene),
+        "noise_floor": noise_floor_metrics_files(wildcards.scene),
+    }
+
+
+def get_all_metrics(wildcards):
+    return {
+        "metrics": [f for s in SCENES for f in view_metrics_files(s)],
+        "noise_floor": [f for s in SCENES for f in noise_floor_metrics_files(s)],
+        "runtime": [f"{TABLES}/runtime_{s}.csv" for s in SCENES],
+    }
+
+
+def runtime_plan(scene):
+    """The benchmark TSVs whose wall times add up to each method's time, per view:
+    {method: {view: [tsv, ...]}}. Final = noisy input + aux + SRd + OIDN + composition.
+    """
+
+    def bench(rule, view, **more):
+        return rule.benchmark.format(scene=scene, view=view, **more)
+
+    spp_in = config["render"]["input_spp"]
+    times = {}
+    for spp in spp_ladder_of(scene):
+        times[f"noisy_{spp}spp"] = {
+            v: [bench(rules.render_noisy, v, spp=spp)] for v in test_views(scene)
+        }
+    for v in test_views(scene):
+        noisy = bench(rules.render_noisy, v, spp=spp_in)
+        aux = bench(rules.render_aux, v)
+        srd = bench(rules.denoise_srd, v)
+        oidn = bench(rules.denoise_oidn, v)
+        times.setdefault("srd", {})[v] = [noisy, aux, srd]
+        # OIDN reads the aux render only when denoise.oidn_aux is set.
+        oidn_inputs = [noisy, aux] if config["denoise"]["oidn_aux"] else [noisy]
+        times.setdefault("oidn", {})[v] = oidn_inputs + [oidn]
+        times.setdefault("final", {})[v] = [
+            noisy,
+            aux,
+            srd,
+            oidn,
+            bench(rules.compose, v),
+        ]
+    times["reference"] = {
+        v: [bench(rules.render_reference, v, ref="reference")]
+        for v in noise_floor_views(scene)
+    }
+    return {
+        "input_spp": spp_in,
+        "reference_spp": reference_spp_of(scene),
+        "ladder": spp_ladder_of(scene),
+        "times": times,
+    }
+
+
+def get_runtime_benchmarks(wildcards):
+    plan = runtime_plan(wildcards.scene)
+    return sorted(
+        {p for views in plan["times"].values() for ps in views.values() for p in ps}
+    )
+
+
+def runtime_plan_json(wildcards):
+    return json.dumps(runtime_plan(wildcards.scene), sort_keys=True)
 
 
 def evaluate_outputs():
-    return []
+    files = [
+        f"{TABLES}/{name}.{ext}"
+        for name in ("table1", "table2")
+        for ext in ("csv", "md")
+    ]
+    files += [f"{RESULTS}/summary.md", f"{RESULTS}/report/loss.png"]
+    for scene in SCENES:
+        files += [f"{TABLES}/runtime_{scene}.{ext}" for ext in ("csv", "md")]
+        files += [
+            f"{RESULTS}/plots/error_vs_time_{scene}.{ext}" for ext in ("png", "svg")
+        ]
+        files += [f"{RESULTS}/figures/{scene}/{view}.png" for view in test_views(scene)]
+    return files
 
 
 # --- Scene previews (preview.smk): input functions below this line ------------
