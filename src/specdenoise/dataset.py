@@ -24,7 +24,8 @@ import torch
 
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.exr import COLOR, read_exr, read_features, stack
-from specdenoise.features import FEATURE_SIZES, color_forward, network_input, sanitize
+from specdenoise.features import FEATURE_SIZES, color_forward, network_input
+from specdenoise.sanitize import sanitize
 
 
 @dataclass
@@ -57,7 +58,7 @@ def load_view(view_dir, spp: int, realizations: int, features, transform: dict) 
                     f"{path}: size {color.shape[:2]} differs from the {name} file's {image.shape[:2]}"
                 )
         inputs.append(network_input({"color": color, **aux}, features, transform))
-    target = color_forward(sanitize(str(files["reference"]), target_rgb), transform)
+    target = color_forward(sanitize(target_rgb, str(files["reference"]))[0], transform)
     return View(Path(view_dir).name, inputs, target)
 
 

@@ -10,7 +10,8 @@ L1/MS-SSIM loss on linear values would be dominated by the few brightest pixels.
   (perceptually even) for highlights. ``exposure`` is a fixed parameter stored
   with the model, not an autoexposure, so training and inference agree by design.
   |x| ≤ 1e6 maps to |y| ≤ 13.8; the inverse clamps |y| to ``log1p(COLOR_MAX)``
-  so that a wild network output cannot overflow to Inf.
+  (the project's finite-value bound, :data:`specdenoise.sanitize.MAX_ABS`) so that
+  a wild network output cannot overflow to Inf.
 * **albedo** → clamped to [0, 1] (a spectral albedo AOV is a noisy estimate and
   can leave that range).
 * **normal** → ``(n + 1) / 2`` in [0, 1]. Background pixels (n = 0) map to 0.5 in
@@ -19,23 +20,23 @@ L1/MS-SSIM loss on linear values would be dominated by the few brightest pixels.
 * **depth** → ``log1p(z) / log1p(max z of the image)`` in [0, 1], per image, so the
   network sees relative depth whatever the scene's scale; background (z = 0) is 0.
 
-NaN/±Inf in any input are replaced by 0 (they carry no usable value; OIDN
-propagates them) with one warning that counts them.
+NaN/±Inf in any input are made finite by :func:`specdenoise.sanitize.sanitize`
+(the rule every denoiser input follows: 3×3 neighbourhood median, one warning
+line that counts them).
 """
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 
 from specdenoise.errors import SpecdenoiseError
+from specdenoise.sanitize import MAX_ABS, sanitize
 
 # Channels per feature, in the order they are stacked into the network input.
 FEATURE_SIZES = {"color": 3, "albedo": 3, "normal": 3, "depth": 1}
 DEFAULT_FEATURES = ("color", "albedo", "normal", "depth")
-# Largest linear magnitude the color curve is built for (and the inverse clamps to).
-COLOR_MAX = 1e6
+# Largest linear magnitude the inverse color curve returns.
+COLOR_MAX = MAX_ABS
 DEFAULT_TRANSFORM = {"color": "signed_log1p", "exposure": 1.0, "color_max": COLOR_MAX}
 
 
@@ -54,17 +55,6 @@ def check_features(features) -> tuple[str, ...]:
 
 def input_channels(features) -> int:
     return sum(FEATURE_SIZES[f] for f in check_features(features))
-
-
-def sanitize(name: str, image: np.ndarray) -> np.ndarray:
-    """float32 copy of ``image`` with NaN/±Inf replaced by 0, warning with their count."""
-    image = np.asarray(image, dtype=np.float32)
-    bad = ~np.isfinite(image)
-    count = int(bad.sum())
-    if count:
-        warnings.warn(f"{name}: replaced {count} NaN/Inf value(s) by 0", stacklevel=2)
-        image = np.where(bad, np.float32(0.0), image)
-    return image
 
 
 def color_forward(rgb: np.ndarray, transform: dict = DEFAULT_TRANSFORM) -> np.ndarray:
@@ -127,7 +117,7 @@ def network_input(
     check_shapes(inputs, features)
     parts = []
     for f in features:
-        a = sanitize(f, inputs[f])
+        a = sanitize(inputs[f], f"SRd input {f}")[0]
         if a.ndim == 2:
             a = a[..., None]
         parts.append(color_forward(a, transform) if f == "color" else FORWARD[f](a))

@@ -91,14 +91,14 @@ def test_missing_features_are_named(onnx_path):
         load_srd(onnx_path).denoise(inputs)
 
 
-def test_nan_inf_and_huge_values_give_finite_output(onnx_path):
+def test_nan_inf_and_huge_values_give_finite_output(onnx_path, caplog):
     inputs = scene(20, 20)
     inputs["color"][0, 0] = np.nan
     inputs["color"][1, 1] = np.inf
     inputs["color"][2, 2] = 1e6
-    with pytest.warns(UserWarning, match="replaced 6 NaN/Inf"):
-        out = load_srd(onnx_path).denoise(inputs)
+    out = load_srd(onnx_path).denoise(inputs)
     assert np.all(np.isfinite(out))
+    assert any("3 NaN, 3 +Inf" in r.getMessage() for r in caplog.records)
 
 
 @pytest.mark.parametrize(

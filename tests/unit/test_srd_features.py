@@ -1,7 +1,5 @@
 """SRd's input/output transforms: exact inversion, bounded outputs, sanitizing."""
 
-import warnings
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -46,9 +44,10 @@ def test_color_round_trip_any_finite_value(rgb, exposure):
 
 
 def test_inverse_clamps_wild_network_outputs():
-    out = color_inverse(np.array([1e4, -1e4, 88.0], dtype=np.float32))
+    out = color_inverse(np.array([1e4, -1e4, 88.0, 13.0], dtype=np.float32))
     assert np.all(np.isfinite(out))
-    assert np.abs(out).max() <= 1e6 * (1 + 1e-5)
+    assert np.abs(out).max() <= 1e30 * (1 + 1e-5)
+    assert out[3] == pytest.approx(np.expm1(13.0), rel=1e-6)
 
 
 def test_normals_map_to_unit_interval_and_background_is_distinct():
@@ -87,19 +86,22 @@ def test_network_input_stacks_features_in_order():
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
-def test_nan_and_inf_are_replaced_with_a_counting_warning(bad):
+def test_nan_and_inf_are_replaced_with_a_counting_warning(bad, caplog):
     data = inputs()
     data["color"][0, 0, 1] = bad
     data["depth"][1, 1, 0] = bad
-    with pytest.warns(UserWarning, match="replaced 1 NaN/Inf"):
-        x = network_input(data, DEFAULT_FEATURES)
+    x = network_input(data, DEFAULT_FEATURES)
     assert np.all(np.isfinite(x))
+    # The neighbours' value, not 0 or a huge number.
+    np.testing.assert_allclose(x[0, 0, 1], x[0, 1, 1])
+    messages = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert any("input color" in m and "replaced" in m for m in messages)
+    assert any("input depth" in m for m in messages)
 
 
-def test_clean_input_does_not_warn():
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        network_input(inputs(1, 1), DEFAULT_FEATURES)
+def test_clean_input_does_not_warn(caplog):
+    network_input(inputs(1, 1), DEFAULT_FEATURES)
+    assert not [r for r in caplog.records if r.levelname == "WARNING"]
 
 
 def test_missing_feature_and_bad_shapes_are_named():
