@@ -11,5 +11,19 @@ render:
 scenes:
   cornell_lamp:
     views: {count: 10}
+  # Caustics through dispersive glass (hero-wavelength collapse): the least converged
+  # references, and a phenomenon the denoisers never train on.
+  dispersion:
+    views: {count: 10}
+    reference_spp: 4096
+    usage: evaluation
+    exposure: 0.7
+  metals:
+    views: {count: 10}
+    # Rough metals converge fast: at 2048 spp two references differ 13x less than a 64-spp render.
+    reference_spp: 1024
+  thin_film:
+    views: {count: 10}
+    exposure: 2.5
 split:
   test_fraction: 0.3

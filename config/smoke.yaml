@@ -12,6 +12,12 @@ render:
 scenes:
   cornell_lamp:
     views: {count: 3}
+  # The one smoke scene with Python plugins (dispersive glass, hero_path integrator);
+  # metals and thin_film use built-in or per-lane code paths that unit tests cover.
+  dispersion:
+    views: {count: 3}
+    usage: evaluation
+    exposure: 0.7
 split:
   test_fraction: 0.34
 train:

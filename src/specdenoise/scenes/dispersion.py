@@ -52,15 +52,17 @@ def build(mode: str) -> dict:
     return {
         "floor": rectangle(t().translate([0, -1, 0]).rotate([1, 0, 0], -90).scale(2.5), diffuse((0.8, 0.8, 0.8))),
         "back": rectangle(t().translate([0, 0.5, -1.2]).scale([2.5, 1.5, 1]), checker),
-        "prism": triangular_prism(0.7, 1.2, glass(FLINT, mode), t().translate([-0.45, -1.0, -0.2]).rotate([0, 1, 0], 90)),
+        "prism": triangular_prism(0.7, 1.2, glass(FLINT, mode), t().translate([-0.45, -1.0, -0.1]).rotate([0, 1, 0], 30)),
         "sphere": {"type": "sphere", "center": [0.55, -0.6, 0.1], "radius": 0.4, "bsdf": glass(CROWN, mode)},
-        # Small and bright: sharp caustics, and the main source of noise.
+        # Small and bright (≈14° radius seen from the prism): caustics, and the main source of noise. A
+        # smaller light gives sharper caustics but references that do not converge:
+        # at r = 0.12 two 2048-spp references differed more than a 64-spp render did.
         "light": {
             "type": "sphere",
-            "center": [-2.2, 0.6, -0.2],
-            "radius": 0.12,
+            "center": [-2.4, 0.9, -0.2],
+            "radius": 0.6,
             "bsdf": diffuse((0, 0, 0)),
-            "emitter": {"type": "area", "radiance": {"type": "d65", "scale": 400.0}},
+            "emitter": {"type": "area", "radiance": {"type": "d65", "scale": 14.0}},
         },
         "sky": {"type": "constant", "radiance": {"type": "d65", "scale": 0.08}},
     }
