@@ -19,7 +19,9 @@ from specdenoise.files import atomic_path
 log = logging.getLogger(__name__)
 
 
-def preview_figure(noisy: np.ndarray, reference: np.ndarray, exposure: float, titles: tuple[str, str], title: str):
+def preview_figure(
+    noisy: np.ndarray, reference: np.ndarray, exposure: float, titles: tuple[str, str], title: str
+):
     """A matplotlib figure: noisy | reference at 1 image pixel per 2×2 screen pixels or more."""
     import matplotlib
 
@@ -28,7 +30,9 @@ def preview_figure(noisy: np.ndarray, reference: np.ndarray, exposure: float, ti
 
     h, w = reference.shape[:2]
     scale = max(2.0, 256.0 / max(h, w))
-    fig, axes = plt.subplots(1, 2, figsize=(2 * w * scale / 100 + 0.2, h * scale / 100 + 0.5), dpi=100)
+    fig, axes = plt.subplots(
+        1, 2, figsize=(2 * w * scale / 100 + 0.2, h * scale / 100 + 0.5), dpi=100
+    )
     for ax, image, label in zip(axes, (noisy, reference), titles):
         ax.imshow(color.to_uint8(color.tonemap(image, exposure)), interpolation="nearest")
         ax.set_title(label, fontsize=9)
@@ -44,7 +48,9 @@ def make_preview(scene: str, noisy_path, reference_path, exposure: float, out) -
     noisy = exr.read_rgb(noisy_path)
     reference = exr.read_rgb(reference_path)
     if noisy.shape != reference.shape:
-        raise SpecdenoiseError(f"{noisy_path}: size {noisy.shape[:2]} differs from {reference_path} {reference.shape[:2]}")
+        raise SpecdenoiseError(
+            f"{noisy_path}: size {noisy.shape[:2]} differs from {reference_path} {reference.shape[:2]}"
+        )
     spp = [exr.read_metadata(p).get("spp", "?") for p in (noisy_path, reference_path)]
     titles = (f"noisy, {spp[0]} spp", f"reference, {spp[1]} spp")
     fig = preview_figure(noisy, reference, exposure, titles, f"{scene} (exposure {exposure:g})")
@@ -58,7 +64,9 @@ def make_preview(scene: str, noisy_path, reference_path, exposure: float, out) -
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("preview", help="tonemapped PNG of a scene: noisy (lowest spp) beside the reference")
+    p = sub.add_parser(
+        "preview", help="tonemapped PNG of a scene: noisy (lowest spp) beside the reference"
+    )
     p.add_argument("--scene", required=True, help="scene name (figure title)")
     p.add_argument("--noisy", required=True, help="noisy EXR (R,G,B)")
     p.add_argument("--reference", required=True, help="reference EXR (R,G,B)")

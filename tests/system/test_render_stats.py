@@ -41,8 +41,16 @@ def scene_dict(mi, objects: dict, integrator: dict, lights: dict) -> dict:
         "sensor": {
             "type": "perspective",
             "fov": 30.0,
-            "to_world": mi.ScalarTransform4f().look_at(origin=[0, 0.6, 4], target=[0, -0.1, 0], up=[0, 1, 0]),
-            "film": {"type": "hdrfilm", "width": SIZE, "height": SIZE, "rfilter": {"type": "box"}, "pixel_format": "rgb"},
+            "to_world": mi.ScalarTransform4f().look_at(
+                origin=[0, 0.6, 4], target=[0, -0.1, 0], up=[0, 1, 0]
+            ),
+            "film": {
+                "type": "hdrfilm",
+                "width": SIZE,
+                "height": SIZE,
+                "rfilter": {"type": "box"},
+                "pixel_format": "rgb",
+            },
             "sampler": {"type": "independent", "sample_count": SPP},
         },
         **objects,
@@ -55,10 +63,18 @@ def lit_floor(mi) -> dict:
     return {
         "floor": {
             "type": "rectangle",
-            "to_world": mi.ScalarTransform4f().translate([0, -0.8, 0]).rotate([1, 0, 0], -90).scale(3),
+            "to_world": mi.ScalarTransform4f()
+            .translate([0, -0.8, 0])
+            .rotate([1, 0, 0], -90)
+            .scale(3),
             "bsdf": {"type": "diffuse"},
         },
-        "light": {"type": "sphere", "center": [1, 2.5, 1], "radius": 0.3, "emitter": {"type": "area", "radiance": {"type": "d65", "scale": 20.0}}},
+        "light": {
+            "type": "sphere",
+            "center": [1, 2.5, 1],
+            "radius": 0.3,
+            "emitter": {"type": "area", "radiance": {"type": "d65", "scale": 20.0}},
+        },
         "sky": {"type": "constant", "radiance": {"type": "d65", "scale": 0.2}},
     }
 
@@ -109,25 +125,41 @@ PLANTED_BUG = {**NO_DISPERSION, "planted_bug_hero_gain": True}
 @pytest.fixture(scope="module")
 def builtin_reference(mi):
     """Built-in dielectric under the stock path tracer, K seeds."""
-    return renders(mi, scene_dict(mi, sphere(BUILTIN_GLASS), {"type": "path", "max_depth": 8}, lit_floor(mi)), 1000)
+    return renders(
+        mi,
+        scene_dict(mi, sphere(BUILTIN_GLASS), {"type": "path", "max_depth": 8}, lit_floor(mi)),
+        1000,
+    )
 
 
 def test_zero_dispersion_matches_builtin_dielectric(mi, builtin_reference, tmp_path):
     # With B = 0 every refraction still collapses to the hero, so this checks the
     # collapse weighting, not only the Fresnel terms.
-    candidate = renders(mi, scene_dict(mi, sphere(NO_DISPERSION), {"type": "hero_path", "max_depth": 8}, lit_floor(mi)), 2000)
+    candidate = renders(
+        mi,
+        scene_dict(mi, sphere(NO_DISPERSION), {"type": "hero_path", "max_depth": 8}, lit_floor(mi)),
+        2000,
+    )
     min_p, threshold, t = welch_min_p(candidate, builtin_reference)
-    print(f"B=0 vs built-in: min p = {min_p:.3g} (Šidák threshold {threshold:.3g}), max |t| = {np.abs(t).max():.2f}")
+    print(
+        f"B=0 vs built-in: min p = {min_p:.3g} (Šidák threshold {threshold:.3g}), max |t| = {np.abs(t).max():.2f}"
+    )
     assert min_p > threshold, dump(tmp_path, "zero_dispersion", candidate, builtin_reference, t)
     np.testing.assert_allclose(candidate.mean(), builtin_reference.mean(), rtol=0.02)
 
 
 def test_planted_per_refraction_gain_is_rejected(mi, builtin_reference):
     """The same test rejects the classic bug: ×4 inside the BSDF at every refraction."""
-    buggy = renders(mi, scene_dict(mi, sphere(PLANTED_BUG), {"type": "hero_path", "max_depth": 8}, lit_floor(mi)), 3000)
+    buggy = renders(
+        mi,
+        scene_dict(mi, sphere(PLANTED_BUG), {"type": "hero_path", "max_depth": 8}, lit_floor(mi)),
+        3000,
+    )
     min_p, threshold, t = welch_min_p(buggy, builtin_reference)
     ratio = buggy.mean() / builtin_reference.mean()
-    print(f"planted bug: min p = {min_p:.3g} (threshold {threshold:.3g}), max |t| = {np.abs(t).max():.1f}, mean ratio {ratio:.2f}")
+    print(
+        f"planted bug: min p = {min_p:.3g} (threshold {threshold:.3g}), max |t| = {np.abs(t).max():.1f}, mean ratio {ratio:.2f}"
+    )
     assert min_p < threshold
     assert ratio > 1.5
 
@@ -140,27 +172,50 @@ def empty_furnace(mi):
 @pytest.mark.parametrize(
     "name, bsdf, integrator",
     [
-        ("dispersive_glass", {"type": "dispersive_dielectric", "cauchy_a": 1.728, "cauchy_b": 13420.0}, "hero_path"),
-        ("soap_film", {"type": "thin_film", "film_ior": 1.33, "thickness_v0": 100.0, "thickness_v1": 900.0}, "path"),
-        ("soap_film_hero", {"type": "thin_film", "film_ior": 1.33, "thickness_v0": 100.0, "thickness_v1": 900.0}, "hero_path"),
+        (
+            "dispersive_glass",
+            {"type": "dispersive_dielectric", "cauchy_a": 1.728, "cauchy_b": 13420.0},
+            "hero_path",
+        ),
+        (
+            "soap_film",
+            {"type": "thin_film", "film_ior": 1.33, "thickness_v0": 100.0, "thickness_v1": 900.0},
+            "path",
+        ),
+        (
+            "soap_film_hero",
+            {"type": "thin_film", "film_ior": 1.33, "thickness_v0": 100.0, "thickness_v1": 900.0},
+            "hero_path",
+        ),
     ],
 )
 def test_white_furnace_is_uniform(mi, empty_furnace, tmp_path, name, bsdf, integrator):
     """A non-absorbing object in a uniform white sky is invisible: every block ≈ the empty sky."""
     # Paths inside glass can bounce many times (total internal reflection): depth
     # must not truncate energy, Russian roulette keeps it unbiased.
-    scene = scene_dict(mi, sphere(bsdf), {"type": integrator, "max_depth": 64, "rr_depth": 16}, white_furnace())
+    scene = scene_dict(
+        mi, sphere(bsdf), {"type": integrator, "max_depth": 64, "rr_depth": 16}, white_furnace()
+    )
     candidate = renders(mi, scene, 5000)
     min_p, threshold, t = welch_min_p(candidate, empty_furnace)
     level = candidate.mean() / empty_furnace.mean()
-    print(f"furnace {name}/{integrator}: mean / sky = {level:.4f}, min p = {min_p:.3g} (threshold {threshold:.3g})")
+    print(
+        f"furnace {name}/{integrator}: mean / sky = {level:.4f}, min p = {min_p:.3g} (threshold {threshold:.3g})"
+    )
     assert min_p > threshold, dump(tmp_path, f"furnace_{name}", candidate, empty_furnace, t)
     assert abs(level - 1.0) < 0.01
 
 
 def test_white_furnace_rejects_planted_bug(mi, empty_furnace):
-    scene = scene_dict(mi, sphere(PLANTED_BUG), {"type": "hero_path", "max_depth": 64, "rr_depth": 16}, white_furnace())
+    scene = scene_dict(
+        mi,
+        sphere(PLANTED_BUG),
+        {"type": "hero_path", "max_depth": 64, "rr_depth": 16},
+        white_furnace(),
+    )
     buggy = renders(mi, scene, 6000)
     min_p, threshold, _ = welch_min_p(buggy, empty_furnace)
-    print(f"furnace planted bug: mean / sky = {buggy.mean() / empty_furnace.mean():.2f}, min p = {min_p:.3g}")
+    print(
+        f"furnace planted bug: mean / sky = {buggy.mean() / empty_furnace.mean():.2f}, min p = {min_p:.3g}"
+    )
     assert min_p < threshold

@@ -10,12 +10,12 @@ from hypothesis import strategies as st
 from specdenoise.variant import mitsuba
 
 mi = mitsuba("llvm_ad_spectral")
-import drjit as dr  # noqa: E402
+import drjit as dr
 
-from specdenoise import plugins  # noqa: E402
-from specdenoise.plugins.dispersive import HERO_ONLY  # noqa: E402
-from specdenoise.plugins.hero_path import collapse_to_hero  # noqa: E402
-from specdenoise.plugins.thin_film import airy_reflectance  # noqa: E402
+from specdenoise import plugins
+from specdenoise.plugins.dispersive import HERO_ONLY
+from specdenoise.plugins.hero_path import collapse_to_hero
+from specdenoise.plugins.thin_film import airy_reflectance
 
 plugins.register()
 WAVELENGTHS = (450.0, 520.0, 600.0, 680.0)
@@ -32,7 +32,9 @@ def interaction(cos_theta: float, wavelengths=WAVELENGTHS, v: float = 0.5):
 
 def sample(bsdf_dict: dict, cos_theta: float, u: float, **kw):
     bsdf = mi.load_dict(bsdf_dict)
-    bs, weight = bsdf.sample(mi.BSDFContext(), interaction(cos_theta, **kw), mi.Float(u), mi.Point2f(0.5, 0.5))
+    bs, weight = bsdf.sample(
+        mi.BSDFContext(), interaction(cos_theta, **kw), mi.Float(u), mi.Point2f(0.5, 0.5)
+    )
     return bs, np.array(weight, dtype=np.float64).ravel(), bsdf
 
 
@@ -54,7 +56,9 @@ def test_cauchy_index_falls_with_wavelength():
 
 
 def test_transmission_keeps_only_the_hero_and_is_unscaled():
-    bs, weight, bsdf = sample({"type": "dispersive_dielectric", "cauchy_a": 1.5, "cauchy_b": 0.0}, 0.8, 0.99)
+    bs, weight, bsdf = sample(
+        {"type": "dispersive_dielectric", "cauchy_a": 1.5, "cauchy_b": 0.0}, 0.8, 0.99
+    )
     assert mi.has_flag(int(np1(bs.sampled_type)), mi.BSDFFlags.DeltaTransmission)
     # Radiance transport: (1 − R)/(1 − R) · η_ti² on the hero; nothing on the other lanes.
     np.testing.assert_allclose(weight, [1 / 1.5**2, 0, 0, 0], rtol=1e-5)
@@ -62,7 +66,12 @@ def test_transmission_keeps_only_the_hero_and_is_unscaled():
 
 
 def test_planted_bug_scales_inside_the_bsdf_and_hides_itself():
-    d = {"type": "dispersive_dielectric", "cauchy_a": 1.5, "cauchy_b": 0.0, "planted_bug_hero_gain": True}
+    d = {
+        "type": "dispersive_dielectric",
+        "cauchy_a": 1.5,
+        "cauchy_b": 0.0,
+        "planted_bug_hero_gain": True,
+    }
     _, weight, bsdf = sample(d, 0.8, 0.99)
     np.testing.assert_allclose(weight[0], 4 / 1.5**2, rtol=1e-5)
     assert np1(bsdf.eval_attribute_1(HERO_ONLY, interaction(0.8))) == 0.0
@@ -87,17 +96,30 @@ def test_total_internal_reflection_reflects_every_lane_fully():
 
 @pytest.mark.parametrize(
     "cauchy_a, cauchy_b, cos_theta",
-    [(1.0, 0.0, 0.7), (1.0 + 1e-7, 0.0, 0.7), (1.5, 1e7, 0.7), (1.5, 4200.0, 1e-7), (1.5, 4200.0, -1e-7), (1.5, 4200.0, 0.0), (1.5, 4200.0, 1.0), (1.5, 4200.0, -1.0)],
+    [
+        (1.0, 0.0, 0.7),
+        (1.0 + 1e-7, 0.0, 0.7),
+        (1.5, 1e7, 0.7),
+        (1.5, 4200.0, 1e-7),
+        (1.5, 4200.0, -1e-7),
+        (1.5, 4200.0, 0.0),
+        (1.5, 4200.0, 1.0),
+        (1.5, 4200.0, -1.0),
+    ],
 )
 @pytest.mark.parametrize("u", [0.0, 0.5, 0.999999])
 def test_dispersive_extremes_are_finite_and_non_negative(cauchy_a, cauchy_b, cos_theta, u):
-    bs, weight, _ = sample({"type": "dispersive_dielectric", "cauchy_a": cauchy_a, "cauchy_b": cauchy_b}, cos_theta, u)
+    bs, weight, _ = sample(
+        {"type": "dispersive_dielectric", "cauchy_a": cauchy_a, "cauchy_b": cauchy_b}, cos_theta, u
+    )
     assert np.isfinite(weight).all() and (weight >= 0).all()
     assert np.isfinite(np.array(bs.wo)).all() and np.isfinite(np1(bs.pdf))
 
 
 def test_index_one_never_reflects():
-    _, weight, _ = sample({"type": "dispersive_dielectric", "cauchy_a": 1.0, "cauchy_b": 0.0}, 0.7, 1e-6)
+    _, weight, _ = sample(
+        {"type": "dispersive_dielectric", "cauchy_a": 1.0, "cauchy_b": 0.0}, 0.7, 1e-6
+    )
     np.testing.assert_allclose(weight, [1.0, 0, 0, 0], rtol=1e-6)
 
 
@@ -107,12 +129,23 @@ def test_collapse_to_hero_multiplies_by_lane_count():
 
 
 def airy(cos0, lam, d, n0, n1, n2) -> float:
-    return np1(airy_reflectance(mi.Float(float(cos0)), mi.Float(float(lam)), mi.Float(float(d)), float(n0), float(n1), float(n2)))
+    return np1(
+        airy_reflectance(
+            mi.Float(float(cos0)),
+            mi.Float(float(lam)),
+            mi.Float(float(d)),
+            float(n0),
+            float(n1),
+            float(n2),
+        )
+    )
 
 
 def test_airy_zero_thickness_is_bare_interface():
     assert airy(1.0, 550.0, 0.0, 1.0, 1.33, 1.0) == pytest.approx(0.0, abs=1e-7)
-    assert airy(1.0, 550.0, 0.0, 1.0, 1.47, 1.6) == pytest.approx(((1 - 1.6) / (1 + 1.6)) ** 2, rel=1e-5)
+    assert airy(1.0, 550.0, 0.0, 1.0, 1.47, 1.6) == pytest.approx(
+        ((1 - 1.6) / (1 + 1.6)) ** 2, rel=1e-5
+    )
 
 
 def test_airy_quarter_wave_coating_cancels_reflection():
@@ -120,7 +153,9 @@ def test_airy_quarter_wave_coating_cancels_reflection():
     n1 = np.sqrt(n2)
     assert airy(1.0, 550.0, 550.0 / (4 * n1), 1.0, n1, n2) == pytest.approx(0.0, abs=1e-6)
     # Half a wave: the film is "absent" again at that wavelength.
-    assert airy(1.0, 550.0, 550.0 / (2 * n1), 1.0, n1, n2) == pytest.approx(((1 - n2) / (1 + n2)) ** 2, rel=1e-4)
+    assert airy(1.0, 550.0, 550.0 / (2 * n1), 1.0, n1, n2) == pytest.approx(
+        ((1 - n2) / (1 + n2)) ** 2, rel=1e-4
+    )
 
 
 def test_airy_soap_film_peak_matches_two_beam_formula():
@@ -128,7 +163,9 @@ def test_airy_soap_film_peak_matches_two_beam_formula():
     # R = 4r²/(1 + r²)², r = 0.33/2.33 (Airy sum of all echoes).
     r = 0.33 / 2.33
     d = 0.5 * 550.0 / (2 * 1.33)
-    assert airy(1.0, 550.0, d, 1.0, 1.33, 1.0) == pytest.approx(4 * r**2 / (1 + r**2) ** 2, rel=1e-4)
+    assert airy(1.0, 550.0, d, 1.0, 1.33, 1.0) == pytest.approx(
+        4 * r**2 / (1 + r**2) ** 2, rel=1e-4
+    )
 
 
 @settings(max_examples=200, deadline=None)
@@ -153,7 +190,7 @@ def test_thin_film_sample_conserves_energy(cos_theta, thickness):
     r = np.array(bsdf.reflectance(si)).ravel()
     expected = np.zeros(4)
     for u in np.linspace(0.0, 0.999, 64):
-        bs, weight = bsdf.sample(mi.BSDFContext(), si, mi.Float(u), mi.Point2f(0.5, 0.5))
+        _, weight = bsdf.sample(mi.BSDFContext(), si, mi.Float(u), mi.Point2f(0.5, 0.5))
         w = np.array(weight).ravel()
         assert np.isfinite(w).all() and (w >= 0).all()
         expected += w / 64

@@ -23,7 +23,9 @@ def pair(tmp_path):
     noisy = reference + rng.normal(0, 0.3, reference.shape).astype(np.float32)
     noisy[0, 0] = [np.nan, np.inf, -1.0]  # broken and out-of-gamut pixels must not crash
     noisy[0, 1] = 1e6
-    return write(tmp_path / "noisy.exr", noisy, 16), write(tmp_path / "reference.exr", reference, 2048)
+    return write(tmp_path / "noisy.exr", noisy, 16), write(
+        tmp_path / "reference.exr", reference, 2048
+    )
 
 
 def test_preview_is_a_png_wider_than_tall(tmp_path, pair):
@@ -54,7 +56,21 @@ def test_size_mismatch_is_one_clear_error_and_no_output(tmp_path, pair):
 
 
 def test_cli_bad_exposure_exits_2(tmp_path, pair, capsys):
-    rc = main(["preview", "--scene", "s", "--noisy", str(pair[0]), "--reference", str(pair[1]), "--exposure", "0", "--out", str(tmp_path / "p.png")])
+    rc = main(
+        [
+            "preview",
+            "--scene",
+            "s",
+            "--noisy",
+            str(pair[0]),
+            "--reference",
+            str(pair[1]),
+            "--exposure",
+            "0",
+            "--out",
+            str(tmp_path / "p.png"),
+        ]
+    )
     assert rc == 2
     assert "exposure" in capsys.readouterr().err
     assert not (tmp_path / "p.png").exists()

@@ -7,8 +7,8 @@ import pytest
 
 from specdenoise.render import render
 from specdenoise.scenes import SCENES, get_scene
-from specdenoise.views import scene_cameras
 from specdenoise.variant import mitsuba
+from specdenoise.views import scene_cameras
 
 LIBRARY = ("cornell_lamp", "dispersion", "metals", "thin_film")
 
@@ -52,7 +52,11 @@ def test_one_pixel_render_of_a_plugin_scene():
 def test_plugin_bsdfs_are_swapped_for_builtins_in_aux_mode():
     mitsuba("llvm_ad_rgb")
     for name in ("dispersion", "thin_film"):
-        types = {v["bsdf"]["type"] for v in get_scene(name).build("aux").values() if isinstance(v, dict) and "bsdf" in v}
+        types = {
+            v["bsdf"]["type"]
+            for v in get_scene(name).build("aux").values()
+            if isinstance(v, dict) and "bsdf" in v
+        }
         assert not types & {"dispersive_dielectric", "thin_film"}, name
 
 
@@ -61,7 +65,9 @@ def colour():
     mitsuba("llvm_ad_spectral")
     from specdenoise.scenes import cornell_lamp, materials
 
-    lamp = materials.illuminant_on_fine_grid(materials.line_spectrum(cornell_lamp.LAMP_LINES_NM, cornell_lamp.LAMP_POWERS))
+    lamp = materials.illuminant_on_fine_grid(
+        materials.line_spectrum(cornell_lamp.LAMP_LINES_NM, cornell_lamp.LAMP_POWERS)
+    )
     return materials, cornell_lamp, lamp
 
 
@@ -70,14 +76,18 @@ def test_paints_are_metamers_under_d65_but_not_under_the_lamp(colour):
     a, b = cornell_lamp.paints()
     assert np.all((a >= 0.0) & (a <= 1.0) & (b >= 0.0) & (b <= 1.0))
     assert np.abs(a - b).max() > 0.2  # genuinely different spectra
-    np.testing.assert_allclose(materials.reflectance_srgb(a), materials.reflectance_srgb(b), atol=1e-6)
+    np.testing.assert_allclose(
+        materials.reflectance_srgb(a), materials.reflectance_srgb(b), atol=1e-6
+    )
     under_lamp = materials.reflectance_srgb(a, lamp), materials.reflectance_srgb(b, lamp)
     assert np.abs(under_lamp[0] - under_lamp[1]).max() > 0.2
 
 
 def test_reflectance_srgb_of_white_is_white(colour):
     materials, _, _ = colour
-    np.testing.assert_allclose(materials.reflectance_srgb(np.ones_like(materials.GRID_NM)), 1.0, atol=0.01)
+    np.testing.assert_allclose(
+        materials.reflectance_srgb(np.ones_like(materials.GRID_NM)), 1.0, atol=0.01
+    )
 
 
 def test_metameric_pair_needs_room_inside_the_bounds(colour):

@@ -31,7 +31,9 @@ def register() -> None:
     if variant in _registered:
         return
     if variant not in SPECTRAL_VARIANTS:
-        raise SpecdenoiseError(f"specdenoise plugins need a spectral variant {SPECTRAL_VARIANTS}, not {variant!r}")
+        raise SpecdenoiseError(
+            f"specdenoise plugins need a spectral variant {SPECTRAL_VARIANTS}, not {variant!r}"
+        )
     from specdenoise.plugins import dispersive, hero_path, thin_film
 
     mi.register_bsdf("dispersive_dielectric", lambda props: dispersive.DispersiveDielectric(props))

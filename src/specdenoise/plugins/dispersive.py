@@ -33,7 +33,12 @@ class DispersiveDielectric(mi.BSDF):
                 f"(got {self.cauchy_a}, {self.cauchy_b}, {self.ext_ior})"
             )
         reflection = mi.BSDFFlags.DeltaReflection | mi.BSDFFlags.FrontSide | mi.BSDFFlags.BackSide
-        transmission = mi.BSDFFlags.DeltaTransmission | mi.BSDFFlags.FrontSide | mi.BSDFFlags.BackSide | mi.BSDFFlags.NonSymmetric
+        transmission = (
+            mi.BSDFFlags.DeltaTransmission
+            | mi.BSDFFlags.FrontSide
+            | mi.BSDFFlags.BackSide
+            | mi.BSDFFlags.NonSymmetric
+        )
         self.m_components = [reflection, transmission]
         self.m_flags = reflection | transmission
 
@@ -78,7 +83,9 @@ class DispersiveDielectric(mi.BSDF):
         bs.eta = dr.select(reflect, 1.0, eta_it)
         bs.sampled_component = dr.select(reflect, mi.UInt32(0), mi.UInt32(1))
         bs.sampled_type = dr.select(
-            reflect, mi.UInt32(+mi.BSDFFlags.DeltaReflection), mi.UInt32(+mi.BSDFFlags.DeltaTransmission)
+            reflect,
+            mi.UInt32(+mi.BSDFFlags.DeltaReflection),
+            mi.UInt32(+mi.BSDFFlags.DeltaTransmission),
         )
         weight = dr.select(reflect, reflect_weight, transmit_weight)
         valid = active & (prob > 0)

@@ -46,7 +46,9 @@ class HeroPathIntegrator(mi.SamplingIntegrator):
         mi.SamplingIntegrator.__init__(self, props)
         max_depth = int(props.get("max_depth", 8))
         if max_depth < -1 or max_depth == 0:
-            raise ValueError(f"hero_path: max_depth must be -1 (unbounded) or >= 1, got {max_depth}")
+            raise ValueError(
+                f"hero_path: max_depth must be -1 (unbounded) or >= 1, got {max_depth}"
+            )
         self.max_depth = 0xFFFFFFFF if max_depth == -1 else max_depth
         self.rr_depth = int(props.get("rr_depth", 5))
         if self.rr_depth < 1:
@@ -67,7 +69,9 @@ class HeroPathIntegrator(mi.SamplingIntegrator):
         bsdf_delta_prev = mi.Bool(True)
 
         while dr.hint(active, label="hero_path"):
-            si = scene.ray_intersect(ray, ray_flags=mi.RayFlags.All, coherent=depth == 0, active=active)
+            si = scene.ray_intersect(
+                ray, ray_flags=mi.RayFlags.All, coherent=depth == 0, active=active
+            )
             bsdf = si.bsdf(ray)
 
             # Emission hit by the previous BSDF sample, MIS-weighted against emitter sampling.
@@ -80,7 +84,9 @@ class HeroPathIntegrator(mi.SamplingIntegrator):
 
             # Emitter sampling.
             active_em = active_next & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
-            ds, em_weight = scene.sample_emitter_direction(si, sampler.next_2d(active_next), True, active_em)
+            ds, em_weight = scene.sample_emitter_direction(
+                si, sampler.next_2d(active_next), True, active_em
+            )
             active_em &= ds.pdf != 0.0
             wo = si.to_local(ds.d)
             bsdf_val, bsdf_pdf = bsdf.eval_pdf(bsdf_ctx, si, wo, active_em)
@@ -88,8 +94,16 @@ class HeroPathIntegrator(mi.SamplingIntegrator):
             L += dr.select(active_em, beta * mis_em * bsdf_val * em_weight, 0.0)
 
             # BSDF sampling; the first hero-only event collapses the path.
-            bs, bsdf_weight = bsdf.sample(bsdf_ctx, si, sampler.next_1d(active_next), sampler.next_2d(active_next), active_next)
-            hero_only = active_next & ~collapsed & (bsdf.eval_attribute_1(HERO_ONLY, si, active_next) > 0.0)
+            bs, bsdf_weight = bsdf.sample(
+                bsdf_ctx,
+                si,
+                sampler.next_1d(active_next),
+                sampler.next_2d(active_next),
+                active_next,
+            )
+            hero_only = (
+                active_next & ~collapsed & (bsdf.eval_attribute_1(HERO_ONLY, si, active_next) > 0.0)
+            )
             hero_only &= mi.has_flag(bs.sampled_type, mi.BSDFFlags.Transmission)
             bsdf_weight = dr.select(hero_only, collapse_to_hero(bsdf_weight), bsdf_weight)
             collapsed |= hero_only

@@ -67,7 +67,9 @@ class ThinFilm(mi.BSDF):
                 f"(got ext {self.ext_ior}, film {self.film_ior}, substrate {self.substrate_ior})"
             )
         if min(self.thickness_v0, self.thickness_v1) < 0:
-            raise ValueError(f"thin_film: thicknesses must be >= 0 nm (got {self.thickness_v0}, {self.thickness_v1})")
+            raise ValueError(
+                f"thin_film: thicknesses must be >= 0 nm (got {self.thickness_v0}, {self.thickness_v1})"
+            )
         self.free_standing = self.substrate_ior == self.ext_ior
         sides = mi.BSDFFlags.FrontSide | mi.BSDFFlags.BackSide
         components = [mi.BSDFFlags.DeltaReflection | sides]
@@ -81,7 +83,14 @@ class ThinFilm(mi.BSDF):
         cos_theta = mi.Frame3f.cos_theta(si.wi)
         return mi.Spectrum(
             [
-                airy_reflectance(cos_theta, si.wavelengths[j], thickness, self.ext_ior, self.film_ior, self.substrate_ior)
+                airy_reflectance(
+                    cos_theta,
+                    si.wavelengths[j],
+                    thickness,
+                    self.ext_ior,
+                    self.film_ior,
+                    self.substrate_ior,
+                )
                 for j in range(mi.MI_WAVELENGTH_SAMPLES)
             ]
         )
@@ -91,7 +100,9 @@ class ThinFilm(mi.BSDF):
         has_reflection = ctx.is_enabled(mi.BSDFFlags.DeltaReflection, 0)
         has_transmission = self.free_standing and ctx.is_enabled(mi.BSDFFlags.DeltaTransmission, 1)
         if has_reflection and has_transmission:
-            prob_reflect = sum(r[j] for j in range(mi.MI_WAVELENGTH_SAMPLES)) / mi.MI_WAVELENGTH_SAMPLES
+            prob_reflect = (
+                sum(r[j] for j in range(mi.MI_WAVELENGTH_SAMPLES)) / mi.MI_WAVELENGTH_SAMPLES
+            )
         else:
             prob_reflect = mi.Float(1.0 if has_reflection else 0.0)
         reflect = sample1 < prob_reflect
@@ -104,7 +115,9 @@ class ThinFilm(mi.BSDF):
         bs.eta = 1.0
         bs.sampled_component = dr.select(reflect, mi.UInt32(0), mi.UInt32(1))
         bs.sampled_type = dr.select(
-            reflect, mi.UInt32(+mi.BSDFFlags.DeltaReflection), mi.UInt32(+mi.BSDFFlags.DeltaTransmission)
+            reflect,
+            mi.UInt32(+mi.BSDFFlags.DeltaReflection),
+            mi.UInt32(+mi.BSDFFlags.DeltaTransmission),
         )
         weight = dr.select(reflect, r, 1.0 - r) * inv_prob
         valid = active & (prob > 0) & (mi.Frame3f.cos_theta(si.wi) != 0)

@@ -9,8 +9,8 @@ emitters; the sensor and integrator are added by :mod:`specdenoise.render`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from specdenoise.errors import SpecdenoiseError
 
@@ -54,7 +54,9 @@ def get_scene(name: str) -> Scene:
         raise UnknownSceneError(f"unknown scene {name!r}; known scenes: {known}") from None
 
 
-from specdenoise.scenes import cornell_lamp  # noqa: E402,F401  (registers its scene)
-from specdenoise.scenes import dispersion  # noqa: E402,F401
-from specdenoise.scenes import metals  # noqa: E402,F401
-from specdenoise.scenes import thin_film  # noqa: E402,F401
+from specdenoise.scenes import (
+    cornell_lamp,  # noqa: F401  (registers its scene)
+    dispersion,  # noqa: F401
+    metals,  # noqa: F401
+    thin_film,  # noqa: F401
+)

@@ -55,22 +55,38 @@ def paint(reflectance, mode: str) -> dict:
 @register(
     "cornell_lamp",
     "Cornell room under a three-line fluorescent-like lamp (line-spectrum color noise)",
-    camera={"target": [0.0, -0.1, 0.0], "radius": 3.6, "azimuth": [-25.0, 25.0], "elevation": [-5.0, 15.0], "fov": 42.0},
+    camera={
+        "target": [0.0, -0.1, 0.0],
+        "radius": 3.6,
+        "azimuth": [-25.0, 25.0],
+        "elevation": [-5.0, 15.0],
+        "fov": 42.0,
+    },
 )
 def build(mode: str) -> dict:
     lamp = {"type": "area", "radiance": line_spectrum(LAMP_LINES_NM, LAMP_POWERS)}
     scene = room()
     scene["lamp"] = rectangle(
-        transform().translate([0, 0.99, 0]).rotate([1, 0, 0], 90).scale(0.3), diffuse((0, 0, 0)), lamp
+        transform().translate([0, 0.99, 0]).rotate([1, 0, 0], 90).scale(0.3),
+        diffuse((0, 0, 0)),
+        lamp,
     )
-    scene["tall_box"] = box((-0.35, -0.4, -0.3), (0.55, 1.2, 0.55), diffuse((0.75, 0.75, 0.75)), 18.0)
+    scene["tall_box"] = box(
+        (-0.35, -0.4, -0.3), (0.55, 1.2, 0.55), diffuse((0.75, 0.75, 0.75)), 18.0
+    )
     scene["short_box"] = box((0.35, -0.7, 0.3), (0.55, 0.6, 0.55), diffuse((0.2, 0.3, 0.8)), -17.0)
     scene["ball"] = {
         "type": "sphere",
         "center": [0.35, -0.2, 0.3],
         "radius": 0.2,
-        "bsdf": {"type": "roughplastic", "diffuse_reflectance": {"type": "rgb", "value": [0.9, 0.7, 0.1]}, "alpha": 0.15},
+        "bsdf": {
+            "type": "roughplastic",
+            "diffuse_reflectance": {"type": "rgb", "value": [0.9, 0.7, 0.1]},
+            "alpha": 0.15,
+        },
     }
     for name, reflectance, x in zip(("paint_a", "paint_b"), paints(), (-0.28, 0.28)):
-        scene[name] = rectangle(transform().translate([x, 0.62, -0.99]).scale([0.2, 0.2, 1]), paint(reflectance, mode))
+        scene[name] = rectangle(
+            transform().translate([x, 0.62, -0.99]).scale([0.2, 0.2, 1]), paint(reflectance, mode)
+        )
     return scene

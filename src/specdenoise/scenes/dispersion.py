@@ -26,7 +26,11 @@ SODIUM_D_NM = 589.3
 
 def glass(cauchy: dict, mode: str) -> dict:
     if mode == "aux":
-        return {"type": "dielectric", "int_ior": cauchy["cauchy_a"] + cauchy["cauchy_b"] / SODIUM_D_NM**2, "ext_ior": 1.0}
+        return {
+            "type": "dielectric",
+            "int_ior": cauchy["cauchy_a"] + cauchy["cauchy_b"] / SODIUM_D_NM**2,
+            "ext_ior": 1.0,
+        }
     return {"type": "dispersive_dielectric", **cauchy}
 
 
@@ -34,7 +38,13 @@ def glass(cauchy: dict, mode: str) -> dict:
     "dispersion",
     "Flint prism and crown sphere under a small white light: rainbow caustic, coloured fringes (hero wavelength)",
     integrator={"type": "hero_path", "max_depth": 10},
-    camera={"target": [0.1, -0.35, 0.0], "radius": 3.2, "azimuth": [-30.0, 30.0], "elevation": [15.0, 35.0], "fov": 45.0},
+    camera={
+        "target": [0.1, -0.35, 0.0],
+        "radius": 3.2,
+        "azimuth": [-30.0, 30.0],
+        "elevation": [15.0, 35.0],
+        "fov": 45.0,
+    },
 )
 def build(mode: str) -> dict:
     if mode != "aux":
@@ -50,10 +60,19 @@ def build(mode: str) -> dict:
         },
     }
     return {
-        "floor": rectangle(t().translate([0, -1, 0]).rotate([1, 0, 0], -90).scale(2.5), diffuse((0.8, 0.8, 0.8))),
+        "floor": rectangle(
+            t().translate([0, -1, 0]).rotate([1, 0, 0], -90).scale(2.5), diffuse((0.8, 0.8, 0.8))
+        ),
         "back": rectangle(t().translate([0, 0.5, -1.2]).scale([2.5, 1.5, 1]), checker),
-        "prism": triangular_prism(0.7, 1.2, glass(FLINT, mode), t().translate([-0.45, -1.0, -0.1]).rotate([0, 1, 0], 30)),
-        "sphere": {"type": "sphere", "center": [0.55, -0.6, 0.1], "radius": 0.4, "bsdf": glass(CROWN, mode)},
+        "prism": triangular_prism(
+            0.7, 1.2, glass(FLINT, mode), t().translate([-0.45, -1.0, -0.1]).rotate([0, 1, 0], 30)
+        ),
+        "sphere": {
+            "type": "sphere",
+            "center": [0.55, -0.6, 0.1],
+            "radius": 0.4,
+            "bsdf": glass(CROWN, mode),
+        },
         # Small and bright (≈14° radius seen from the prism): caustics, and the main source of noise. A
         # smaller light gives sharper caustics but references that do not converge:
         # at r = 0.12 two 2048-spp references differed more than a 64-spp render did.

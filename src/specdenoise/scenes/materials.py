@@ -45,16 +45,24 @@ def box(center, size, bsdf: dict, rotate_y_deg: float = 0.0) -> dict:
     return {"type": "cube", "to_world": t.scale([s / 2 for s in size]), "bsdf": bsdf}
 
 
-def room(size: float = 2.0, left=(0.63, 0.065, 0.05), right=(0.14, 0.45, 0.091), white=(0.75, 0.75, 0.75)):
+def room(
+    size: float = 2.0, left=(0.63, 0.065, 0.05), right=(0.14, 0.45, 0.091), white=(0.75, 0.75, 0.75)
+):
     """An open-front Cornell-style room spanning [-1, 1]³ (scaled by ``size``/2), open towards +z."""
     h = size / 2
     t = transform
     return {
-        "floor": rectangle(t().translate([0, -h, 0]).rotate([1, 0, 0], -90).scale(h), diffuse(white)),
-        "ceiling": rectangle(t().translate([0, h, 0]).rotate([1, 0, 0], 90).scale(h), diffuse(white)),
+        "floor": rectangle(
+            t().translate([0, -h, 0]).rotate([1, 0, 0], -90).scale(h), diffuse(white)
+        ),
+        "ceiling": rectangle(
+            t().translate([0, h, 0]).rotate([1, 0, 0], 90).scale(h), diffuse(white)
+        ),
         "back": rectangle(t().translate([0, 0, -h]).scale(h), diffuse(white)),
         "left": rectangle(t().translate([-h, 0, 0]).rotate([0, 1, 0], 90).scale(h), diffuse(left)),
-        "right": rectangle(t().translate([h, 0, 0]).rotate([0, 1, 0], -90).scale(h), diffuse(right)),
+        "right": rectangle(
+            t().translate([h, 0, 0]).rotate([0, 1, 0], -90).scale(h), diffuse(right)
+        ),
     }
 
 
@@ -130,13 +138,17 @@ def _cie_xyz_bar(wavelengths_nm) -> np.ndarray:
     """CIE 1931 2° colour matching functions, (N, 3), from Mitsuba's tables."""
     import mitsuba as mi
 
-    return np.array(mi.cie1931_xyz(mi.Float(np.asarray(wavelengths_nm, dtype=np.float32))), dtype=np.float64).T
+    return np.array(
+        mi.cie1931_xyz(mi.Float(np.asarray(wavelengths_nm, dtype=np.float32))), dtype=np.float64
+    ).T
 
 
 def _cie_d65(wavelengths_nm) -> np.ndarray:
     import mitsuba as mi
 
-    return np.array(mi.cie_d65(mi.Float(np.asarray(wavelengths_nm, dtype=np.float32))), dtype=np.float64)
+    return np.array(
+        mi.cie_d65(mi.Float(np.asarray(wavelengths_nm, dtype=np.float32))), dtype=np.float64
+    )
 
 
 def illuminant_on_fine_grid(emitter_spectrum: dict | None) -> np.ndarray:
@@ -151,7 +163,9 @@ def illuminant_on_fine_grid(emitter_spectrum: dict | None) -> np.ndarray:
 def color_matrix(illuminant: np.ndarray) -> np.ndarray:
     """3×len(GRID_NM) matrix: grid reflectance samples → XYZ under ``illuminant`` (Y of white = 1)."""
     # Hat basis of the piecewise-linear interpolation, evaluated on the fine grid.
-    hats = np.clip(1.0 - np.abs(FINE_NM[:, None] - GRID_NM[None, :]) / (GRID_NM[1] - GRID_NM[0]), 0.0, None)
+    hats = np.clip(
+        1.0 - np.abs(FINE_NM[:, None] - GRID_NM[None, :]) / (GRID_NM[1] - GRID_NM[0]), 0.0, None
+    )
     weighted = _cie_xyz_bar(FINE_NM) * illuminant[:, None]
     return (weighted.T @ hats) / weighted[:, 1].sum()
 
@@ -165,7 +179,9 @@ def reflectance_srgb(values, illuminant: np.ndarray | None = None) -> np.ndarray
     return np.array(mi.xyz_to_srgb(mi.ScalarColor3f(*xyz)), dtype=np.float64).reshape(3)
 
 
-def metameric_pair(base, lamp: dict, lo: float = 0.03, hi: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
+def metameric_pair(
+    base, lamp: dict, lo: float = 0.03, hi: float = 0.95
+) -> tuple[np.ndarray, np.ndarray]:
     """Two reflectances with equal XYZ under D65 that differ under ``lamp``.
 
     The second adds to ``base`` a *metameric black*: a spectrum orthogonal to
@@ -178,7 +194,10 @@ def metameric_pair(base, lamp: dict, lo: float = 0.03, hi: float = 0.95) -> tupl
     w = np.array([float(x) for x in lamp["wavelengths"].split(",")])
     v = np.array([float(x) for x in lamp["values"].split(",")])
     peaks = w[v > 0.5 * v.max()]
-    bump = sum((1.0 if p == peaks.max() else -1.0) * np.exp(-0.5 * ((GRID_NM - p) / 12.0) ** 2) for p in peaks)
+    bump = sum(
+        (1.0 if p == peaks.max() else -1.0) * np.exp(-0.5 * ((GRID_NM - p) / 12.0) ** 2)
+        for p in peaks
+    )
     black = bump - d65.T @ np.linalg.solve(d65 @ d65.T, d65 @ bump)
     with np.errstate(divide="ignore"):
         up = np.where(black > 0, (hi - base) / black, np.inf)

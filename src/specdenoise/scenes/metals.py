@@ -31,7 +31,13 @@ def metal(material: str, alpha: float | None) -> dict:
 @register(
     "metals",
     "Gold, copper, silver and aluminium spheres (smooth and rough) under a 3200 K blackbody light",
-    camera={"target": [0.0, -0.55, 0.0], "radius": 3.0, "azimuth": [-35.0, 35.0], "elevation": [10.0, 30.0], "fov": 40.0},
+    camera={
+        "target": [0.0, -0.55, 0.0],
+        "radius": 3.0,
+        "azimuth": [-18.0, 18.0],
+        "elevation": [8.0, 28.0],
+        "fov": 40.0,
+    },
 )
 def build(mode: str) -> dict:
     scene = room(left=(0.2, 0.3, 0.7), right=(0.7, 0.7, 0.2))
@@ -42,5 +48,10 @@ def build(mode: str) -> dict:
     )
     for material, alpha, center in METALS:
         radius = 0.3 if material != "Al" else 0.25
-        scene[f"sphere_{material}"] = {"type": "sphere", "center": list(center), "radius": radius, "bsdf": metal(material, alpha)}
+        scene[f"sphere_{material}"] = {
+            "type": "sphere",
+            "center": list(center),
+            "radius": radius,
+            "bsdf": metal(material, alpha),
+        }
     return scene

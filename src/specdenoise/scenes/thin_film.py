@@ -27,20 +27,41 @@ BUBBLES = (
 def bubble(thickness: tuple[float, float], mode: str) -> dict:
     if mode == "aux":
         return {"type": "thindielectric", "int_ior": SOAP_IOR, "ext_ior": 1.0}
-    return {"type": "thin_film", "film_ior": SOAP_IOR, "thickness_v0": thickness[0], "thickness_v1": thickness[1]}
+    return {
+        "type": "thin_film",
+        "film_ior": SOAP_IOR,
+        "thickness_v0": thickness[0],
+        "thickness_v1": thickness[1],
+    }
 
 
 def oil(mode: str) -> dict:
     if mode == "aux":
-        return {"type": "plastic", "int_ior": OIL_IOR, "diffuse_reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}}
-    return {"type": "thin_film", "film_ior": OIL_IOR, "substrate_ior": 1.6, "thickness_v0": 200.0, "thickness_v1": 900.0}
+        return {
+            "type": "plastic",
+            "int_ior": OIL_IOR,
+            "diffuse_reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]},
+        }
+    return {
+        "type": "thin_film",
+        "film_ior": OIL_IOR,
+        "substrate_ior": 1.6,
+        "thickness_v0": 200.0,
+        "thickness_v1": 900.0,
+    }
 
 
 @register(
     "thin_film",
     "Soap bubbles and an oil film: Airy thin-film interference colours (per-wavelength reflectance)",
     integrator={"type": "path", "max_depth": 12},
-    camera={"target": [0.0, -0.3, 0.0], "radius": 3.4, "azimuth": [-30.0, 30.0], "elevation": [0.0, 25.0], "fov": 42.0},
+    camera={
+        "target": [0.0, -0.3, 0.0],
+        "radius": 3.4,
+        "azimuth": [-18.0, 18.0],
+        "elevation": [0.0, 22.0],
+        "fov": 42.0,
+    },
 )
 def build(mode: str) -> dict:
     if mode != "aux":
@@ -53,9 +74,15 @@ def build(mode: str) -> dict:
         diffuse((0, 0, 0)),
         {"type": "area", "radiance": {"type": "d65", "scale": 6.0}},
     )
-    scene["oil"] = rectangle(t().translate([0, -0.995, 0.1]).rotate([1, 0, 0], -90).scale([0.9, 0.7, 1]), oil(mode))
+    scene["oil"] = rectangle(
+        t().translate([0, -0.995, 0.1]).rotate([1, 0, 0], -90).scale([0.9, 0.7, 1]), oil(mode)
+    )
     for i, (center, radius, thickness) in enumerate(BUBBLES):
         # Sphere v runs along the local z axis: rotate it to world y so thickness varies with height.
         to_world = t().translate(list(center)).rotate([1, 0, 0], -90).scale(radius)
-        scene[f"bubble_{i}"] = {"type": "sphere", "to_world": to_world, "bsdf": bubble(thickness, mode)}
+        scene[f"bubble_{i}"] = {
+            "type": "sphere",
+            "to_world": to_world,
+            "bsdf": bubble(thickness, mode),
+        }
     return scene
