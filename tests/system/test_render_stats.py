@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from specdenoise import exr
+from specdenoise import color, exr
 from specdenoise.variant import mitsuba
 
 SIZE = 32
@@ -219,3 +219,25 @@ def test_white_furnace_rejects_planted_bug(mi, empty_furnace):
         f"furnace planted bug: mean / sky = {buggy.mean() / empty_furnace.mean():.2f}, min p = {min_p:.3g}"
     )
     assert min_p < threshold
+
+
+@pytest.mark.parametrize(
+    "bsdf",
+    [
+        {"type": "dispersive_dielectric", "cauchy_a": 1.0, "cauchy_b": 0.0},  # index → 1
+        {"type": "dispersive_dielectric", "cauchy_a": 1.5, "cauchy_b": 1e7},  # n(λ) up to ~80
+        {"type": "dispersive_dielectric", "cauchy_a": 3.5, "cauchy_b": 4200.0},  # TIR-heavy
+        {"type": "thin_film", "film_ior": 1.33, "thickness_v0": 0.0},  # film → 0
+        {"type": "thin_film", "film_ior": 3.0, "substrate_ior": 3.0, "thickness_v0": 1e5},
+    ],
+)
+def test_stiff_parameters_render_finite_non_negative_energy(mi, bsdf):
+    # The sphere's silhouette gives grazing incidence in every image.
+    scene = scene_dict(mi, sphere(bsdf), {"type": "hero_path", "max_depth": 16}, lit_floor(mi))
+    image = np.array(mi.render(mi.load_dict(scene), spp=16, seed=7), dtype=np.float64)
+    assert np.isfinite(image).all()
+    # Single wavelengths may leave the sRGB gamut (negative channels), but BT.709
+    # luminance is CIE Y (sRGB has BT.709 primaries), which no spectrum makes negative.
+    luminance = color.luminance(image[..., :3])
+    assert luminance.min() > -1e-4
+    assert 0.0 < luminance.mean() < 10.0
