@@ -11,9 +11,12 @@ Two domains, chosen by ``denoise.compose_domain``:
   linear, so the output is still a linear EXR. The display encoding is the
   evaluation's tonemap (exposure, then the sRGB OETF) made invertible: the
   usual tonemap clamps at 1 and below 0, and a clamped value cannot be decoded.
-  Here the OETF's linear toe continues below 0 and above 1 a log segment
-  ``1 + (1.055/2.4)·ln(x)`` joins it with the same value and slope, so every
-  finite value, 1e6 included, round-trips. On [0, 1] it equals ``color.tonemap``.
+  Here a log segment ``1 + (1.055/2.4)·ln(x)`` continues the OETF above 1 with
+  the same value and slope, and negative values are encoded as the mirror
+  image, ``−f(−x)`` (the OETF is linear near 0, so this is smooth there; a
+  plain linear continuation of its toe, slope 12.92, would make a value of
+  −10 weigh 17× more than +10). Every finite value, 1e6 included, round-trips;
+  on [0, 1] the encoding equals ``color.tonemap``.
 
 Negative RGB after recombination is kept, not clamped: the renders themselves
 hold out-of-gamut values (≈10% of the channel values of the lamp scene's
@@ -49,19 +52,20 @@ SHOULDER_SLOPE = 1.055 / 2.4  # d/dx (1.055·x^(1/2.4) − 0.055) at x = 1
 def display_encode(rgb: np.ndarray, exposure: float = 1.0) -> np.ndarray:
     """Invertible display encoding of linear values (float64); ``color.tonemap`` on [0, 1]."""
     x = np.asarray(rgb, dtype=np.float64) * exposure
-    power = color.srgb_oetf(np.clip(x, 0.0, 1.0))
-    shoulder = 1.0 + SHOULDER_SLOPE * np.log(np.maximum(x, 1.0))
-    return np.where(x > 1.0, shoulder, np.where(x < TOE, TOE_SLOPE * x, power))
+    a = np.abs(x)
+    shoulder = 1.0 + SHOULDER_SLOPE * np.log(np.maximum(a, 1.0))
+    return np.sign(x) * np.where(a > 1.0, shoulder, color.srgb_oetf(np.minimum(a, 1.0)))
 
 
 def display_decode(encoded: np.ndarray, exposure: float = 1.0) -> np.ndarray:
     """The inverse of :func:`display_encode`, clipped to ±MAX_ABS (float64)."""
     v = np.asarray(encoded, dtype=np.float64)
-    power = ((np.clip(v, TOE * TOE_SLOPE, 1.0) + 0.055) / 1.055) ** 2.4
+    a = np.abs(v)
+    power = ((np.clip(a, TOE * TOE_SLOPE, 1.0) + 0.055) / 1.055) ** 2.4
     with np.errstate(over="ignore"):  # exp overflow → inf → clipped below
-        shoulder = np.exp((np.maximum(v, 1.0) - 1.0) / SHOULDER_SLOPE)
-    x = np.where(v > 1.0, shoulder, np.where(v < TOE * TOE_SLOPE, v / TOE_SLOPE, power))
-    return np.clip(x / exposure, -MAX_ABS, MAX_ABS)
+        shoulder = np.exp((np.maximum(a, 1.0) - 1.0) / SHOULDER_SLOPE)
+    x = np.where(a > 1.0, shoulder, np.where(a < TOE * TOE_SLOPE, a / TOE_SLOPE, power))
+    return np.clip(np.sign(v) * x / exposure, -MAX_ABS, MAX_ABS)
 
 
 def require_same_size(images: dict[str, np.ndarray]) -> None:

@@ -12,6 +12,7 @@ from specdenoise import color, exr
 from specdenoise.__main__ import main
 from specdenoise.compose import DOMAINS, compose, display_decode, display_encode
 from specdenoise.errors import SpecdenoiseError
+from specdenoise.sanitize import MAX_ABS
 
 # Radiance as renders produce it: mostly positive, some negative (out-of-gamut), up to 1e6.
 radiance = st.floats(-1e3, 1e6, allow_nan=False, width=32)
@@ -57,6 +58,11 @@ def test_display_encoding_is_the_evaluation_tonemap_on_the_display_range():
     assert np.all(np.diff(high) > 0) and high[-1] < 10.0
 
 
+def test_display_encoding_is_odd():
+    x = np.array([1e-4, 0.01, 0.5, 3.0, 1e6])
+    np.testing.assert_array_equal(display_encode(-x), -display_encode(x))
+
+
 @settings(max_examples=60, deadline=None)
 @given(images, st.sampled_from(DOMAINS), exposures)
 def test_composing_an_image_with_itself_returns_it(rgb, domain, exposure):
@@ -79,12 +85,17 @@ def test_linear_output_has_oidn_luminance_and_srd_chroma(pair, exposure):
 @given(image_pairs, exposures)
 def test_display_output_has_oidn_luminance_and_srd_chroma_in_the_display_domain(pair, exposure):
     srd, oidn = pair
-    out = color.rgb_to_yuv(display_encode(compose(srd, oidn, "display", exposure), exposure))
-    expected_y = color.rgb_to_yuv(display_encode(oidn, exposure))[..., 0]
-    expected_uv = color.rgb_to_yuv(display_encode(srd, exposure))[..., 1:]
-    # The float32 output's rounding, seen through the encoding (linear below 0, log above 1).
-    np.testing.assert_allclose(out[..., 0], expected_y, rtol=1e-6, atol=1e-5)
-    np.testing.assert_allclose(out[..., 1:], expected_uv, rtol=1e-6, atol=1e-5)
+    composed = compose(srd, oidn, "display", exposure)
+    # Only where no clipping at ±MAX_ABS occurred (an extreme mix can decode beyond it).
+    unclipped = np.all(np.abs(composed) < MAX_ABS, axis=-1)
+    encoded_out = display_encode(composed, exposure)
+    out = color.rgb_to_yuv(encoded_out)[unclipped]
+    expected_y = color.rgb_to_yuv(display_encode(oidn, exposure))[..., 0][unclipped]
+    expected_uv = color.rgb_to_yuv(display_encode(srd, exposure))[..., 1:][unclipped]
+    # The float32 output's rounding, seen through the encoding.
+    atol = 1e-6 * scale_of(encoded_out)
+    np.testing.assert_allclose(out[..., 0], expected_y, rtol=1e-6, atol=atol)
+    np.testing.assert_allclose(out[..., 1:], expected_uv, rtol=1e-6, atol=atol)
 
 
 def test_the_two_domains_differ_when_the_inputs_do():
