@@ -57,8 +57,8 @@ def oil(mode: str) -> dict:
     integrator={"type": "path", "max_depth": 12},
     camera={
         "target": [0.0, -0.3, 0.0],
-        "radius": 3.4,
-        "azimuth": [-18.0, 18.0],
+        "radius": 3.2,
+        "azimuth": [-13.0, 13.0],
         "elevation": [0.0, 22.0],
         "fov": 42.0,
     },
