@@ -57,15 +57,17 @@ def input_channels(features) -> int:
     return sum(FEATURE_SIZES[f] for f in check_features(features))
 
 
+# float32 throughout (log1p/expm1 are accurate to about one ulp): a 4K frame's
+# transforms then cost no more memory than the frame itself.
 def color_forward(rgb: np.ndarray, transform: dict = DEFAULT_TRANSFORM) -> np.ndarray:
-    x = np.asarray(rgb, dtype=np.float64) * transform["exposure"]
-    return (np.sign(x) * np.log1p(np.abs(x))).astype(np.float32)
+    x = np.asarray(rgb, dtype=np.float32) * np.float32(transform["exposure"])
+    return np.copysign(np.log1p(np.abs(x)), x)
 
 
 def color_inverse(y: np.ndarray, transform: dict = DEFAULT_TRANSFORM) -> np.ndarray:
-    limit = np.log1p(transform["color_max"] * transform["exposure"])
-    y = np.clip(np.asarray(y, dtype=np.float64), -limit, limit)
-    return (np.sign(y) * np.expm1(np.abs(y)) / transform["exposure"]).astype(np.float32)
+    limit = np.float32(np.log1p(transform["color_max"] * transform["exposure"]))
+    y = np.clip(np.asarray(y, dtype=np.float32), -limit, limit)
+    return np.copysign(np.expm1(np.abs(y)), y) / np.float32(transform["exposure"])
 
 
 def albedo_forward(albedo: np.ndarray) -> np.ndarray:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,7 @@ from onnxruntime.capi.onnxruntime_pybind11_state import Fail, InvalidProtobuf
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.exr import COLOR, read_exr, read_features, stack, write_rgb
 from specdenoise.features import color_inverse, network_input
+from specdenoise.model import DOWNSAMPLING
 
 DEFAULT_TILE = 512
 DEFAULT_OVERLAP = 32
@@ -40,11 +42,20 @@ OPTIMIZATION_LEVELS = {
 }
 
 
-def tile_starts(length: int, tile: int, overlap: int) -> list[int]:
-    """Tile origins along one axis: stride tile−overlap, the last tile flush with the end."""
+def tile_layout(length: int, tile: int, overlap: int) -> tuple[int, list[int]]:
+    """(tile size, tile origins) along one axis.
+
+    The fewest tiles of at most ``tile`` px that overlap by at least ``overlap``,
+    all of one size (rounded up to a multiple of 16, the network's own padding
+    unit, where that still fits), spread evenly: a 1280-px axis with tile 512 and
+    overlap 32 gets three 448-px tiles, not 512-px ones that overlap by 224.
+    """
     if length <= tile:
-        return [0]
-    return list(range(0, length - tile, tile - overlap)) + [length - tile]
+        return length, [0]
+    n = math.ceil((length - overlap) / (tile - overlap))
+    size = -(-(length + (n - 1) * overlap) // n)
+    size = min(tile, size + (-size) % DOWNSAMPLING)
+    return size, [i * (length - size) // (n - 1) for i in range(n)]
 
 
 def blend_weights(length: int, overlap: int, first: bool, last: bool) -> np.ndarray:
@@ -67,11 +78,11 @@ def tiled(fn, image: np.ndarray, tile: int, overlap: int) -> np.ndarray:
             f"tile={tile}, overlap={overlap}: need tile ≥ 1 and 0 ≤ 2·overlap ≤ tile"
         )
     h, w = image.shape[:2]
-    ys, xs = tile_starts(h, tile, overlap), tile_starts(w, tile, overlap)
+    (tile_h, ys), (tile_w, xs) = tile_layout(h, tile, overlap), tile_layout(w, tile, overlap)
     total, weight = None, np.zeros((h, w, 1), dtype=np.float32)
     for i, y0 in enumerate(ys):
         for j, x0 in enumerate(xs):
-            patch = image[y0 : y0 + tile, x0 : x0 + tile]
+            patch = image[y0 : y0 + tile_h, x0 : x0 + tile_w]
             out = fn(patch)
             th, tw = patch.shape[:2]
             wy = blend_weights(th, overlap, i == 0, i == len(ys) - 1)

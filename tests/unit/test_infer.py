@@ -12,7 +12,7 @@ from specdenoise.errors import SpecdenoiseError
 from specdenoise.export import PARITY_TOLERANCE, export
 from specdenoise.exr import read_rgb, write_exr
 from specdenoise.features import DEFAULT_FEATURES, network_input
-from specdenoise.infer import blend_weights, load_srd, tile_starts, tiled
+from specdenoise.infer import blend_weights, load_srd, tile_layout, tiled
 from specdenoise.model import build_model
 from specdenoise.train import load_trained, run_config, save_model
 
@@ -102,15 +102,22 @@ def test_nan_inf_and_huge_values_give_finite_output(onnx_path, caplog):
 
 
 @pytest.mark.parametrize(
-    "length,tile,overlap", [(100, 32, 8), (32, 32, 8), (7, 32, 8), (65, 16, 8)]
+    "length,tile,overlap", [(100, 32, 8), (32, 32, 8), (7, 32, 8), (65, 16, 8), (1280, 512, 32)]
 )
-def test_tiles_cover_the_axis(length, tile, overlap):
-    starts = tile_starts(length, tile, overlap)
+def test_tiles_cover_the_axis_and_overlap_enough(length, tile, overlap):
+    size, starts = tile_layout(length, tile, overlap)
+    assert size <= tile
     covered = np.zeros(length, bool)
     for s in starts:
-        covered[s : s + tile] = True
-    assert covered.all() and starts[-1] + min(tile, length) == length
-    assert all(b - a <= tile - overlap for a, b in itertools.pairwise(starts))
+        covered[s : s + size] = True
+    assert covered.all() and starts[0] == 0 and starts[-1] + size == length
+    assert all(b - a <= size - overlap for a, b in itertools.pairwise(starts))
+
+
+def test_tile_layout_wastes_little():
+    # 1280 px: three 448-px tiles (1344 px processed), not three 512-px ones (1536).
+    assert tile_layout(1280, 512, 32) == (448, [0, 416, 832])
+    assert tile_layout(720, 512, 32)[0] == 384
 
 
 def test_blend_weights_ramp_only_toward_neighbours():

@@ -1,0 +1,163 @@
+"""SRd (onnxruntime) against OIDN (pyoidn) on one CPU, same image, same process.
+
+Prints the median seconds per megapixel of each, their ratio, the effect of
+onnxruntime's thread count, graph optimization level and tiling, and the peak RSS
+of a tiled 3840×2160 SRd denoise (in a fresh child process, so that the figure is
+that frame's alone).
+
+    .venv/bin/python benchmarks/bench_srd_vs_oidn.py [--model results/model/srd.onnx]
+
+Without ``--model`` an untrained model (random weights, same architecture) is
+exported to a temporary folder: the run time does not depend on the weights.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def synthetic_frame(h: int, w: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """A noisy HDR frame with plausible aux features (smooth colours, edges, a highlight)."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32) / np.float32(max(h, w))
+    clean = np.stack([xx, yy, 1 - xx], axis=-1) * 2.0
+    clean[(xx - 0.5) ** 2 + (yy - 0.3) ** 2 < 0.01] = 50.0
+    noisy = clean * rng.exponential(1.0, clean.shape).astype(np.float32)
+    normal = np.dstack([np.sign(xx - 0.5), np.zeros_like(xx), np.ones_like(xx)])
+    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    return {
+        "color": noisy.astype(np.float32),
+        "albedo": np.clip(clean, 0, 1).astype(np.float32),
+        "normal": normal.astype(np.float32),
+        "depth": (1.0 + 3.0 * yy[..., None]).astype(np.float32),
+    }
+
+
+def median_seconds(fn, runs: int) -> float:
+    fn()  # warm-up: first-call allocation and kernel selection
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def untrained_onnx(folder: Path) -> Path:
+    import torch
+
+    from specdenoise.export import export
+    from specdenoise.model import build_model
+    from specdenoise.train import run_config, save_model
+
+    cfg = run_config({}, seed=0, spp=1, realizations=1, views=[])
+    torch.manual_seed(0)
+    save_model(folder, build_model(cfg["architecture"]), cfg)
+    export(folder, folder / "srd.onnx")
+    return folder / "srd.onnx"
+
+
+def rss_4k(model: str, tile: int, overlap: int, threads: int) -> None:
+    """Child-process mode: denoise one 3840×2160 frame, print seconds and peak RSS."""
+    from specdenoise.infer import load_srd
+
+    frame = synthetic_frame(2160, 3840)
+    srd = load_srd(model, threads=threads)
+    start = time.perf_counter()
+    out = srd.denoise(frame, tile=tile, overlap=overlap)
+    seconds = time.perf_counter() - start
+    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"{seconds:.2f} {peak_mib:.0f} {int(np.isfinite(out).all())}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--model", help="srd.onnx (default: an untrained export)")
+    parser.add_argument("--width", type=int, default=1280)
+    parser.add_argument("--height", type=int, default=720)
+    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--tile", type=int, default=512)
+    parser.add_argument("--overlap", type=int, default=32)
+    parser.add_argument("--skip-4k", action="store_true")
+    parser.add_argument("--rss-4k-child", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.rss_4k_child:
+        rss_4k(args.model, args.tile, args.overlap, args.threads[-1])
+        return
+
+    import pyoidn
+
+    from specdenoise.infer import load_srd
+
+    tmp = tempfile.TemporaryDirectory()
+    model = args.model or str(untrained_onnx(Path(tmp.name)))
+    frame = synthetic_frame(args.height, args.width)
+    mp = args.width * args.height / 1e6
+    print(
+        f"image {args.width}×{args.height} ({mp:.2f} MP), median of {args.runs} runs after one warm-up"
+    )
+    print(f"model {model if args.model else '(untrained export)'}")
+
+    oidn = median_seconds(lambda: pyoidn.denoise(frame["color"], hdr=True), args.runs)
+    print(f"OIDN (pyoidn, color only, hdr, quality=high, its own threads): {oidn / mp:.3f} s/MP")
+
+    rows = []
+    whole = max(args.width, args.height)
+    for threads in args.threads:
+        for level in ("disable", "basic", "all"):
+            for tile in (args.tile, whole):
+                srd = load_srd(model, threads=threads, optimization=level)
+                s = median_seconds(
+                    lambda srd=srd, tile=tile: srd.denoise(frame, tile=tile, overlap=args.overlap),
+                    args.runs,
+                )
+                rows.append((threads, level, tile, s))
+                tile_name = "whole frame" if tile == whole else f"tile {tile}/{args.overlap}"
+                print(
+                    f"SRd onnxruntime threads={threads} opt={level:<7} {tile_name:<14}: "
+                    f"{s / mp:.3f} s/MP  (SRd/OIDN = {s / oidn:.2f})"
+                )
+    best = min(rows, key=lambda r: r[3])
+    print(
+        f"best SRd: threads={best[0]} opt={best[1]} tile={best[2]}: {best[3] / mp:.3f} s/MP, "
+        f"SRd/OIDN ratio {best[3] / oidn:.2f}"
+    )
+
+    if not args.skip_4k:
+        cmd = [
+            sys.executable,
+            __file__,
+            "--rss-4k-child",
+            "--model",
+            model,
+            "--tile",
+            str(args.tile),
+            "--overlap",
+            str(args.overlap),
+            "--threads",
+            str(best[0]),
+        ]
+        seconds, peak, finite = subprocess.run(
+            cmd, check=True, capture_output=True, text=True
+        ).stdout.split()
+        print(
+            f"4K (3840×2160) tiled SRd, tile {args.tile}/{args.overlap}, threads={best[0]}: "
+            f"{float(seconds):.1f} s, peak RSS {peak} MiB, finite output: {bool(int(finite))}"
+        )
+    tmp.cleanup()
+
+
+if __name__ == "__main__":
+    main()
