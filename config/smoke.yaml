@@ -25,3 +25,4 @@ train:
   steps_per_epoch: 5
   batch_size: 4
   crop: 32
+  val_views: 1

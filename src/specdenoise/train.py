@@ -46,7 +46,7 @@ DEFAULTS = {
     "batch_size": 16,
     "crop": 64,
     "lr": 1e-3,
-    "val_views": 1,
+    "val_views": 2,
     "exposure": 1.0,
 }
 # Standard MS-SSIM scale weights (Wang et al. 2003), finest first.

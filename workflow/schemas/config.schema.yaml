@@ -131,7 +131,7 @@ properties:
       batch_size: {type: integer, minimum: 1, default: 16, description: Crops per step.}
       crop: {type: integer, minimum: 16, default: 64, description: Side of the square training and validation crops in pixels; sets the MS-SSIM window and scales (see specdenoise.train.ms_ssim_settings).}
       lr: {type: number, exclusiveMinimum: 0, default: 0.001, description: Peak learning rate of Adam's one-cycle schedule.}
-      val_views: {type: integer, minimum: 1, default: 1, description: Training views held out (seeded choice) for per-epoch validation; never test views.}
+      val_views: {type: integer, minimum: 1, default: 2, description: "Training views held out (seeded choice, across scenes) for per-epoch validation on their centred crops; never test views."}
       exposure: {type: number, exclusiveMinimum: 0, default: 1.0, description: "Fixed exposure of the color transform sign(x)·log1p(|x|·exposure), stored with the model."}
       threads: {type: integer, minimum: 1, default: 2, description: Torch threads of the training job.}
       infer_threads: {type: integer, minimum: 1, default: 1, description: onnxruntime threads of one per-view SRd denoising job.}
