@@ -1,0 +1,158 @@
+"""The workflow on a real SLURM: a single-node cluster started for this module.
+
+What runs through SLURM: the smoke config's render stage (`--until` the four render
+rules), with the cluster profile workflow/profiles/slurm — grouping included — plus
+a few overrides that only make a tiny test fast. The same targets are rendered by a
+local run (workflow/profiles/default), side by side; the renders must be
+bit-identical (fixed seeds, box filter). A second, separate two-rule workflow checks
+that a job failing inside SLURM fails the run, with SLURM's status in the log.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from specdenoise.exr import read_exr
+
+sys.path.insert(0, str(Path(__file__).parent / "slurm"))
+from cluster import LocalSlurm, SlurmUnavailable, ensure_installed
+from submissions import count_jobs, count_submissions, dry_run
+
+pytestmark = [pytest.mark.slurm, pytest.mark.slow]
+
+REPO = Path(__file__).resolve().parents[2]
+SNAKEFILE = REPO / "Snakefile"
+SMOKE = REPO / "config" / "smoke.yaml"
+FAILING_SNAKEFILE = Path(__file__).parent / "slurm" / "failing" / "Snakefile"
+RENDER_RULES = ["render_noisy", "render_noisy_realization", "render_reference", "render_aux"]
+RUN_TIMEOUT_S = 360
+# Test-only overrides of the cluster profile: one node with its CPUs, no waiting for
+# a network file system, no resubmission, status checks soon after submission.
+SLURM_TEST_ARGS = [
+    "--slurm-init-seconds-before-status-checks", "2",
+    "--latency-wait", "5",
+    "--retries", "0",
+]  # fmt: skip
+SUBMITTED = re.compile(r"has been submitted with SLURM jobid (\d+)")
+
+
+@pytest.fixture(scope="module")
+def slurm(tmp_path_factory):
+    try:
+        ensure_installed()
+    except SlurmUnavailable as err:
+        pytest.skip(str(err))
+    cluster = LocalSlurm(tmp_path_factory.mktemp("slurm") / "cluster")
+    cluster.start()
+    try:
+        yield cluster
+    finally:
+        cluster.stop()
+
+
+def _env() -> dict[str, str]:
+    # The jobs call the `specdenoise` CLI: the venv's bin must be on PATH, on the node too.
+    return os.environ | {"PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+
+
+def _snakemake(args: list[str], workdir: Path) -> list[str]:
+    workdir.mkdir(parents=True, exist_ok=True)
+    return [sys.executable, "-m", "snakemake", "--directory", str(workdir), *args]
+
+
+def _start(cmd: list[str], log: Path) -> subprocess.Popen:
+    with open(log, "w") as out:
+        return subprocess.Popen(
+            cmd,
+            cwd=REPO,
+            env=_env(),
+            stdin=subprocess.DEVNULL,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
+
+
+def _finish(process: subprocess.Popen, log: Path) -> tuple[int, str]:
+    try:
+        rc = process.wait(RUN_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+        pytest.fail(f"snakemake ran over {RUN_TIMEOUT_S} s: {log.read_text()[-3000:]}")
+    return rc, log.read_text()
+
+
+def _job_state(job_id: str) -> str:
+    out = subprocess.run(
+        ["scontrol", "show", "job", job_id], capture_output=True, text=True, check=True, timeout=30
+    ).stdout
+    return re.search(r"JobState=(\S+)", out).group(1)
+
+
+def _renders(workdir: Path) -> dict[str, Path]:
+    root = workdir / "results" / "renders"
+    return {str(p.relative_to(root)): p for p in sorted(root.rglob("*.exr"))}
+
+
+def _bits(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float32).view(np.uint32)
+
+
+def test_smoke_renders_through_slurm_equal_local_run(slurm, tmp_path):
+    smoke = ["-s", str(SNAKEFILE), "--configfile", str(SMOKE), "--until", *RENDER_RULES]
+    slurm_args = smoke + ["--profile", "workflow/profiles/slurm", "--cores", str(slurm.cpus)]
+    slurm_args += SLURM_TEST_ARGS
+    dry_run_log = dry_run(smoke + ["--cores", str(slurm.cpus)], cwd=tmp_path)
+    expected = count_submissions(dry_run_log)
+    assert expected["group render_batch"] >= 1, expected  # the profile's grouping is in effect
+
+    local = _start(
+        _snakemake(smoke + ["--profile", "workflow/profiles/default"], tmp_path / "local"),
+        tmp_path / "local.log",
+    )
+    on_slurm = _start(_snakemake(slurm_args, tmp_path / "slurm"), tmp_path / "slurm.log")
+    slurm_rc, slurm_log = _finish(on_slurm, tmp_path / "slurm.log")
+    local_rc, local_log = _finish(local, tmp_path / "local.log")
+    assert slurm_rc == 0, slurm_log[-4000:]
+    assert local_rc == 0, local_log[-4000:]
+
+    job_ids = SUBMITTED.findall(slurm_log)
+    assert len(job_ids) == sum(expected.values()), (expected, job_ids)
+    assert len(set(job_ids)) == len(job_ids)
+    assert {_job_state(j) for j in job_ids} == {"COMPLETED"}
+    assert "SLURM jobid" not in local_log  # the comparison run really is local
+
+    on_cluster, on_machine = _renders(tmp_path / "slurm"), _renders(tmp_path / "local")
+    assert on_cluster.keys() == on_machine.keys()
+    assert len(on_cluster) == sum(count_jobs(dry_run_log)[r] for r in RENDER_RULES)
+    for name, path in on_cluster.items():
+        a, b = read_exr(path), read_exr(on_machine[name])
+        assert a.keys() == b.keys(), name
+        for channel in a:
+            assert np.array_equal(_bits(a[channel]), _bits(b[channel])), (
+                f"{name}: {channel} differs"
+            )
+
+
+def test_failing_job_fails_the_run_with_slurm_status(slurm, tmp_path):
+    args = ["-s", str(FAILING_SNAKEFILE), "--profile", "workflow/profiles/slurm"]
+    args += ["--cores", str(slurm.cpus), *SLURM_TEST_ARGS]
+    process = _start(_snakemake(args, tmp_path / "run"), tmp_path / "run.log")
+    rc, log = _finish(process, tmp_path / "run.log")
+
+    assert rc != 0, log[-3000:]
+    failed = re.search(r"SLURM-job '(\d+)' failed, SLURM status is: '(\w+)'", log)
+    assert failed is not None, log[-3000:]
+    assert failed.group(2) == "FAILED"
+    assert _job_state(failed.group(1)) == "FAILED"
+    # The other job went through SLURM too, and finished.
+    assert (tmp_path / "run" / "ok.txt").read_text() == "ok\n"
+    assert not (tmp_path / "run" / "fails.txt").exists()
+    assert len(SUBMITTED.findall(log)) == 2
