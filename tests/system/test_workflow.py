@@ -1,5 +1,6 @@
 """End to end: the smoke config through Snakemake, as a user runs it."""
 
+import json
 import subprocess
 
 import numpy as np
@@ -49,21 +50,38 @@ def smoke_config(repo):
 
 def test_renders_have_the_interchange_channels(smoke_run, repo):
     cfg = smoke_config(repo)
-    scenes = sorted(cfg["scenes"])
-    for scene in scenes:
+    split = json.loads((smoke_run / "results" / "split.json").read_text())["scenes"]
+    input_spp = cfg["render"]["input_spp"]
+    for scene, scene_cfg in cfg["scenes"].items():
         views = sorted(p.name for p in (smoke_run / "results" / "renders" / scene).iterdir())
-        assert len(views) == cfg["scenes"][scene].get("views", {}).get("count", 10)
+        assert len(views) == scene_cfg.get("views", {}).get("count", 10)
+        if scene_cfg.get("usage", "train_test") == "train_test":
+            assert sorted(split[scene]["train"] + split[scene]["test"]) == views
         for view in views:
             base = smoke_run / "results" / "renders" / scene / view
-            assert sorted(exr.read_exr(base / "aux.exr")) == sorted(exr.AUX)
             assert sorted(exr.read_exr(base / "reference.exr")) == ["B", "G", "R"]
-            noisy = sorted(base.glob("noisy_*spp.exr"))
-            assert noisy, base
-            for path in noisy:
+            assert (base / f"noisy_{input_spp}spp.exr").is_file()
+            if (base / "aux.exr").exists():
+                assert sorted(exr.read_exr(base / "aux.exr")) == sorted(exr.AUX)
+            for path in base.glob("noisy_*.exr"):
                 assert sorted(exr.read_exr(path)) == ["B", "G", "R"]
                 assert np.isfinite(exr.read_rgb(path)).all()
-    assert (smoke_run / "results" / "split.json").is_file()
     assert (smoke_run / "results" / "tables" / "noise_floor.csv").is_file()
+
+
+def test_only_test_views_get_the_full_spp_ladder(smoke_run, repo):
+    cfg = smoke_config(repo)
+    split = json.loads((smoke_run / "results" / "split.json").read_text())["scenes"]
+    ladder = sorted(cfg["render"]["spp_ladder"])
+    for scene in split:
+        for view in split[scene]["train"]:
+            base = smoke_run / "results" / "renders" / scene / view
+            rungs = sorted(int(p.name[6:-7]) for p in base.glob("noisy_*spp.exr"))
+            # a training view needs the input rung (and the preview's lowest rung for v000)
+            assert set(rungs) <= {cfg["render"]["input_spp"], ladder[0]}, (view, rungs)
+        for view in split[scene]["test"]:
+            base = smoke_run / "results" / "renders" / scene / view
+            assert sorted(int(p.name[6:-7]) for p in base.glob("noisy_*spp.exr")) == ladder
 
 
 def test_rerun_is_a_no_op(smoke_run, repo, venv_env):
@@ -74,8 +92,9 @@ def test_rerun_is_a_no_op(smoke_run, repo, venv_env):
 def test_deleting_one_render_reruns_only_that_render(smoke_run, repo, venv_env):
     cfg = smoke_config(repo)
     scene = sorted(cfg["scenes"])[0]
+    test_view = json.loads((smoke_run / "results" / "split.json").read_text())["scenes"][scene]["test"][0]
     lowest = min(cfg["render"]["spp_ladder"])
-    victim = smoke_run / "results" / "renders" / scene / "v000" / f"noisy_{lowest}spp.exr"
+    victim = smoke_run / "results" / "renders" / scene / test_view / f"noisy_{lowest}spp.exr"
     saved = victim.read_bytes()
     victim.unlink()
     try:

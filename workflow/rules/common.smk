@@ -109,14 +109,32 @@ def get_noise_floor_inputs(wildcards):
     return files
 
 
+def aux_needed():
+    """The aux render feeds SRd when it uses albedo/normal/depth, and OIDN when asked to."""
+    aux_features = {"albedo", "normal", "depth"} & set(config["train"]["features"])
+    return bool(aux_features) or config["denoise"]["oidn_aux"]
+
+
+def view_renders(scene, view, ladder):
+    base = RENDERS.format(scene=scene, view=view)
+    files = [f"{base}/noisy_{spp}spp.exr" for spp in ladder] + [f"{base}/reference.exr"]
+    return files + ([f"{base}/aux.exr"] if aux_needed() else [])
+
+
+def train_view_renders(scene, view):
+    """What SRd trains on per view: input-spp noisy renders (all realizations), aux, reference."""
+    spp = config["render"]["input_spp"]
+    base = RENDERS.format(scene=scene, view=view)
+    extra = [f"{base}/noisy_{spp}spp_r{k}.exr" for k in range(1, config["render"]["train_realizations"])]
+    return view_renders(scene, view, [spp]) + extra
+
+
 def get_renders(scene):
-    files = []
-    for view in views_of(scene):
-        base = RENDERS.format(scene=scene, view=view)
-        files += [f"{base}/noisy_{spp}spp.exr" for spp in spp_ladder_of(scene)]
-        files += [f"{base}/reference.exr", f"{base}/aux.exr"]
-    for view in noise_floor_views(scene):
-        files.append(f"{RENDERS.format(scene=scene, view=view)}/reference_b.exr")
+    """Every render a scene needs, and no other: targets of `rule all`, so that a deleted
+    render is rebuilt even when the results downstream of it are up to date."""
+    files = [f for view in train_views(scene) for f in train_view_renders(scene, view)]
+    files += [f for view in test_views(scene) for f in view_renders(scene, view, spp_ladder_of(scene))]
+    files += [f"{RENDERS.format(scene=scene, view=view)}/reference_b.exr" for view in noise_floor_views(scene)]
     return files
 
 

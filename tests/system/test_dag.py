@@ -1,0 +1,77 @@
+"""The DAG leaves out what a scene does not need (dry runs only: seconds)."""
+
+import re
+import subprocess
+from collections import Counter
+
+import yaml
+
+BASE = {
+    "seed": 3,
+    "image": {"width": 16, "height": 16},
+    "render": {"spp_ladder": [4, 16, 64], "input_spp": 16, "reference_spp": 64, "aux_spp": 2,
+               "train_realizations": 3, "noise_floor_views": 1},
+    "split": {"test_fraction": 0.34},
+}
+
+
+def dry_run_jobs(repo, env, tmp_path, config) -> list[tuple[str, dict]]:
+    """(rule, wildcards) of every job a dry run plans."""
+    path = tmp_path / "config.yaml"
+    path.write_text(yaml.safe_dump(config))
+    proc = subprocess.run(
+        ["snakemake", "-s", str(repo / "Snakefile"), "--directory", str(tmp_path), "--configfile", str(path), "-n", "--cores", "2"],
+        capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    jobs, rule = [], None
+    for line in proc.stdout.splitlines():
+        if m := re.match(r"^(?:local)?rule (\w+):$", line):
+            rule = m.group(1)
+            jobs.append((rule, {}))
+        elif rule and (m := re.match(r"^\s+wildcards: (.*)$", line)):
+            jobs[-1] = (rule, dict(kv.split("=", 1) for kv in m.group(1).split(", ")))
+    return jobs
+
+
+def per_scene(jobs, scene) -> Counter:
+    return Counter(rule for rule, w in jobs if w.get("scene") == scene)
+
+
+def test_two_scenes_with_different_needs_get_different_jobs(repo, venv_env, tmp_path):
+    config = BASE | {
+        "scenes": {
+            "cornell_lamp": {"views": {"count": 3}},  # train/test, full convergence ladder
+            "metals": {"views": {"count": 3}, "usage": "evaluation", "convergence": False},
+        }
+    }
+    jobs = dry_run_jobs(repo, venv_env, tmp_path, config)
+    lamp, metals = per_scene(jobs, "cornell_lamp"), per_scene(jobs, "metals")
+
+    # metals: evaluation only, so no extra training realizations, and only the input rung
+    assert metals["render_noisy_realization"] == 0
+    metal_spp = {w["spp"] for rule, w in jobs if rule == "render_noisy" and w.get("scene") == "metals"}
+    assert metal_spp == {"16"}
+    assert metals["denoise_oidn"] == 3  # every view is a test view
+    # cornell_lamp: 2 train views × 2 extra realizations; its one test view gets the whole ladder
+    assert lamp["render_noisy_realization"] == 4
+    assert lamp["denoise_oidn"] == 1
+    lamp_test_spp = sorted(int(w["spp"]) for rule, w in jobs
+                           if rule == "render_noisy" and w.get("scene") == "cornell_lamp")
+    assert lamp_test_spp.count(4) >= 1 and lamp_test_spp.count(64) == 1
+    assert lamp != metals
+
+
+def test_aux_render_left_out_when_nothing_reads_it(repo, venv_env, tmp_path):
+    config = BASE | {
+        "scenes": {"cornell_lamp": {"views": {"count": 3}}},
+        "train": {"features": ["color"]},
+        "denoise": {"oidn_aux": False},
+    }
+    rules = Counter(rule for rule, _ in dry_run_jobs(repo, venv_env, tmp_path, config))
+    assert rules["render_aux"] == 0
+    assert rules["train_srd"] == 1
+
+    config["denoise"]["oidn_aux"] = True
+    rules = Counter(rule for rule, _ in dry_run_jobs(repo, venv_env, tmp_path, config))
+    assert rules["render_aux"] == 3
