@@ -125,7 +125,10 @@ def train_view_renders(scene, view):
     """What SRd trains on per view: input-spp noisy renders (all realizations), aux, reference."""
     spp = config["render"]["input_spp"]
     base = RENDERS.format(scene=scene, view=view)
-    extra = [f"{base}/noisy_{spp}spp_r{k}.exr" for k in range(1, config["render"]["train_realizations"])]
+    extra = [
+        f"{base}/noisy_{spp}spp_r{k}.exr"
+        for k in range(1, config["render"]["train_realizations"])
+    ]
     return view_renders(scene, view, [spp]) + extra
 
 
@@ -133,8 +136,15 @@ def get_renders(scene):
     """Every render a scene needs, and no other: targets of `rule all`, so that a deleted
     render is rebuilt even when the results downstream of it are up to date."""
     files = [f for view in train_views(scene) for f in train_view_renders(scene, view)]
-    files += [f for view in test_views(scene) for f in view_renders(scene, view, spp_ladder_of(scene))]
-    files += [f"{RENDERS.format(scene=scene, view=view)}/reference_b.exr" for view in noise_floor_views(scene)]
+    files += [
+        f
+        for view in test_views(scene)
+        for f in view_renders(scene, view, spp_ladder_of(scene))
+    ]
+    files += [
+        f"{RENDERS.format(scene=scene, view=view)}/reference_b.exr"
+        for view in noise_floor_views(scene)
+    ]
     return files
 
 
