@@ -87,7 +87,10 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=1280)
     parser.add_argument("--height", type=int, default=720)
     parser.add_argument("--runs", type=int, default=3)
-    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="SRd thread counts")
+    parser.add_argument(
+        "--oidn-threads", type=int, default=2, help="OIDN threads (once per process)"
+    )
     parser.add_argument("--tile", type=int, default=512)
     parser.add_argument("--overlap", type=int, default=32)
     parser.add_argument("--skip-4k", action="store_true")
@@ -97,6 +100,9 @@ def main() -> None:
         rss_4k(args.model, args.tile, args.overlap, args.threads[-1])
         return
 
+    from specdenoise.oidn import set_threads
+
+    set_threads(args.oidn_threads)  # before pyoidn creates its device
     import pyoidn
 
     from specdenoise.infer import load_srd
@@ -111,7 +117,9 @@ def main() -> None:
     print(f"model {model if args.model else '(untrained export)'}")
 
     oidn = median_seconds(lambda: pyoidn.denoise(frame["color"], hdr=True), args.runs)
-    print(f"OIDN (pyoidn, color only, hdr, quality=high, its own threads): {oidn / mp:.3f} s/MP")
+    print(
+        f"OIDN (pyoidn, color only, hdr, quality=high, {args.oidn_threads} threads): {oidn / mp:.3f} s/MP"
+    )
 
     rows = []
     whole = max(args.width, args.height)
