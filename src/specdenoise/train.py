@@ -4,7 +4,9 @@ The model folder gets ``config.json`` (features, transform, architecture, traini
 settings: everything export and inference need), ``model.pt`` (final weights),
 ``loss.csv`` / ``loss.png`` (per-epoch train and validation loss) and
 ``checkpoint.pt``, rewritten atomically after every epoch (and when a step budget
-stops the run), from which a killed run resumes.
+stops the run), from which a killed or stopped run resumes (with the same
+features and settings, else it refuses); a finished run's checkpoint is not
+resumed but trained over.
 
 Randomness: the weights' initialization and every batch derive from the config's
 root seed through :func:`specdenoise.seeds.seed_for` (batch ``s`` from
@@ -191,8 +193,13 @@ def train(
     scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=tcfg["lr"], total_steps=total)
     step, history, epoch_sum = 0, [], 0.0
     checkpoint = out_dir / "checkpoint.pt"
-    if checkpoint.is_file():
-        state = torch.load(checkpoint, weights_only=False)
+    state = torch.load(checkpoint, weights_only=False) if checkpoint.is_file() else None
+    if state is not None and state["finished"]:
+        # A finished run is not resumed: being asked again means its outputs are
+        # stale (Snakemake reruns the job when inputs or settings changed).
+        log.info("%s is a finished run; training anew", checkpoint)
+        state = None
+    if state is not None:
         check_resumable(state["config"], cfg, checkpoint)
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
@@ -209,6 +216,7 @@ def train(
             "optimizer": optimizer.state_dict(),
             "scheduler": scheduler.state_dict(),
             "rng": torch.get_rng_state(),
+            "finished": step >= total,
             "history": history,
             "epoch_loss_sum": epoch_sum,
             "config": cfg,

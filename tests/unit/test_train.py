@@ -174,6 +174,16 @@ def test_resume_with_another_feature_set_is_refused(views, tmp_path):
         run(views, tmp_path, cfg={**CONFIG, "lr": 1e-4})
 
 
+def test_a_finished_run_is_trained_anew_not_resumed(views, tmp_path):
+    cfg = {**CONFIG, "epochs": 1, "steps_per_epoch": 2}
+    run(views, tmp_path / "a", cfg=cfg)
+    again = run(views, tmp_path / "a", cfg={**cfg, "lr": 1e-4})  # no refusal: nothing to resume
+    fresh = run(views, tmp_path / "b", cfg={**cfg, "lr": 1e-4})
+    assert again["step"] == fresh["step"] == 2
+    a, b = weights(tmp_path / "a"), weights(tmp_path / "b")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
 def test_kpcn_head_and_reduced_features_train(views, tmp_path):
     cfg = {
         **CONFIG,
