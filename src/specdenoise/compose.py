@@ -15,13 +15,20 @@ Two domains, chosen by ``denoise.compose_domain``:
   the same value and slope, and negative values are encoded as the mirror
   image, ``−f(−x)`` (the OETF is linear near 0, so this is smooth there; a
   plain linear continuation of its toe, slope 12.92, would make a value of
-  −10 weigh 17× more than +10). Every finite value, 1e6 included, round-trips;
+  −10 weigh 64× more than +10). Every finite value, 1e6 included, round-trips;
   on [0, 1] the encoding equals ``color.tonemap``.
 
+Default ``display``, by measurement (cornell_lamp, 128×96, 64 spp, SRd's three
+validation views, an SRd trained for 240 steps): display beat linear in PSNR
+and chroma MSE on each view and in the mean of every metric, e.g. PSNR 24.7 vs
+23.7 dB, chroma MSE 0.0031 vs 0.0037, relMSE 0.044 vs 0.051. In linear YUV, U
+and V scale with intensity, so SRd's chroma on OIDN's (different) luminance
+changes saturation; the display encoding compresses that mismatch.
+
 Negative RGB after recombination is kept, not clamped: the renders themselves
-hold out-of-gamut values (≈10% of the channel values of the lamp scene's
-reference are negative), and clamping would bias chroma against the reference.
-Where OIDN's Y is 0 the output is SRd's chroma at zero luminance, as composed.
+hold out-of-gamut values (lamp scene: 3–5% of the channel values at 64 spp,
+0.3% in the 2048-spp reference), and clamping would bias chroma against the
+reference. Where OIDN's Y is 0 the output is SRd's chroma at zero luminance, as composed.
 Outputs are clipped to ±``sanitize.MAX_ABS`` (only a display-domain decode of
 an extreme mix can exceed it).
 """
@@ -41,7 +48,7 @@ from specdenoise.sanitize import MAX_ABS, sanitize
 log = logging.getLogger(__name__)
 
 DOMAINS = ("linear", "display")
-DEFAULT_DOMAIN = "linear"
+DEFAULT_DOMAIN = "display"
 
 # sRGB OETF: linear toe below TOE, power segment up to 1, then our log shoulder.
 TOE = 0.0031308

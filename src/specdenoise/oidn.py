@@ -7,12 +7,13 @@ comparison). The composition keeps only its luminance.
 Inputs are made finite first (:mod:`specdenoise.sanitize`). OIDN's HDR mode
 takes non-negative color and clamps negative channels to 0 itself (measured:
 an image with 20% negative blue values comes out with none), which *adds*
-luminance. Spectral renders have many (a three-line lamp scene: ~30% of the
-channel values at 16 spp, ~10% even in the 2048-spp reference). So each pixel
+luminance. Spectral renders have them (the lamp scene: 3–5% of the channel
+values at 64 spp, 0.3% in the 2048-spp reference). So each pixel
 with a negative channel is first pulled toward its own gray (Y, Y, Y) just far
 enough that no channel is negative: its BT.709 luminance is kept exactly, only
 saturation is lost, and only OIDN's output (whose chroma the composition drops)
-sees it.
+sees it. Measured on three 128×96 views: OIDN's linear luminance MSE 0.0218
+with this map vs 0.0233 with a plain clamp.
 
 OptiX: Mitsuba's ``mi.OptixDenoiser`` exists only in ``cuda_*`` variants;
 :func:`optix_available` probes for it honestly so that tables can say so.

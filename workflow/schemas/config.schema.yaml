@@ -148,7 +148,7 @@ properties:
         type: string
         enum: [high, balanced, fast, default]
         default: high
-        description: OIDN filter quality (pyoidn's quality argument; CPU "default" is high).
+        description: OIDN filter quality (pyoidn's quality argument); high is the slowest and best.
       oidn_aux:
         type: boolean
         default: false
@@ -161,8 +161,8 @@ properties:
       compose_domain:
         type: string
         enum: [linear, display]
-        default: linear
-        description: "YUV of the linear HDR values, or of display-encoded values (the scene's exposure + sRGB OETF, with an invertible log shoulder above 1), decoded back to linear."
+        default: display
+        description: "YUV of display-encoded values (the scene's exposure + sRGB OETF, with an invertible log shoulder above 1 and mirrored negatives), decoded back to linear; or of the linear HDR values. display won on validation views (see specdenoise.compose)."
   evaluate:
     # Section owned by the evaluation stage (workflow/rules/evaluate.smk).
     type: object
