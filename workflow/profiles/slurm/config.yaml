@@ -65,17 +65,27 @@ set-resources:
     # slurm_partition: "<gpu partition>"
     # slurm_extra: "'--gres=gpu:1'"
 
-# Grouping: the noisy, realization and aux renders are many (per scene: views x
-# (ladder + realizations + 1)) and take seconds to minutes each, so they go to
-# SLURM in batches rather than one job each; one group job runs its renders side
-# by side on the cores it asks for. References (minutes to hours each) stay
-# single jobs.
+# Grouping: many small jobs go to SLURM in batches rather than one sbatch each.
+# A group job asks for the widest layer of its jobs (at most `cores` CPUs, their
+# summed mem_mb) and the summed runtime of its layers, and runs its jobs side by
+# side inside the allocation, each with its own threads.
 groups:
+  # Noisy, realization and aux renders: views x (ladder + realizations + 1) per
+  # scene, seconds to minutes each. References (minutes to hours) stay single jobs.
   render_noisy: render_batch
   render_noisy_realization: render_batch
   render_aux: render_batch
+  # Per test view: OIDN, SRd inference, composition, metrics and figure (seconds each).
+  denoise_oidn: view_batch
+  denoise_srd: view_batch
+  compose: view_batch
+  metrics_noisy: view_batch
+  metrics_denoised: view_batch
+  metrics_noise_floor: view_batch
+  figure_view: view_batch
 
-# Renders per group job: independent renders are separate components, and this many
-# of them are merged into one SLURM submission.
+# How many independent pieces (connected components of the job graph: one render,
+# or one view's denoise-to-figure chain) one group submission takes.
 group-components:
   render_batch: 40
+  view_batch: 20
