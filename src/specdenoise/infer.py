@@ -145,7 +145,7 @@ def load_srd(onnx_path: str | Path, threads: int = 0, optimization: str = "all")
 def denoise_files(
     model: SRd,
     noisy: str | Path,
-    aux: str | Path,
+    aux: str | Path | None,
     out: str | Path,
     tile: int = DEFAULT_TILE,
     overlap: int = DEFAULT_OVERLAP,
@@ -153,6 +153,8 @@ def denoise_files(
     inputs = {"color": stack(read_exr(noisy), COLOR, noisy)}
     aux_features = tuple(f for f in model.features if f != "color")
     if aux_features:
+        if aux is None:
+            raise SpecdenoiseError(f"{model.source}: the model needs {', '.join(aux_features)}: pass --aux")
         inputs.update(read_features(aux, aux_features))
         if inputs[aux_features[0]].shape[:2] != inputs["color"].shape[:2]:
             raise SpecdenoiseError(
@@ -166,7 +168,7 @@ def add_parser(sub) -> None:
     p = sub.add_parser("denoise-srd", help="denoise one view with the SRd ONNX model")
     p.add_argument("--model", required=True, help="srd.onnx")
     p.add_argument("--noisy", required=True, help="noisy EXR (R,G,B)")
-    p.add_argument("--aux", required=True, help="aux EXR (albedo, normal, depth channels)")
+    p.add_argument("--aux", help="aux EXR (albedo, normal, depth channels); needed unless the model uses color only")
     p.add_argument("--out", required=True, help="denoised EXR (R,G,B)")
     p.add_argument("--threads", type=int, default=0, help="onnxruntime threads (0: its default)")
     p.add_argument("--tile", type=int, default=DEFAULT_TILE)

@@ -191,20 +191,19 @@ def srd_train_view_dirs():
 
 
 def get_srd_training_inputs(wildcards):
-    """Per training view: the input-spp noisy render, its extra realizations, aux and reference."""
-    spp = config["render"]["input_spp"]
-    files = []
-    for base in srd_train_view_dirs():
-        files += [
-            f"{base}/noisy_{spp}spp.exr",
-            f"{base}/aux.exr",
-            f"{base}/reference.exr",
-        ]
-        files += [
-            f"{base}/noisy_{spp}spp_r{k}.exr"
-            for k in range(1, config["render"]["train_realizations"])
-        ]
+    """Per training view: the input-spp noisy renders (all realizations), aux, reference."""
+    return [f for s in SCENES for v in train_views(s) for f in train_view_renders(s, v)]
+
+
+def get_srd_denoise_inputs(wildcards):
+    files = {"model": SRD_ONNX, "noisy": SRD_NOISY.format(**wildcards)}
+    if aux_needed():
+        files["aux"] = f"{RENDERS.format(**wildcards)}/aux.exr"
     return files
+
+
+def srd_aux_option(wildcards, input):
+    return f"--aux {input.aux}" if "aux" in input.keys() else ""
 
 
 def srd_model_dir(wildcards, output):
@@ -325,16 +324,16 @@ def runtime_plan(scene):
         }
     for v in test_views(scene):
         noisy = bench(rules.render_noisy, v, spp=spp_in)
-        aux = bench(rules.render_aux, v)
+        aux = [bench(rules.render_aux, v)] if aux_needed() else []
         srd = bench(rules.denoise_srd, v)
         oidn = bench(rules.denoise_oidn, v)
-        times.setdefault("srd", {})[v] = [noisy, aux, srd]
+        times.setdefault("srd", {})[v] = [noisy, *aux, srd]
         # OIDN reads the aux render only when denoise.oidn_aux is set.
-        oidn_inputs = [noisy, aux] if config["denoise"]["oidn_aux"] else [noisy]
-        times.setdefault("oidn", {})[v] = oidn_inputs + [oidn]
+        oidn_aux = aux if config["denoise"]["oidn_aux"] else []
+        times.setdefault("oidn", {})[v] = [noisy, *oidn_aux, oidn]
         times.setdefault("final", {})[v] = [
             noisy,
-            aux,
+            *aux,
             srd,
             oidn,
             bench(rules.compose, v),

@@ -51,9 +51,7 @@ rule export_srd:
 
 rule denoise_srd:
     input:
-        model=SRD_ONNX,
-        noisy=SRD_NOISY,
-        aux=f"{RENDERS}/aux.exr",
+        unpack(get_srd_denoise_inputs),
     output:
         SRD_DENOISED,
     log:
@@ -69,7 +67,8 @@ rule denoise_srd:
     params:
         tile=config["train"]["tile"],
         overlap=config["train"]["tile_overlap"],
+        aux=srd_aux_option,
     shell:
-        "specdenoise denoise-srd --model {input.model} --noisy {input.noisy} --aux {input.aux}"
+        "specdenoise denoise-srd --model {input.model} --noisy {input.noisy} {params.aux}"
         " --out {output} --threads {threads} --tile {params.tile} --overlap {params.overlap}"
         " > {log} 2>&1"
