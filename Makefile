@@ -10,11 +10,11 @@ setup:
 	@bash scripts/setup.sh
 
 run: setup
-	PATH=$(PWD)/$(VENV):$$PATH $(VENV)/snakemake --cores $(CORES)
-	PATH=$(PWD)/$(VENV):$$PATH $(VENV)/snakemake --cores $(CORES) --report results/report.html
+	PATH=$(PWD)/$(VENV):$$PATH $(VENV)/snakemake --profile workflow/profiles/default --cores $(CORES)
+	PATH=$(PWD)/$(VENV):$$PATH $(VENV)/snakemake --profile workflow/profiles/default --cores $(CORES) --report results/report.html
 
 smoke: setup
-	PATH=$(PWD)/$(VENV):$$PATH $(VENV)/snakemake --configfile config/smoke.yaml --cores $(CORES)
+	PATH=$(PWD)/$(VENV):$$PATH $(VENV)/snakemake --profile workflow/profiles/default --configfile config/smoke.yaml --cores $(CORES)
 
 test: setup
 	PATH=$(PWD)/$(VENV):$$PATH $(VENV)/python -m pytest tests

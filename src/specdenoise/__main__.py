@@ -44,7 +44,10 @@ def main(argv: list[str] | None = None) -> int:
     requested = next((a for a in argv if not a.startswith("-")), None)
     stages = {requested: STAGES[requested]} if requested in STAGES else STAGES
     args = build_parser(stages).parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
     try:
         args.func(args)
     except SpecdenoiseError as exc:

@@ -56,7 +56,9 @@ def write_exr(
         raise ExrError(f"{path}: channels must all be H×W arrays of one size, got {shapes}")
     # The OpenEXR writer ignores numpy strides and replaces the dict's values:
     # hand it fresh contiguous copies in a dict of its own.
-    payload = {name: np.ascontiguousarray(a, dtype=np.float32).copy() for name, a in channels.items()}
+    payload = {
+        name: np.ascontiguousarray(a, dtype=np.float32).copy() for name, a in channels.items()
+    }
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     header.update({META_PREFIX + k: v for k, v in (metadata or {}).items()})
     with atomic_path(path, suffix=".exr") as tmp:
@@ -84,12 +86,16 @@ def read_metadata(path: str | os.PathLike) -> dict:
     try:
         with OpenEXR.File(str(path), header_only=True) as f:
             # Copy inside the block: the header dict is emptied when the file closes.
-            return {k[len(META_PREFIX) :]: v for k, v in f.header().items() if k.startswith(META_PREFIX)}
+            return {
+                k[len(META_PREFIX) :]: v for k, v in f.header().items() if k.startswith(META_PREFIX)
+            }
     except Exception as exc:
         raise ExrError(f"{path}: not a readable EXR file ({exc})") from exc
 
 
-def stack(channels: dict[str, np.ndarray], names: tuple[str, ...], source: str | os.PathLike) -> np.ndarray:
+def stack(
+    channels: dict[str, np.ndarray], names: tuple[str, ...], source: str | os.PathLike
+) -> np.ndarray:
     """Stack the named channels into an H×W×C float32 array; a missing one is a clear error."""
     missing = [n for n in names if n not in channels]
     if missing:

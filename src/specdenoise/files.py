@@ -4,6 +4,8 @@ so a failed or killed step never leaves a partial file behind."""
 from __future__ import annotations
 
 import contextlib
+import csv
+import io
 import json
 import os
 import tempfile
@@ -16,7 +18,9 @@ def atomic_path(path: str | os.PathLike, suffix: str = ""):
     on any exception it is removed. ``suffix`` keeps an extension a writer may need."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix, dir=path.parent)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{path.name}.", suffix=suffix or path.suffix, dir=path.parent
+    )
     os.close(fd)
     try:
         yield Path(tmp)
@@ -33,3 +37,16 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
 
 def write_json_atomic(path: str | os.PathLike, data) -> None:
     write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def csv_text(rows, columns) -> str:
+    """Rows (dicts) as CSV text with the given column order; missing keys stay empty."""
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(columns), restval="", lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def write_csv_atomic(path: str | os.PathLike, rows, columns) -> None:
+    write_text_atomic(path, csv_text(rows, columns))

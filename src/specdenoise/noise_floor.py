@@ -5,14 +5,19 @@ second, the references are too noisy to judge denoisers against."""
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 
 from specdenoise import color, exr
-from specdenoise.files import write_text_atomic
+from specdenoise.files import write_csv_atomic
 
-COLUMNS = ("scene", "view", "chroma_mse_ref_vs_ref_b", "chroma_mse_noisy_vs_ref", "luma_mse_ref_vs_ref_b", "luma_mse_noisy_vs_ref")
+COLUMNS = (
+    "scene",
+    "view",
+    "chroma_mse_ref_vs_ref_b",
+    "chroma_mse_noisy_vs_ref",
+    "luma_mse_ref_vs_ref_b",
+    "luma_mse_noisy_vs_ref",
+)
 
 
 def noise_floor_rows(references, references_b, noisy, exposure: dict[str, float]) -> list[dict]:
@@ -36,7 +41,9 @@ def noise_floor_rows(references, references_b, noisy, exposure: dict[str, float]
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("noise-floor", help="MSE between two independent references vs noisy-vs-reference, as CSV")
+    p = sub.add_parser(
+        "noise-floor", help="MSE between two independent references vs noisy-vs-reference, as CSV"
+    )
     p.add_argument("--reference", nargs="+", required=True)
     p.add_argument("--reference-b", nargs="+", required=True)
     p.add_argument("--noisy", nargs="+", required=True)
@@ -47,10 +54,8 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> None:
     rows = noise_floor_rows(args.reference, args.reference_b, args.noisy, json.loads(args.exposure))
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=COLUMNS)
-    writer.writeheader()
-    writer.writerows(rows)
-    write_text_atomic(args.out, buf.getvalue())
+    write_csv_atomic(args.out, rows, COLUMNS)
     for r in rows:
-        print(f"{r['scene']}/{r['view']}: chroma MSE ref/ref_b {r['chroma_mse_ref_vs_ref_b']:.3g} vs noisy/ref {r['chroma_mse_noisy_vs_ref']:.3g}")
+        print(
+            f"{r['scene']}/{r['view']}: chroma MSE ref/ref_b {r['chroma_mse_ref_vs_ref_b']:.3g} vs noisy/ref {r['chroma_mse_noisy_vs_ref']:.3g}"
+        )

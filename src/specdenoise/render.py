@@ -35,7 +35,9 @@ AUX_VARIANT = "llvm_ad_rgb"
 AUX_AOVS = "albedo:albedo,nn:sh_normal,dd:depth"
 
 
-def build_scene_dict(scene_name: str, camera: Camera, width: int, height: int, spp: int, seed: int, role: str) -> dict:
+def build_scene_dict(
+    scene_name: str, camera: Camera, width: int, height: int, spp: int, seed: int, role: str
+) -> dict:
     """The full Mitsuba scene dict (scene content + sensor + integrator) for one render."""
     scene = get_scene(scene_name)
     mi = mitsuba(AUX_VARIANT if role == "aux" else scene.variant)
@@ -43,15 +45,32 @@ def build_scene_dict(scene_name: str, camera: Camera, width: int, height: int, s
     sensor = {
         "type": "perspective",
         "fov": camera.fov,
-        "to_world": mi.ScalarTransform4f().look_at(origin=list(camera.origin), target=list(camera.target), up=list(camera.up)),
-        "film": {"type": "hdrfilm", "width": width, "height": height, "rfilter": {"type": "box"}, "pixel_format": "rgb"},
+        "to_world": mi.ScalarTransform4f().look_at(
+            origin=list(camera.origin), target=list(camera.target), up=list(camera.up)
+        ),
+        "film": {
+            "type": "hdrfilm",
+            "width": width,
+            "height": height,
+            "rfilter": {"type": "box"},
+            "pixel_format": "rgb",
+        },
         "sampler": {"type": "independent", "sample_count": spp, "seed": seed},
     }
     integrator = {"type": "aov", "aovs": AUX_AOVS} if role == "aux" else dict(scene.integrator)
     return {"type": "scene", "integrator": integrator, "sensor": sensor, **content}
 
 
-def render(scene_name: str, camera: Camera, width: int, height: int, spp: int, seed: int, role: str, threads: int = 0):
+def render(
+    scene_name: str,
+    camera: Camera,
+    width: int,
+    height: int,
+    spp: int,
+    seed: int,
+    role: str,
+    threads: int = 0,
+):
     """Render and return ``(channels, seconds, variant)``; ``seconds`` excludes scene loading."""
     if role not in ROLES:
         raise SpecdenoiseError(f"unknown render role {role!r}; expected one of {ROLES}")
@@ -75,9 +94,15 @@ def render(scene_name: str, camera: Camera, width: int, height: int, spp: int, s
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("render", help="render one noisy / reference / aux EXR of a registered scene")
+    p = sub.add_parser(
+        "render", help="render one noisy / reference / aux EXR of a registered scene"
+    )
     p.add_argument("--scene", required=True, help="registered scene name")
-    p.add_argument("--camera", required=True, help='JSON: {"origin": [x,y,z], "target": [x,y,z], "up": [x,y,z], "fov": deg}')
+    p.add_argument(
+        "--camera",
+        required=True,
+        help='JSON: {"origin": [x,y,z], "target": [x,y,z], "up": [x,y,z], "fov": deg}',
+    )
     p.add_argument("--width", type=int, required=True)
     p.add_argument("--height", type=int, required=True)
     p.add_argument("--spp", type=int, required=True, help="samples per pixel")
@@ -93,9 +118,25 @@ def run(args: argparse.Namespace) -> None:
         camera = Camera(**json.loads(args.camera))
     except (json.JSONDecodeError, TypeError) as exc:
         raise SpecdenoiseError(f"--camera: not a camera JSON object ({exc})") from None
-    channels, seconds, variant = render(args.scene, camera, args.width, args.height, args.spp, args.seed, args.role, args.threads)
+    channels, seconds, variant = render(
+        args.scene, camera, args.width, args.height, args.spp, args.seed, args.role, args.threads
+    )
     # No timings in the header: the same config must give byte-identical files
     # (run times are in the log and in Snakemake's benchmark TSVs).
-    meta = {"scene": args.scene, "role": args.role, "spp": args.spp, "seed": args.seed, "variant": variant}
+    meta = {
+        "scene": args.scene,
+        "role": args.role,
+        "spp": args.spp,
+        "seed": args.seed,
+        "variant": variant,
+    }
     exr.write_exr(args.out, channels, meta)
-    log.info("%s %s %d spp in %.3f s (%s) -> %s", args.scene, args.role, args.spp, seconds, variant, args.out)
+    log.info(
+        "%s %s %d spp in %.3f s (%s) -> %s",
+        args.scene,
+        args.role,
+        args.spp,
+        seconds,
+        variant,
+        args.out,
+    )

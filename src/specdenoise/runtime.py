@@ -23,14 +23,13 @@ from __future__ import annotations
 
 import argparse
 import csv
-import io
 import json
 import math
 
 import numpy as np
 
 from specdenoise.errors import SpecdenoiseError
-from specdenoise.files import atomic_path, write_text_atomic
+from specdenoise.files import atomic_path, write_csv_atomic, write_text_atomic
 from specdenoise.tables import NOISE_FLOOR, load_metrics, merge_views
 
 DENOISED = ("srd", "oidn", "final")
@@ -196,14 +195,6 @@ def runtime_rows(
     return rows
 
 
-def to_csv(rows: list[dict]) -> str:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=COLUMNS, restval="", lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    return buf.getvalue()
-
-
 def to_markdown(rows: list[dict]) -> str:
     def num(v, f):
         return "–" if v == "" or v is None else format(v, f)
@@ -345,7 +336,7 @@ def run(args: argparse.Namespace) -> None:
         raise SpecdenoiseError(f"--plan: not a runtime plan ({exc})") from exc
     views = merge_views(load_metrics(args.metrics))
     rows = runtime_rows(args.scene, plan, views, load_metrics(args.noise_floor), args.metric)
-    write_text_atomic(args.csv, to_csv(rows))
+    write_csv_atomic(args.csv, rows, COLUMNS)
     write_text_atomic(args.md, to_markdown(rows))
     plot(rows, args.scene, args.png, args.svg)
     for r in rows:

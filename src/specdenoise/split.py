@@ -52,4 +52,6 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> None:
     scenes = split_views(json.loads(args.views), args.test_fraction, args.seed)
-    write_json_atomic(args.out, {"seed": args.seed, "test_fraction": args.test_fraction, "scenes": scenes})
+    write_json_atomic(
+        args.out, {"seed": args.seed, "test_fraction": args.test_fraction, "scenes": scenes}
+    )

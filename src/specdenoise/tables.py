@@ -15,12 +15,11 @@ from __future__ import annotations
 
 import argparse
 import csv
-import io
 import json
 import math
 
 from specdenoise.errors import SpecdenoiseError
-from specdenoise.files import write_text_atomic
+from specdenoise.files import write_csv_atomic, write_text_atomic
 from specdenoise.metrics import METRICS, psnr_from_mse, swap_names
 
 ALL = "all"
@@ -109,14 +108,6 @@ def build_table(
     return table
 
 
-def to_csv(table: list[dict]) -> str:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=COLUMNS, restval="", lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(table)
-    return buf.getvalue()
-
-
 def fmt(key: str, value) -> str:
     if value == "" or value is None:
         return "–"
@@ -180,7 +171,7 @@ def to_markdown(table: list[dict], title: str) -> str:
 
 
 def write_table(table: list[dict], csv_path: str, md_path: str, title: str) -> None:
-    write_text_atomic(csv_path, to_csv(table))
+    write_csv_atomic(csv_path, table, COLUMNS)
     write_text_atomic(md_path, to_markdown(table, title))
 
 

@@ -17,7 +17,6 @@ as an uninterrupted one and ends with the same weights.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import logging
 import math
@@ -32,7 +31,7 @@ from tqdm import tqdm
 from specdenoise.dataset import centre_batch, check_crop, load_view, sample_batch
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import DEFAULT_FEATURES, DEFAULT_TRANSFORM, check_features, input_channels
-from specdenoise.files import atomic_path, write_json_atomic, write_text_atomic
+from specdenoise.files import atomic_path, write_csv_atomic, write_json_atomic
 from specdenoise.model import UNet, build_model
 from specdenoise.seeds import seed_for
 
@@ -289,7 +288,6 @@ def save_model(out_dir: Path, model: UNet, record: dict) -> None:
 
 
 def write_loss_curve(out_dir: Path, history: list[dict]) -> None:
-    import io
 
     import matplotlib
 
@@ -297,11 +295,7 @@ def write_loss_curve(out_dir: Path, history: list[dict]) -> None:
     import matplotlib.pyplot as plt
 
     columns = ["epoch", "step", "train_loss", "val_loss", "lr"]
-    text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=columns, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(history)
-    write_text_atomic(out_dir / "loss.csv", text.getvalue())
+    write_csv_atomic(out_dir / "loss.csv", history, columns)
     fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
     epochs = [h["epoch"] for h in history]
     ax.plot(epochs, [h["train_loss"] for h in history], marker="o", label="train")

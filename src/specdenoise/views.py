@@ -63,16 +63,35 @@ def orbit(
         a += rng.uniform(-jitter_deg, jitter_deg)
         e += rng.uniform(-jitter_deg, jitter_deg)
         a_r, e_r = math.radians(a), math.radians(e)
-        offset = np.array([math.sin(a_r) * math.cos(e_r), math.sin(e_r), math.cos(a_r) * math.cos(e_r)])
+        offset = np.array(
+            [math.sin(a_r) * math.cos(e_r), math.sin(e_r), math.cos(a_r) * math.cos(e_r)]
+        )
         origin = np.asarray(target, dtype=float) + radius * offset
-        cams.append(Camera(tuple(map(float, origin)), tuple(map(float, target)), tuple(map(float, up)), float(fov)))
+        cams.append(
+            Camera(
+                tuple(map(float, origin)),
+                tuple(map(float, target)),
+                tuple(map(float, up)),
+                float(fov),
+            )
+        )
     return cams
 
 
 def scene_cameras(default_camera: dict, views_config: dict) -> list[Camera]:
     """The cameras of a scene: its registered default orbit overridden by the config's ``views``."""
     params = {**default_camera, **views_config}
-    unknown = set(params) - {"count", "radius", "azimuth", "elevation", "target", "up", "fov", "jitter_deg", "seed"}
+    unknown = set(params) - {
+        "count",
+        "radius",
+        "azimuth",
+        "elevation",
+        "target",
+        "up",
+        "fov",
+        "jitter_deg",
+        "seed",
+    }
     if unknown:
         raise ValueError(f"unknown view option(s) {sorted(unknown)}")
     return orbit(**params)

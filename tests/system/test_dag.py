@@ -9,8 +9,14 @@ import yaml
 BASE = {
     "seed": 3,
     "image": {"width": 16, "height": 16},
-    "render": {"spp_ladder": [4, 16, 64], "input_spp": 16, "reference_spp": 64, "aux_spp": 2,
-               "train_realizations": 3, "noise_floor_views": 1},
+    "render": {
+        "spp_ladder": [4, 16, 64],
+        "input_spp": 16,
+        "reference_spp": 64,
+        "aux_spp": 2,
+        "train_realizations": 3,
+        "noise_floor_views": 1,
+    },
     "split": {"test_fraction": 0.34},
 }
 
@@ -20,8 +26,24 @@ def dry_run_jobs(repo, env, tmp_path, config) -> list[tuple[str, dict]]:
     path = tmp_path / "config.yaml"
     path.write_text(yaml.safe_dump(config))
     proc = subprocess.run(
-        ["snakemake", "-s", str(repo / "Snakefile"), "--directory", str(tmp_path), "--configfile", str(path), "-n", "--cores", "2"],
-        capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL, timeout=300,
+        [
+            "snakemake",
+            "-s",
+            str(repo / "Snakefile"),
+            "--directory",
+            str(tmp_path),
+            "--configfile",
+            str(path),
+            "-n",
+            "--cores",
+            "2",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        stdin=subprocess.DEVNULL,
+        check=False,
+        timeout=300,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     jobs, rule = [], None
@@ -50,14 +72,19 @@ def test_two_scenes_with_different_needs_get_different_jobs(repo, venv_env, tmp_
 
     # metals: evaluation only, so no extra training realizations, and only the input rung
     assert metals["render_noisy_realization"] == 0
-    metal_spp = {w["spp"] for rule, w in jobs if rule == "render_noisy" and w.get("scene") == "metals"}
+    metal_spp = {
+        w["spp"] for rule, w in jobs if rule == "render_noisy" and w.get("scene") == "metals"
+    }
     assert metal_spp == {"16"}
     assert metals["denoise_oidn"] == 3  # every view is a test view
     # cornell_lamp: 2 train views × 2 extra realizations; its one test view gets the whole ladder
     assert lamp["render_noisy_realization"] == 4
     assert lamp["denoise_oidn"] == 1
-    lamp_test_spp = sorted(int(w["spp"]) for rule, w in jobs
-                           if rule == "render_noisy" and w.get("scene") == "cornell_lamp")
+    lamp_test_spp = sorted(
+        int(w["spp"])
+        for rule, w in jobs
+        if rule == "render_noisy" and w.get("scene") == "cornell_lamp"
+    )
     assert lamp_test_spp.count(4) >= 1 and lamp_test_spp.count(64) == 1
     assert lamp != metals
 

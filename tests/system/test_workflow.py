@@ -14,9 +14,27 @@ RENDER_RULES = ["render_noisy", "render_noisy_realization", "render_reference", 
 
 
 def snakemake(repo, workdir, env, *args, configfile=None, check=True):
-    cmd = ["snakemake", "-s", str(repo / "Snakefile"), "--directory", str(workdir), "--cores", "2",
-           "--configfile", str(configfile or repo / "config" / "smoke.yaml"), *args]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL, timeout=900)
+    cmd = [
+        "snakemake",
+        "-s",
+        str(repo / "Snakefile"),
+        "--directory",
+        str(workdir),
+        "--cores",
+        "2",
+        "--configfile",
+        str(configfile or repo / "config" / "smoke.yaml"),
+        *args,
+    ]
+    proc = subprocess.run(
+        cmd,
+        capture_output=True,
+        text=True,
+        env=env,
+        stdin=subprocess.DEVNULL,
+        timeout=900,
+        check=False,
+    )
     if check and proc.returncode != 0:
         raise AssertionError(f"snakemake failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
     return proc
@@ -91,8 +109,10 @@ def test_rerun_is_a_no_op(smoke_run, repo, venv_env):
 
 def test_deleting_one_render_reruns_only_that_render(smoke_run, repo, venv_env):
     cfg = smoke_config(repo)
-    scene = sorted(cfg["scenes"])[0]
-    test_view = json.loads((smoke_run / "results" / "split.json").read_text())["scenes"][scene]["test"][0]
+    scene = min(cfg["scenes"])
+    test_view = json.loads((smoke_run / "results" / "split.json").read_text())["scenes"][scene][
+        "test"
+    ][0]
     lowest = min(cfg["render"]["spp_ladder"])
     victim = smoke_run / "results" / "renders" / scene / test_view / f"noisy_{lowest}spp.exr"
     saved = victim.read_bytes()
@@ -115,9 +135,25 @@ def test_same_config_gives_byte_identical_renders(smoke_run, repo, venv_env, tmp
 
 
 def test_lint_and_format_are_clean(repo, venv_env):
-    lint = subprocess.run(["snakemake", "--lint", "--cores", "1"], cwd=repo, capture_output=True, text=True, env=venv_env)
-    assert "Congratulations, your workflow is in a good condition!" in lint.stdout + lint.stderr, lint.stdout + lint.stderr
-    fmt = subprocess.run(["snakefmt", "--check", "Snakefile", "workflow"], cwd=repo, capture_output=True, text=True, env=venv_env)
+    lint = subprocess.run(
+        ["snakemake", "--lint", "--cores", "1"],
+        cwd=repo,
+        capture_output=True,
+        text=True,
+        env=venv_env,
+        check=False,
+    )
+    assert "Congratulations, your workflow is in a good condition!" in lint.stdout + lint.stderr, (
+        lint.stdout + lint.stderr
+    )
+    fmt = subprocess.run(
+        ["snakefmt", "--check", "Snakefile", "workflow"],
+        cwd=repo,
+        capture_output=True,
+        text=True,
+        env=venv_env,
+        check=False,
+    )
     assert fmt.returncode == 0, fmt.stderr
 
 
@@ -126,7 +162,10 @@ def test_lint_and_format_are_clean(repo, venv_env):
     [
         ({"scenes": {"no_such_scene": {}}}, "unknown scene 'no_such_scene'; known scenes:"),
         ({"image": {"width": -3, "height": 8}}, "-3 is less than the minimum of 1"),
-        ({"render": {"spp_ladder": [4, 16], "input_spp": 8}}, "render.input_spp=8 is not in render.spp_ladder"),
+        (
+            {"render": {"spp_ladder": [4, 16], "input_spp": 8}},
+            "render.input_spp=8 is not in render.spp_ladder",
+        ),
     ],
 )
 def test_bad_config_is_one_clear_message(repo, venv_env, tmp_path, change, message):
@@ -136,4 +175,3 @@ def test_bad_config_is_one_clear_message(repo, venv_env, tmp_path, change, messa
     proc = snakemake(repo, tmp_path, venv_env, "-n", configfile=path, check=False)
     assert proc.returncode != 0
     assert message in proc.stdout + proc.stderr, (proc.stdout + proc.stderr)[-3000:]
-

@@ -63,4 +63,8 @@ def test_one_by_one_and_special_values(tmp_path):
     exr.write_exr(tmp_path / "s.exr", dict(zip("RGB", values)))
     back = exr.read_rgb(tmp_path / "s.exr")
     assert back.shape == (1, 1, 3)
-    assert np.isnan(back[0, 0, 0]) and np.isposinf(back[0, 0, 1]) and back[0, 0, 2] == np.float32(-1e30)
+    assert (
+        np.isnan(back[0, 0, 0])
+        and np.isposinf(back[0, 0, 1])
+        and back[0, 0, 2] == np.float32(-1e30)
+    )

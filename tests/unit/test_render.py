@@ -20,7 +20,10 @@ if "test_plane" not in SCENES:
     def _plane(mode):
         return {
             "plane": {"type": "rectangle", "bsdf": diffuse(PLANE_RGB)},
-            "sky": {"type": "constant", "radiance": {"type": "d65", "scale": 1.0} if mode == "spectral" else 1.0},
+            "sky": {
+                "type": "constant",
+                "radiance": {"type": "d65", "scale": 1.0} if mode == "spectral" else 1.0,
+            },
         }
 
 
@@ -40,9 +43,31 @@ def test_aux_is_exact_reflectance_and_unit_normals():
 def test_unknown_scene_is_one_clear_error(tmp_path):
     out = tmp_path / "x.exr"
     proc = subprocess.run(
-        [sys.executable, "-m", "specdenoise", "render", "--scene", "nope", "--camera", json.dumps(FRONT.to_dict()),
-         "--width", "8", "--height", "8", "--spp", "1", "--seed", "0", "--role", "noisy", "--out", str(out)],
-        capture_output=True, text=True,
+        [
+            sys.executable,
+            "-m",
+            "specdenoise",
+            "render",
+            "--scene",
+            "nope",
+            "--camera",
+            json.dumps(FRONT.to_dict()),
+            "--width",
+            "8",
+            "--height",
+            "8",
+            "--spp",
+            "1",
+            "--seed",
+            "0",
+            "--role",
+            "noisy",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
     )
     assert proc.returncode == 2
     assert "unknown scene 'nope'; known scenes: " in proc.stderr and "cornell_lamp" in proc.stderr
@@ -51,8 +76,28 @@ def test_unknown_scene_is_one_clear_error(tmp_path):
 
 
 def _render_cli(out, seed):
-    cmd = [sys.executable, "-m", "specdenoise", "render", "--scene", "cornell_lamp", "--camera", json.dumps(FRONT.to_dict()),
-           "--width", "24", "--height", "16", "--spp", "8", "--seed", str(seed), "--role", "noisy", "--out", str(out)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "specdenoise",
+        "render",
+        "--scene",
+        "cornell_lamp",
+        "--camera",
+        json.dumps(FRONT.to_dict()),
+        "--width",
+        "24",
+        "--height",
+        "16",
+        "--spp",
+        "8",
+        "--seed",
+        str(seed),
+        "--role",
+        "noisy",
+        "--out",
+        str(out),
+    ]
     subprocess.run(cmd, check=True, capture_output=True)
     return out.read_bytes()
 
@@ -60,7 +105,7 @@ def _render_cli(out, seed):
 def test_same_seed_is_byte_identical_across_processes(tmp_path):
     a = _render_cli(tmp_path / "a.exr", 11)
     b = _render_cli(tmp_path / "b.exr", 11)
-    c = _render_cli(tmp_path / "c.exr", 12)
+    _render_cli(tmp_path / "c.exr", 12)
     assert a == b
     assert exr.read_rgb(tmp_path / "a.exr").tolist() != exr.read_rgb(tmp_path / "c.exr").tolist()
 
@@ -70,7 +115,9 @@ def test_line_lamp_gives_real_color_noise():
     w, h = 32, 24
     noisy = exr.stack(render("cornell_lamp", FRONT, w, h, 16, 1, "noisy")[0], exr.COLOR, "noisy")
     ref = exr.stack(render("cornell_lamp", FRONT, w, h, 1024, 2, "reference")[0], exr.COLOR, "ref")
-    ref_b = exr.stack(render("cornell_lamp", FRONT, w, h, 1024, 3, "reference_b")[0], exr.COLOR, "ref_b")
+    ref_b = exr.stack(
+        render("cornell_lamp", FRONT, w, h, 1024, 3, "reference_b")[0], exr.COLOR, "ref_b"
+    )
     noisy_chroma = color.chroma_mse(noisy, ref)
     floor = color.chroma_mse(ref_b, ref)
     assert noisy_chroma > 20 * floor, (noisy_chroma, floor)

@@ -5,7 +5,9 @@ from hypothesis import strategies as st
 
 from specdenoise.split import read_split, split_views
 
-counts = st.dictionaries(st.from_regex(r"[a-z]{1,8}", fullmatch=True), st.integers(1, 60), min_size=1, max_size=5)
+counts = st.dictionaries(
+    st.from_regex(r"[a-z]{1,8}", fullmatch=True), st.integers(1, 60), min_size=1, max_size=5
+)
 
 
 @settings(max_examples=60, deadline=None)
@@ -34,5 +36,20 @@ def test_cli_writes_split(tmp_path):
     from specdenoise.__main__ import main
 
     out = tmp_path / "split.json"
-    assert main(["split", "--views", json.dumps({"s": 10}), "--test-fraction", "0.3", "--seed", "3", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "split",
+                "--views",
+                json.dumps({"s": 10}),
+                "--test-fraction",
+                "0.3",
+                "--seed",
+                "3",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert read_split(out) == split_views({"s": 10}, 0.3, 3)

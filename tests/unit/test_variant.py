@@ -8,7 +8,9 @@ from specdenoise import variant
 
 def test_finds_a_new_enough_libllvm():
     lib = variant.find_libllvm()
-    assert lib is not None, "this machine should have libLLVM >= 16 (scripts/setup.sh installs libllvm19)"
+    assert lib is not None, (
+        "this machine should have libLLVM >= 16 (scripts/setup.sh installs libllvm19)"
+    )
     assert variant._llvm_major(lib) >= variant.MIN_LLVM
 
 
@@ -37,6 +39,8 @@ def test_missing_libllvm_falls_back_to_scalar_with_warning():
         "    print(v.set_variant('llvm_ad_spectral'))\n"
         "    print(w[0].message)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
     assert out.splitlines()[0] == "scalar_spectral"
     assert "libllvm19" in out and "slow" in out

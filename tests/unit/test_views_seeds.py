@@ -16,10 +16,14 @@ def test_orbit_distance_and_determinism():
 
 
 def test_config_overrides_defaults_and_rejects_unknown_keys():
-    cams = scene_cameras({"count": 3, "radius": 2.0, "azimuth": [0, 0], "elevation": [0, 0]}, {"count": 5})
+    cams = scene_cameras(
+        {"count": 3, "radius": 2.0, "azimuth": [0, 0], "elevation": [0, 0]}, {"count": 5}
+    )
     assert len(cams) == 5
     with pytest.raises(ValueError, match="unknown view option"):
-        scene_cameras({"count": 3, "radius": 2.0, "azimuth": [0, 0], "elevation": [0, 0]}, {"radus": 1})
+        scene_cameras(
+            {"count": 3, "radius": 2.0, "azimuth": [0, 0], "elevation": [0, 0]}, {"radus": 1}
+        )
 
 
 def test_view_names_round_trip():

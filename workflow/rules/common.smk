@@ -1,6 +1,7 @@
 # Config validation, input functions and wildcard constraints: all the Python of the
 # workflow lives here; stage files only declare rules.
 import json
+import math
 
 from snakemake.utils import validate
 
@@ -88,6 +89,26 @@ def noisy_seed(wildcards):
 
 def aux_seed(wildcards):
     return seed_for(config["seed"], "aux", wildcards.scene, view_index(wildcards.view))
+
+
+# Core-seconds per pixel-sample of a spectral render, measured at 128×96 (≈ 7 ms/spp on
+# 2 threads for cornell_lamp; dispersion and metals up to 2× that), with a ×4 margin:
+# cluster schedulers kill a job at its runtime, so it must scale with pixels × spp.
+CORE_SECONDS_PER_SAMPLE = 4 * 2.3e-6
+
+
+def render_runtime(spp, threads):
+    """Minutes for a render job of ``spp`` samples per pixel on ``threads`` threads."""
+    pixels = config["image"]["width"] * config["image"]["height"]
+    return 5 + math.ceil(CORE_SECONDS_PER_SAMPLE * pixels * spp / threads / 60)
+
+
+def noisy_runtime(wildcards, threads):
+    return render_runtime(int(wildcards.spp), threads)
+
+
+def reference_runtime(wildcards, threads):
+    return render_runtime(reference_spp_of(wildcards.scene), threads)
 
 
 def reference_seed(wildcards):

@@ -13,7 +13,7 @@ rule render_noisy:
     threads: 1
     resources:
         mem_mb=1000,
-        runtime=10,
+        runtime=noisy_runtime,
     params:
         camera=camera_json,
         seed=noisy_seed,
@@ -37,7 +37,7 @@ rule render_noisy_realization:
     threads: 1
     resources:
         mem_mb=1000,
-        runtime=10,
+        runtime=noisy_runtime,
     params:
         camera=camera_json,
         seed=noisy_seed,
@@ -61,7 +61,7 @@ rule render_reference:
     threads: config["render"]["reference_threads"]
     resources:
         mem_mb=2000,
-        runtime=60,
+        runtime=reference_runtime,
     params:
         camera=camera_json,
         seed=reference_seed,
