@@ -175,3 +175,38 @@ def test_bad_config_is_one_clear_message(repo, venv_env, tmp_path, change, messa
     proc = snakemake(repo, tmp_path, venv_env, "-n", configfile=path, check=False)
     assert proc.returncode != 0
     assert message in proc.stdout + proc.stderr, (proc.stdout + proc.stderr)[-3000:]
+
+
+def test_final_has_oidn_luminance_and_srd_chroma_on_real_renders(smoke_run, repo):
+    """Provenance on the workflow's own renders, in the configured composition domain."""
+    from specdenoise import color
+    from specdenoise.compose import DEFAULT_DOMAIN, display_encode
+
+    cfg = smoke_config(repo)
+    domain = cfg.get("denoise", {}).get("compose_domain", DEFAULT_DOMAIN)
+    finals = sorted((smoke_run / "results" / "denoised").rglob("final.exr"))
+    assert finals
+    for final in finals:
+        scene = final.parent.parent.name
+        exposure = cfg["scenes"][scene].get("exposure", 1.0)
+        images = {m: exr.read_rgb(final.parent / f"{m}.exr") for m in ("final", "oidn", "srd")}
+        if domain == "display":
+            images = {m: display_encode(im, exposure) for m, im in images.items()}
+        yuv = {m: color.rgb_to_yuv(im) for m, im in images.items()}
+        np.testing.assert_allclose(yuv["final"][..., 0], yuv["oidn"][..., 0], atol=1e-4)
+        np.testing.assert_allclose(yuv["final"][..., 1:], yuv["srd"][..., 1:], atol=1e-4)
+        # and it is not trivially one of its inputs
+        assert not np.allclose(images["final"], images["oidn"], atol=1e-3)
+
+
+def test_evaluation_outputs_and_report(smoke_run, repo, venv_env):
+    results = smoke_run / "results"
+    for name in ("table1", "table2"):
+        assert (results / "tables" / f"{name}.csv").stat().st_size > 0
+        assert (results / "tables" / f"{name}.md").read_text().count("|") > 10
+    for scene in smoke_config(repo)["scenes"]:
+        assert (results / "tables" / f"runtime_{scene}.csv").is_file()
+        assert (results / "plots" / f"error_vs_time_{scene}.png").is_file()
+    assert (results / "summary.md").is_file()
+    snakemake(repo, smoke_run, venv_env, "--report", str(results / "report.html"))
+    assert (results / "report.html").stat().st_size > 10_000
