@@ -25,7 +25,6 @@ STAGES = {
     "figures": "specdenoise.report_images",
     "train": "specdenoise.train",
     "export": "specdenoise.export",
-    "denoise-srd": "specdenoise.infer",
 }
 
 

@@ -63,6 +63,7 @@ def denoise_image(
     quality: str = "high",
     oidn_aux: bool = False,
     source: str = "input",
+    tiling: dict | None = None,
 ) -> tuple[np.ndarray, dict[str, float]]:
     """The denoised H×W×3 image and the seconds each step took."""
     seconds = {}
@@ -74,7 +75,7 @@ def denoise_image(
         )
     if method in ("srd", "final"):
         start = time.perf_counter()
-        srd = model.denoise({f: finite[f] for f in model.features})
+        srd = model.denoise({f: finite[f] for f in model.features}, **(tiling or {}))
         seconds["srd_seconds"] = time.perf_counter() - start
     if method == "oidn":
         return oidn, seconds
@@ -162,6 +163,10 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--threads", type=int, default=0, help="CPU threads for OIDN and onnxruntime (0: all cores)"
     )
+    p.add_argument("--tile", type=int, default=512, help="SRd tile size in pixels (default 512)")
+    p.add_argument(
+        "--overlap", type=int, default=32, help="overlap of SRd tiles in pixels (default 32)"
+    )
     p.set_defaults(func=run)
 
 
@@ -192,6 +197,7 @@ def run(args: argparse.Namespace) -> None:
         args.quality,
         args.oidn_aux,
         source=args.color,
+        tiling={"tile": args.tile, "overlap": args.overlap},
     )
     meta = {
         "method": args.method,

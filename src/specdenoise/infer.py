@@ -13,12 +13,11 @@ the image border), so a 4K frame needs only one tile's activations at a time.
 The transforms (incl. depth's per-image normalization) run on the whole frame
 first, so tiling changes nothing but the network's view of its context.
 
-``specdenoise denoise-srd`` is the workflow's per-view command.
+Files in, files out: ``specdenoise denoise --method srd`` (:mod:`specdenoise.denoise_cli`).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 from pathlib import Path
@@ -28,7 +27,6 @@ import onnxruntime as ort
 from onnxruntime.capi.onnxruntime_pybind11_state import Fail, InvalidProtobuf
 
 from specdenoise.errors import SpecdenoiseError
-from specdenoise.exr import COLOR, read_exr, read_features, stack, write_rgb
 from specdenoise.features import color_inverse, network_input
 from specdenoise.model import DOWNSAMPLING
 
@@ -140,43 +138,3 @@ def load_srd(onnx_path: str | Path, threads: int = 0, optimization: str = "all")
     except (InvalidProtobuf, Fail) as exc:
         raise SpecdenoiseError(f"{path}: not a loadable ONNX model ({exc})") from None
     return SRd(session, str(path))
-
-
-def denoise_files(
-    model: SRd,
-    noisy: str | Path,
-    aux: str | Path | None,
-    out: str | Path,
-    tile: int = DEFAULT_TILE,
-    overlap: int = DEFAULT_OVERLAP,
-) -> None:
-    inputs = {"color": stack(read_exr(noisy), COLOR, noisy)}
-    aux_features = tuple(f for f in model.features if f != "color")
-    if aux_features:
-        if aux is None:
-            raise SpecdenoiseError(f"{model.source}: the model needs {', '.join(aux_features)}: pass --aux")
-        inputs.update(read_features(aux, aux_features))
-        if inputs[aux_features[0]].shape[:2] != inputs["color"].shape[:2]:
-            raise SpecdenoiseError(
-                f"{aux}: size {inputs[aux_features[0]].shape[:2]} differs from "
-                f"{noisy}'s {inputs['color'].shape[:2]}"
-            )
-    write_rgb(out, model.denoise(inputs, tile, overlap))
-
-
-def add_parser(sub) -> None:
-    p = sub.add_parser("denoise-srd", help="denoise one view with the SRd ONNX model")
-    p.add_argument("--model", required=True, help="srd.onnx")
-    p.add_argument("--noisy", required=True, help="noisy EXR (R,G,B)")
-    p.add_argument("--aux", help="aux EXR (albedo, normal, depth channels); needed unless the model uses color only")
-    p.add_argument("--out", required=True, help="denoised EXR (R,G,B)")
-    p.add_argument("--threads", type=int, default=0, help="onnxruntime threads (0: its default)")
-    p.add_argument("--tile", type=int, default=DEFAULT_TILE)
-    p.add_argument("--overlap", type=int, default=DEFAULT_OVERLAP)
-    p.set_defaults(func=run)
-
-
-def run(args: argparse.Namespace) -> None:
-    denoise_files(
-        load_srd(args.model, args.threads), args.noisy, args.aux, args.out, args.tile, args.overlap
-    )

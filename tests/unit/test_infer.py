@@ -147,7 +147,7 @@ def test_bad_tiling_is_refused(onnx_path):
         load_srd(onnx_path).denoise(scene(8, 8), tile=16, overlap=9)
 
 
-def test_denoise_srd_cli(onnx_path, tmp_path, capsys):
+def test_denoise_cli_srd_method(onnx_path, tmp_path, capsys):
     inputs = scene(12, 18)
     write_exr(tmp_path / "noisy.exr", {c: inputs["color"][..., i] for i, c in enumerate("RGB")})
     aux = {f"albedo.{c}": inputs["albedo"][..., i] for i, c in enumerate("RGB")}
@@ -156,10 +156,12 @@ def test_denoise_srd_cli(onnx_path, tmp_path, capsys):
     }
     write_exr(tmp_path / "aux.exr", aux)
     argv = [
-        "denoise-srd",
+        "denoise",
+        "--method",
+        "srd",
         "--model",
         str(onnx_path),
-        "--noisy",
+        "--color",
         str(tmp_path / "noisy.exr"),
         "--aux",
         str(tmp_path / "aux.exr"),

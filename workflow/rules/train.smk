@@ -69,6 +69,6 @@ rule denoise_srd:
         overlap=config["train"]["tile_overlap"],
         aux=srd_aux_option,
     shell:
-        "specdenoise denoise-srd --model {input.model} --noisy {input.noisy} {params.aux}"
+        "specdenoise denoise --method srd --model {input.model} --color {input.noisy} {params.aux}"
         " --out {output} --threads {threads} --tile {params.tile} --overlap {params.overlap}"
         " > {log} 2>&1"
