@@ -31,6 +31,7 @@ from tqdm import tqdm
 from specdenoise.dataset import centre_batch, check_crop, load_view, sample_batch
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import DEFAULT_FEATURES, DEFAULT_TRANSFORM, check_features, input_channels
+from specdenoise.color import RGB_TO_YUV
 from specdenoise.files import atomic_path, write_csv_atomic, write_json_atomic
 from specdenoise.model import UNet, build_model
 from specdenoise.seeds import seed_for
@@ -49,6 +50,7 @@ DEFAULTS = {
     "lr": 1e-3,
     "val_views": 2,
     "exposure": 1.0,
+    "chroma_weight": 0.0,
 }
 # Standard MS-SSIM scale weights (Wang et al. 2003), finest first.
 MS_SSIM_WEIGHTS = (0.0448, 0.2856, 0.3001, 0.2363, 0.1333)
@@ -92,13 +94,27 @@ def ms_ssim(x: torch.Tensor, y: torch.Tensor, win_size: int, weights: list[float
     return torch.prod(stacked ** w.view(-1, 1, 1), dim=0).mean()
 
 
+def chroma(x: torch.Tensor) -> torch.Tensor:
+    """The BT.709 U,V of N×3×H×W colors (color.py's matrix, applied to transformed values)."""
+    uv = torch.as_tensor(RGB_TO_YUV[1:], dtype=x.dtype, device=x.device)
+    return torch.einsum("cr,nrhw->nchw", uv, x)
+
+
 def srd_loss(
-    output: torch.Tensor, target: torch.Tensor, win_size: int, weights: list[float]
+    output: torch.Tensor,
+    target: torch.Tensor,
+    win_size: int,
+    weights: list[float],
+    chroma_weight: float = 0.0,
 ) -> torch.Tensor:
-    """0.8·(1 − MS-SSIM) + 0.2·L1, in the transformed color space."""
-    return 0.8 * (1.0 - ms_ssim(output, target, win_size, weights)) + 0.2 * F.l1_loss(
+    """0.8·(1 − MS-SSIM) + 0.2·L1 in the transformed color space (the seed's loss), plus
+    ``chroma_weight``·L1 of the U,V difference: SRd's output is used only for its chroma."""
+    loss = 0.8 * (1.0 - ms_ssim(output, target, win_size, weights)) + 0.2 * F.l1_loss(
         output, target
     )
+    if chroma_weight:
+        loss = loss + chroma_weight * F.l1_loss(chroma(output), chroma(target))
+    return loss
 
 
 def run_config(train_cfg: dict, seed: int, spp: int, realizations: int, views: list[str]) -> dict:
@@ -115,7 +131,15 @@ def run_config(train_cfg: dict, seed: int, spp: int, realizations: int, views: l
         },
         "training": {
             k: cfg[k]
-            for k in ("epochs", "steps_per_epoch", "batch_size", "crop", "lr", "val_views")
+            for k in (
+                "epochs",
+                "steps_per_epoch",
+                "batch_size",
+                "crop",
+                "lr",
+                "val_views",
+                "chroma_weight",
+            )
         },
         "seed": int(seed),
         "data": {"spp": int(spp), "realizations": int(realizations), "views": sorted(views)},
@@ -227,7 +251,7 @@ def train(
     while step < stop:
         rng = np.random.default_rng(seed_for(seed, "train", "batch", step))
         x, y = sample_batch(train_views, features, tcfg["batch_size"], tcfg["crop"], rng)
-        loss = srd_loss(model(x), y, win, weights)
+        loss = srd_loss(model(x), y, win, weights, tcfg["chroma_weight"])
         if not torch.isfinite(loss):
             raise SpecdenoiseError(f"training loss became {loss.item()} at step {step}")
         optimizer.zero_grad()
@@ -242,7 +266,7 @@ def train(
             model.eval()
             with torch.no_grad():
                 vx, vy = centre_batch(val_views, tcfg["crop"])
-                val_loss = srd_loss(model(vx), vy, win, weights).item()
+                val_loss = srd_loss(model(vx), vy, win, weights, tcfg["chroma_weight"]).item()
             model.train()
             history.append(
                 {

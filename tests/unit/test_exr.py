@@ -68,3 +68,14 @@ def test_one_by_one_and_special_values(tmp_path):
         and np.isposinf(back[0, 0, 1])
         and back[0, 0, 2] == np.float32(-1e30)
     )
+
+
+def test_outputs_get_ordinary_permissions(tmp_path):
+    import os
+
+    umask = os.umask(0o022)
+    try:
+        exr.write_exr(tmp_path / "p.exr", {"R": np.zeros((2, 2))})
+    finally:
+        os.umask(umask)
+    assert (tmp_path / "p.exr").stat().st_mode & 0o777 == 0o644

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from skimage.metrics import peak_signal_noise_ratio
 
-from specdenoise import exr, metrics
+from specdenoise import compose, exr, metrics
 from specdenoise.__main__ import main
 from specdenoise.errors import SpecdenoiseError
 
@@ -158,7 +158,7 @@ def test_cli_writes_json_with_swaps(tmp_path):
     assert set(data["methods"]["x"]) == set(metrics.METRICS)
     # x is the reference darkened: its chroma (a ratio-free U,V scaled by 0.8) differs less than its luma.
     assert data["methods"]["gt_c+x_l"]["luma_mse"] > data["methods"]["gt_l+x_c"]["luma_mse"]
-    assert data["compose_domain"] == "linear"
+    assert data["compose_domain"] == compose.DEFAULT_DOMAIN
 
 
 def test_size_mismatch_names_the_file(tmp_path, capsys):

@@ -201,3 +201,21 @@ def test_bad_inputs_are_named(views, tmp_path):
         run(views, tmp_path / "a", cfg={**CONFIG, "crop": 48})
     with pytest.raises(ExrError, match="noisy_4spp_r2.exr"):
         run(views, tmp_path / "b", realizations=3)
+
+
+def test_chroma_weight_penalizes_a_hue_shift_more_than_the_seed_loss():
+    import torch
+
+    from specdenoise.train import ms_ssim_settings, srd_loss
+
+    win, weights = ms_ssim_settings(32)
+    target = torch.rand(2, 3, 32, 32, generator=torch.Generator().manual_seed(0)) + 0.2
+    shifted = target + torch.tensor([0.05, -0.05, 0.0]).view(1, 3, 1, 1)
+    seed_loss = srd_loss(shifted, target, win, weights)
+    assert srd_loss(shifted, target, win, weights, chroma_weight=0.0) == seed_loss
+    assert srd_loss(shifted, target, win, weights, chroma_weight=1.0) > seed_loss
+    # a pure luminance offset (equal in R, G, B) has no U,V: the extra term is zero
+    gray = target + 0.05
+    assert torch.isclose(
+        srd_loss(gray, target, win, weights, 1.0), srd_loss(gray, target, win, weights)
+    )

@@ -132,6 +132,7 @@ properties:
       crop: {type: integer, minimum: 16, default: 64, description: Side of the square training and validation crops in pixels; sets the MS-SSIM window and scales (see specdenoise.train.ms_ssim_settings).}
       lr: {type: number, exclusiveMinimum: 0, default: 0.001, description: Peak learning rate of Adam's one-cycle schedule.}
       val_views: {type: integer, minimum: 1, default: 2, description: "Training views held out (seeded choice, across scenes) for per-epoch validation on their centred crops; never test views."}
+      chroma_weight: {type: number, minimum: 0, default: 0.0, description: "Weight of an extra L1 term on the BT.709 U,V difference (transformed space) added to the seed's 0.8·(1−MS-SSIM)+0.2·L1; 0 is the seed's loss."}
       exposure: {type: number, exclusiveMinimum: 0, default: 1.0, description: "Fixed exposure of the color transform sign(x)·log1p(|x|·exposure), stored with the model."}
       threads: {type: integer, minimum: 1, default: 2, description: Torch threads of the training job.}
       infer_threads: {type: integer, minimum: 1, default: 1, description: onnxruntime threads of one per-view SRd denoising job.}
