@@ -17,10 +17,12 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
+from specdenoise.plugins.delta import DeltaBSDF
+
 HERO_ONLY = "hero_only"
 
 
-class DispersiveDielectric(mi.BSDF):
+class DispersiveDielectric(DeltaBSDF):
     def __init__(self, props: mi.Properties) -> None:
         mi.BSDF.__init__(self, props)
         self.cauchy_a = float(props.get("cauchy_a", 1.5046))
@@ -90,15 +92,6 @@ class DispersiveDielectric(mi.BSDF):
         weight = dr.select(reflect, reflect_weight, transmit_weight)
         valid = active & (prob > 0)
         return bs, dr.select(valid, weight, 0.0)
-
-    def eval(self, ctx, si, wo, active=True):
-        return mi.Spectrum(0.0)
-
-    def pdf(self, ctx, si, wo, active=True):
-        return mi.Float(0.0)
-
-    def eval_pdf(self, ctx, si, wo, active=True):
-        return mi.Spectrum(0.0), mi.Float(0.0)
 
     def has_attribute(self, name, active=True):
         return name == HERO_ONLY

@@ -22,6 +22,8 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
+from specdenoise.plugins.delta import DeltaBSDF
+
 
 def airy_reflectance(cos_theta_0, wavelength_nm, thickness_nm, n0: float, n1: float, n2: float):
     """Unpolarized reflectance of a film (index n1, thickness d) between media n0 and n2 ≥ n0.
@@ -53,7 +55,7 @@ def airy_reflectance(cos_theta_0, wavelength_nm, thickness_nm, n0: float, n1: fl
     return 0.5 * (airy(rs01, rs12) + airy(rp01, rp12))
 
 
-class ThinFilm(mi.BSDF):
+class ThinFilm(DeltaBSDF):
     def __init__(self, props: mi.Properties) -> None:
         mi.BSDF.__init__(self, props)
         self.ext_ior = float(props.get("ext_ior", 1.0))
@@ -122,15 +124,6 @@ class ThinFilm(mi.BSDF):
         weight = dr.select(reflect, r, 1.0 - r) * inv_prob
         valid = active & (prob > 0) & (mi.Frame3f.cos_theta(si.wi) != 0)
         return bs, dr.select(valid, weight, 0.0)
-
-    def eval(self, ctx, si, wo, active=True):
-        return mi.Spectrum(0.0)
-
-    def pdf(self, ctx, si, wo, active=True):
-        return mi.Float(0.0)
-
-    def eval_pdf(self, ctx, si, wo, active=True):
-        return mi.Spectrum(0.0), mi.Float(0.0)
 
     def traverse(self, callback):
         pass
