@@ -7,7 +7,6 @@ render:
   reference_spp: 2048
   aux_spp: 32
   train_realizations: 3
-  noise_floor_views: 2
 scenes:
   cornell_lamp:
     views: {count: 10}

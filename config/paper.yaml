@@ -11,7 +11,6 @@ render:
   reference_spp: 32768
   aux_spp: 64
   train_realizations: 3
-  noise_floor_views: 3
   reference_threads: 16
 scenes:
   cornell_lamp:

@@ -7,7 +7,6 @@ render:
   reference_spp: 128
   aux_spp: 4
   train_realizations: 2
-  noise_floor_views: 1
   reference_threads: 1
 scenes:
   cornell_lamp:

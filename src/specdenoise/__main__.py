@@ -13,8 +13,8 @@ from specdenoise.errors import SpecdenoiseError
 # ``specdenoise split`` does not pay for importing torch or Mitsuba.
 STAGES = {
     "render": "specdenoise.render",
+    "reference-mean": "specdenoise.render",
     "split": "specdenoise.split",
-    "noise-floor": "specdenoise.noise_floor",
     "preview": "specdenoise.preview",
     "denoise-oidn": "specdenoise.oidn",
     "compose": "specdenoise.compose",
@@ -32,7 +32,7 @@ def build_parser(stages: dict[str, str] = STAGES) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="specdenoise", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="stage", required=True, metavar="STAGE")
-    for module in stages.values():
+    for module in dict.fromkeys(stages.values()):
         importlib.import_module(module).add_parser(sub)
     return parser
 

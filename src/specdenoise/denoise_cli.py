@@ -5,8 +5,10 @@ albedo.G, albedo.B``, ``N.X, N.Y, N.Z`` (unit shading normals), ``Z`` (distance
 along the ray), in the color file or in a second file (``--aux``). The SRd
 model's ONNX metadata says which aux features it needs.
 
-Methods: ``oidn`` (MCd alone), ``srd`` (the network alone), ``final`` (Y from
-OIDN, U, V from SRd; see :mod:`specdenoise.compose`). Every input problem is one
+Methods: ``oidn`` (OIDN alone), ``srd`` (the network alone), ``final`` (Y from
+OIDN, U, V from SRd; see :mod:`specdenoise.compose`). A guided SRd model (the
+default design) also reads OIDN's output of the same color: it is computed here,
+or read from ``--oidn`` when the caller has it already. Every input problem is one
 error line naming the file; nothing is written unless everything succeeded.
 """
 
@@ -22,6 +24,7 @@ import numpy as np
 from specdenoise import color, exr
 from specdenoise.compose import DEFAULT_DOMAIN, DOMAINS, compose, require_same_size
 from specdenoise.errors import SpecdenoiseError
+from specdenoise.features import autoexposure
 from specdenoise.files import atomic_path
 from specdenoise.oidn import QUALITIES, denoise_oidn, set_threads
 from specdenoise.sanitize import sanitize
@@ -64,18 +67,22 @@ def denoise_image(
     oidn_aux: bool = False,
     source: str = "input",
     tiling: dict | None = None,
+    oidn: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict[str, float]]:
-    """The denoised H×W×3 image and the seconds each step took."""
+    """The denoised H×W×3 image and the seconds each step took. ``oidn``: OIDN's
+    output of this color, if the caller has it (else it is computed when needed)."""
     seconds = {}
     finite = {f: sanitize(a, f"{source} {f}")[0] for f, a in inputs.items()}
-    if method in ("oidn", "final"):
+    guided = model is not None and "oidn" in model.features
+    if oidn is None and (method in ("oidn", "final") or guided):
         aux = {f: finite[f] for f in OIDN_AUX} if oidn_aux else {}
         oidn, seconds["oidn_seconds"] = denoise_oidn(
             finite["color"], **aux, quality=quality, source=source
         )
     if method in ("srd", "final"):
         start = time.perf_counter()
-        srd = model.denoise({f: finite[f] for f in model.features}, **(tiling or {}))
+        features = {f: oidn if f == "oidn" else finite[f] for f in model.features}
+        srd = model.denoise(features, **(tiling or {}))
         seconds["srd_seconds"] = time.perf_counter() - start
     if method == "oidn":
         return oidn, seconds
@@ -126,6 +133,11 @@ def add_parser(sub) -> None:
         help="aux features (albedo.R/G/B, N.X/Y/Z, Z) if they are not in --color's file",
     )
     p.add_argument(
+        "--oidn",
+        metavar="EXR",
+        help="OIDN's output of --color (R,G,B), if already computed: used instead of running OIDN",
+    )
+    p.add_argument(
         "--model",
         metavar="ONNX",
         help="SRd model (srd.onnx from specdenoise export); required for srd and final",
@@ -142,9 +154,11 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--exposure",
-        type=float,
-        default=1.0,
-        help="exposure of the preview and of the display composition domain (default 1)",
+        type=exposure_option,
+        default="auto",
+        help="exposure of the preview and of the display composition domain: a number > 0, "
+        "or auto (default): OIDN's autoexposure of --color, so that a brighter render gives "
+        "the same result scaled",
     )
     p.add_argument(
         "--domain",
@@ -170,9 +184,19 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
+def exposure_option(text: str) -> str | float:
+    if text == "auto":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'auto', got {text!r}") from None
+    if not (value > 0 and np.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
 def run(args: argparse.Namespace) -> None:
-    if not args.exposure > 0:
-        raise SpecdenoiseError(f"--exposure must be > 0, got {args.exposure}")
     features = ("color",) + (OIDN_AUX if args.oidn_aux and args.method != "srd" else ())
     model = None
     if args.method in ("srd", "final"):
@@ -185,19 +209,35 @@ def run(args: argparse.Namespace) -> None:
         from specdenoise.infer import load_srd
 
         model = load_srd(args.model, threads=args.threads)
-        features = tuple(dict.fromkeys(features + tuple(model.features)))
+        features = tuple(dict.fromkeys(features + tuple(f for f in model.features if f != "oidn")))
+        trained_quality = (model.guide or {}).get("quality")
+        if trained_quality and trained_quality != args.quality and not args.oidn:
+            log.warning(
+                "%s was trained on OIDN quality %r; guiding it with --quality %r",
+                args.model,
+                trained_quality,
+                args.quality,
+            )
     set_threads(args.threads)
     inputs = read_inputs(args.color, args.aux, features)
+    exposure = args.exposure
+    if exposure == "auto":
+        exposure = autoexposure(inputs["color"])
+    oidn = None
+    if args.oidn:
+        oidn = exr.read_rgb(args.oidn)
+        require_same_size({args.color: inputs["color"], args.oidn: oidn})
     out, seconds = denoise_image(
         inputs,
         args.method,
         model,
         args.domain,
-        args.exposure,
+        exposure,
         args.quality,
         args.oidn_aux,
         source=args.color,
         tiling={"tile": args.tile, "overlap": args.overlap},
+        oidn=oidn,
     )
     meta = {
         "method": args.method,
@@ -207,5 +247,5 @@ def run(args: argparse.Namespace) -> None:
     }
     if args.method == "final":
         meta["compose_domain"] = args.domain
-    write_outputs(args.out, out, meta, args.preview, args.exposure)
+    write_outputs(args.out, out, meta, args.preview, exposure)
     log.info("%s: %s in %.3f s -> %s", args.color, args.method, meta["denoise_seconds"], args.out)

@@ -29,7 +29,7 @@ log = logging.getLogger(__name__)
 OPSET = 17
 PARITY_TOLERANCE = 1e-4
 INPUT, OUTPUT = "input", "output"
-META_KEYS = ("features", "transform", "architecture")
+META_KEYS = ("features", "transform", "architecture", "guide")
 
 
 def to_onnx_bytes(model: torch.nn.Module, in_channels: int) -> bytes:
@@ -67,7 +67,7 @@ def export(model_dir: str | Path, out_path: str | Path, seed: int = 0) -> float:
     proto = onnx.load_from_string(to_onnx_bytes(model, in_channels))
     for key in META_KEYS:
         entry = proto.metadata_props.add()
-        entry.key, entry.value = f"specdenoise:{key}", json.dumps(cfg[key])
+        entry.key, entry.value = f"specdenoise:{key}", json.dumps(cfg.get(key))
     onnx_bytes = proto.SerializeToString()
     # An odd size on purpose: it exercises the pad-and-crop path.
     x = np.random.default_rng(seed).uniform(0.0, 1.0, (1, in_channels, 45, 70)).astype(np.float32)

@@ -3,15 +3,21 @@
 The network never sees linear HDR values: a pixel can span 1e-8 … 1e6, and an
 L1/MS-SSIM loss on linear values would be dominated by the few brightest pixels.
 
-* **color** → ``sign(x) · log1p(|x| · exposure)``. Spectral renders contain small
-  *negative* RGB values (a single wavelength outside the sRGB gamut); clamping them
-  would bias the noisy mean that the network averages, so the curve is made odd
-  (signed) instead: it is exactly invertible, ≈ linear near 0 and logarithmic
-  (perceptually even) for highlights. ``exposure`` is a fixed parameter stored
-  with the model, not an autoexposure, so training and inference agree by design.
-  |x| ≤ 1e6 maps to |y| ≤ 13.8; the inverse clamps |y| to ``log1p(COLOR_MAX)``
-  (the project's finite-value bound, :data:`specdenoise.sanitize.MAX_ABS`) so that
-  a wild network output cannot overflow to Inf.
+* **color** → ``sign(x) · log1p(|x| · s)`` with ``s = exposure × autoexposure(color)``.
+  Spectral renders contain small *negative* RGB values (a single wavelength outside
+  the sRGB gamut); clamping them would bias the noisy mean that the network
+  averages, so the curve is made odd (signed) instead: it is exactly invertible,
+  ≈ linear near 0 and logarithmic (perceptually even) for highlights. The
+  autoexposure (:func:`autoexposure`, OIDN's: ``key / geometric mean`` of 16×16
+  block luminances) is computed from the noisy color of each image, so the network
+  sees the same values whatever the render's absolute brightness:
+  ``denoise(k·x) = k·denoise(x)``. ``transform["autoexposure"] = False`` (models
+  trained before it) uses the fixed ``exposure`` alone. The inverse clamps to
+  ``color_max`` (the project's finite-value bound, :data:`specdenoise.sanitize.MAX_ABS`)
+  so that a wild network output cannot overflow to Inf.
+* **oidn** (the guide) → OIDN's output of the same noisy color, through the color
+  curve with the same ``s``: a model with the ``residual`` head predicts a
+  correction to it.
 * **albedo** → clamped to [0, 1] (a spectral albedo AOV is a noisy estimate and
   can leave that range).
 * **normal** → ``(n + 1) / 2`` in [0, 1]. Background pixels (n = 0) map to 0.5 in
@@ -29,15 +35,31 @@ from __future__ import annotations
 
 import numpy as np
 
+from specdenoise.color import RGB_TO_YUV
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.sanitize import MAX_ABS, sanitize
 
+LUMA_WEIGHTS = RGB_TO_YUV[0]
+
 # Channels per feature, in the order they are stacked into the network input.
-FEATURE_SIZES = {"color": 3, "albedo": 3, "normal": 3, "depth": 1}
-DEFAULT_FEATURES = ("color", "albedo", "normal", "depth")
+FEATURE_SIZES = {"color": 3, "oidn": 3, "albedo": 3, "normal": 3, "depth": 1}
+POSTER_FEATURES = ("color", "albedo", "normal", "depth")
+DEFAULT_FEATURES = ("color", "oidn", "albedo", "normal", "depth")
+# Features that are colors: the same curve and scale, and the same R,G,B permutation
+# in training augmentation.
+COLOR_FEATURES = ("color", "oidn")
 # Largest linear magnitude the inverse color curve returns.
 COLOR_MAX = MAX_ABS
-DEFAULT_TRANSFORM = {"color": "signed_log1p", "exposure": 1.0, "color_max": COLOR_MAX}
+DEFAULT_TRANSFORM = {
+    "color": "signed_log1p",
+    "exposure": 1.0,
+    "autoexposure": True,
+    "key": 0.18,
+    "color_max": COLOR_MAX,
+}
+# OIDN's autoexposure: block size and the luminance below which a block is ignored.
+AUTOEXPOSURE_BLOCK = 16
+AUTOEXPOSURE_EPSILON = 1e-8
 
 
 def check_features(features) -> tuple[str, ...]:
@@ -57,17 +79,52 @@ def input_channels(features) -> int:
     return sum(FEATURE_SIZES[f] for f in check_features(features))
 
 
+def channel_offset(features, feature: str) -> int:
+    """Index of ``feature``'s first channel in the stacked network input."""
+    features = check_features(features)
+    if feature not in features:
+        raise SpecdenoiseError(f"feature list {list(features)} has no {feature!r}")
+    return sum(FEATURE_SIZES[f] for f in features[: features.index(feature)])
+
+
+def autoexposure(rgb: np.ndarray, key: float = 0.18) -> float:
+    """OIDN's automatic exposure: ``key`` over the geometric mean of the mean
+    luminances of 16×16-pixel blocks (edge blocks partial), ignoring blocks darker
+    than 1e-8; 1 for an image with no such block. Scaling the image by k scales
+    the result by 1/k (exactly, up to rounding). Non-finite pixels count as black."""
+    y = np.asarray(rgb, dtype=np.float64) @ LUMA_WEIGHTS
+    y = np.where(np.isfinite(y), np.maximum(y, 0.0), 0.0)
+    h, w = y.shape
+    rows = np.arange(0, h, AUTOEXPOSURE_BLOCK)
+    cols = np.arange(0, w, AUTOEXPOSURE_BLOCK)
+    sums = np.add.reduceat(np.add.reduceat(y, rows, axis=0), cols, axis=1)
+    counts = np.outer(np.diff(np.append(rows, h)), np.diff(np.append(cols, w)))
+    blocks = sums / counts
+    lit = blocks[blocks > AUTOEXPOSURE_EPSILON]
+    if lit.size == 0:
+        return 1.0
+    return float(key / np.exp(np.mean(np.log(lit))))
+
+
+def input_scale(rgb: np.ndarray, transform: dict = DEFAULT_TRANSFORM) -> float:
+    """The multiplier ``s`` of the color curve for this noisy color image."""
+    scale = float(transform["exposure"])
+    if transform.get("autoexposure", False):
+        scale *= autoexposure(rgb, transform.get("key", DEFAULT_TRANSFORM["key"]))
+    return scale
+
+
 # float32 throughout (log1p/expm1 are accurate to about one ulp): a 4K frame's
 # transforms then cost no more memory than the frame itself.
-def color_forward(rgb: np.ndarray, transform: dict = DEFAULT_TRANSFORM) -> np.ndarray:
-    x = np.asarray(rgb, dtype=np.float32) * np.float32(transform["exposure"])
+def color_forward(rgb: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    x = np.asarray(rgb, dtype=np.float32) * np.float32(scale)
     return np.copysign(np.log1p(np.abs(x)), x)
 
 
-def color_inverse(y: np.ndarray, transform: dict = DEFAULT_TRANSFORM) -> np.ndarray:
-    limit = np.float32(np.log1p(transform["color_max"] * transform["exposure"]))
+def color_inverse(y: np.ndarray, scale: float = 1.0, color_max: float = COLOR_MAX) -> np.ndarray:
+    limit = np.float32(np.log1p(np.float64(color_max) * scale))
     y = np.clip(np.asarray(y, dtype=np.float32), -limit, limit)
-    return np.copysign(np.expm1(np.abs(y)), y) / np.float32(transform["exposure"])
+    return np.copysign(np.expm1(np.abs(y)), y) / np.float32(scale)
 
 
 def albedo_forward(albedo: np.ndarray) -> np.ndarray:
@@ -114,13 +171,17 @@ def check_shapes(inputs: dict[str, np.ndarray], features) -> tuple[int, int]:
 
 def network_input(
     inputs: dict[str, np.ndarray], features, transform: dict = DEFAULT_TRANSFORM
-) -> np.ndarray:
-    """Sanitize, transform and stack the features into one H×W×C float32 array."""
+) -> tuple[np.ndarray, float]:
+    """Sanitize, transform and stack the features into one H×W×C float32 array;
+    also returns the color curve's scale, which the output's inverse needs."""
     check_shapes(inputs, features)
-    parts = []
+    finite = {}
     for f in features:
         a = sanitize(inputs[f], f"SRd input {f}")[0]
-        if a.ndim == 2:
-            a = a[..., None]
-        parts.append(color_forward(a, transform) if f == "color" else FORWARD[f](a))
-    return np.concatenate(parts, axis=-1)
+        finite[f] = a[..., None] if a.ndim == 2 else a
+    scale = input_scale(finite["color"], transform)
+    parts = [
+        color_forward(finite[f], scale) if f in COLOR_FEATURES else FORWARD[f](finite[f])
+        for f in features
+    ]
+    return np.concatenate(parts, axis=-1), scale

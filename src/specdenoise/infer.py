@@ -7,7 +7,9 @@
     rgb = model.denoise({"color": …, "albedo": …, "normal": …, "depth": …})
 
 Inputs are H×W×3 (depth H×W×1 or H×W) float32 linear HDR; the output is H×W×3
-float32 linear HDR. Large frames go through the network in overlapping tiles whose
+float32 linear HDR. A model with the ``oidn`` feature (the guided design) also
+needs OIDN's output of the same noisy color under ``"oidn"``; ``model.guide``
+says with which OIDN quality it was trained. Large frames go through the network in overlapping tiles whose
 outputs are blended with weights that ramp linearly across the overlap (never at
 the image border), so a 4K frame needs only one tile's activations at a time.
 The transforms (incl. depth's per-image normalization) run on the whole frame
@@ -103,6 +105,7 @@ class SRd:
             self.features = tuple(json.loads(meta["specdenoise:features"]))
             self.transform = json.loads(meta["specdenoise:transform"])
             self.architecture = json.loads(meta["specdenoise:architecture"])
+            self.guide = json.loads(meta.get("specdenoise:guide", "null"))
         except (KeyError, json.JSONDecodeError) as exc:
             raise SpecdenoiseError(
                 f"{source}: not an SRd model (metadata {exc} missing or broken)"
@@ -120,8 +123,9 @@ class SRd:
         tile: int = DEFAULT_TILE,
         overlap: int = DEFAULT_OVERLAP,
     ) -> np.ndarray:
-        x = network_input(inputs, self.features, self.transform)
-        return color_inverse(tiled(self.run_network, x, tile, overlap), self.transform)
+        x, scale = network_input(inputs, self.features, self.transform)
+        y = tiled(self.run_network, x, tile, overlap)
+        return color_inverse(y, scale, self.transform["color_max"])
 
 
 def load_srd(onnx_path: str | Path, threads: int = 0, optimization: str = "all") -> SRd:

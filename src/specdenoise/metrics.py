@@ -20,7 +20,21 @@ Two families, both against the high-spp reference:
 
   - ``relmse``: ``mean((x − y)² / (y² + ε))`` per channel, then the mean over
     channels, with ``ε = RELMSE_EPSILON`` (1e-2) keeping dark pixels from dominating;
+  - ``luma_relmse`` / ``chroma_relmse``: the same for BT.709 Y and for U² + V² of the
+    linear values, both relative to the reference's ``Y² + ε``;
   - ``flip``: mean HDR-FLIP (NVIDIA ``flip-evaluator``, its HDR mode, default 67 ppd).
+
+* **Dual-reference** (when the reference is the mean of two independent halves
+  ``reference_a``, ``reference_b``): ``relmse_dual``, ``luma_relmse_dual`` and
+  ``chroma_relmse_dual`` replace ``(x − y)²`` by ``(x − a)·(x − b)``. Its
+  expectation is the squared error against the *true* image, because the halves'
+  errors are independent of each other and of x: the reference's own noise drops
+  out exactly (up to the denominator, taken from the mean reference). Single
+  values can be negative; means over many pixels are not, in practice.
+
+Per-tile errors (16×16 px, :func:`specdenoise.stats.tile_means`) of ``mse``,
+``chroma_mse`` and, with halves, ``chroma_relmse_dual`` are kept under ``tiles``,
+for the tables' paired confidence intervals.
 
 A method that emits NaN/Inf must lose visibly without crashing the tables:
 ``nonfinite`` counts its pixels with any non-finite channel; display metrics see them
@@ -41,6 +55,7 @@ from specdenoise import color, exr
 from specdenoise.compose import DEFAULT_DOMAIN, DOMAINS, compose
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.files import write_json_atomic
+from specdenoise.stats import tile_means
 
 log = logging.getLogger(__name__)
 
@@ -56,7 +71,11 @@ METRICS = (
     "flip",
     "luma_mse",
     "chroma_mse",
+    "luma_relmse",
+    "chroma_relmse",
 )
+DUAL_METRICS = ("relmse_dual", "luma_relmse_dual", "chroma_relmse_dual")
+TILED = ("mse", "chroma_mse", "chroma_relmse_dual")
 SSIM_WINDOW = 7  # scikit-image's default (Gaussian-free 7×7 uniform window)
 
 
@@ -131,15 +150,59 @@ def flip_hdr(test: np.ndarray, ref: np.ndarray) -> tuple[float, np.ndarray]:
     return float(mean), np.asarray(error_map)[..., 0]
 
 
-def image_metrics(test: np.ndarray, ref: np.ndarray, exposure: float = 1.0) -> dict[str, float]:
-    """All metrics of one H×W×3 linear image against the reference, keyed as in ``METRICS``."""
+def display_error_maps(test: np.ndarray, ref: np.ndarray, exposure: float) -> dict[str, np.ndarray]:
+    """Per-pixel display-referred errors whose means are ``mse`` and ``chroma_mse``."""
+    test8, ref8 = display_uint8(test, exposure), display_uint8(ref, exposure)
+    uv = color.rgb_to_yuv(color.tonemap(test, exposure))[..., 1:]
+    uv_ref = color.rgb_to_yuv(color.tonemap(ref, exposure))[..., 1:]
+    return {
+        "mse": np.mean((test8.astype(np.float64) - ref8) ** 2, axis=-1),
+        "chroma_mse": np.sum((uv - uv_ref) ** 2, axis=-1),
+    }
+
+
+def linear_yuv_error_maps(
+    test: np.ndarray,
+    ref: np.ndarray,
+    halves: tuple[np.ndarray, np.ndarray] | None = None,
+    epsilon: float = RELMSE_EPSILON,
+) -> dict[str, np.ndarray]:
+    """Per-pixel relative linear errors of Y and of U² + V², and their dual-reference
+    forms when ``halves`` (reference_a, reference_b) are given."""
+    yuv = color.rgb_to_yuv(linear(test))
+    yuv_ref = color.rgb_to_yuv(linear(ref))
+    denominator = yuv_ref[..., 0] ** 2 + epsilon
+    diff = yuv - yuv_ref
+    maps = {
+        "luma_relmse": diff[..., 0] ** 2 / denominator,
+        "chroma_relmse": np.sum(diff[..., 1:] ** 2, axis=-1) / denominator,
+    }
+    if halves is not None:
+        a, b = (yuv - color.rgb_to_yuv(linear(h)) for h in halves)
+        x, ha, hb = linear(test), linear(halves[0]), linear(halves[1])
+        per_channel = (x - ha) * (x - hb) / (linear(ref) ** 2 + epsilon)
+        maps["relmse_dual"] = np.mean(per_channel, axis=-1)
+        maps["luma_relmse_dual"] = a[..., 0] * b[..., 0] / denominator
+        maps["chroma_relmse_dual"] = np.sum(a[..., 1:] * b[..., 1:], axis=-1) / denominator
+    return maps
+
+
+def image_metrics(
+    test: np.ndarray,
+    ref: np.ndarray,
+    exposure: float = 1.0,
+    halves: tuple[np.ndarray, np.ndarray] | None = None,
+) -> dict:
+    """All metrics of one H×W×3 linear image against the reference, keyed as in
+    ``METRICS`` (and ``DUAL_METRICS`` with ``halves``), plus per-tile errors under ``tiles``."""
     if test.shape != ref.shape or test.ndim != 3 or test.shape[-1] != 3:
         raise SpecdenoiseError(
             f"image shape {test.shape} does not match reference shape {ref.shape} (H×W×3)"
         )
     test8, ref8 = display_uint8(test, exposure), display_uint8(ref, exposure)
     per_channel = mse(test8, ref8)
-    return {
+    maps = {**display_error_maps(test, ref, exposure), **linear_yuv_error_maps(test, ref, halves)}
+    result = {
         "nonfinite": count_nonfinite(test),
         "mse": per_channel,
         "mse_sum3": mse_sum3(test8, ref8),
@@ -150,6 +213,10 @@ def image_metrics(test: np.ndarray, ref: np.ndarray, exposure: float = 1.0) -> d
         "luma_mse": color.luma_mse(test, ref, exposure),
         "chroma_mse": color.chroma_mse(test, ref, exposure),
     }
+    result.update({k: float(np.mean(maps[k])) for k in ("luma_relmse", "chroma_relmse")})
+    result.update({k: float(np.mean(maps[k])) for k in DUAL_METRICS if k in maps})
+    result["tiles"] = {k: tile_means(maps[k]).tolist() for k in TILED if k in maps}
+    return result
 
 
 def swap_names(method: str) -> tuple[str, str]:
@@ -163,11 +230,20 @@ def view_metrics(
     swaps: list[str],
     exposure: float,
     domain: str = DEFAULT_DOMAIN,
+    halves: tuple[str, str] | None = None,
 ) -> dict:
     """Metrics of each named image file against ``reference``, plus the swap images of ``swaps``:
     the seed's "GT.L + X.C" (Y from the reference, U,V from X) and "GT.C + X.L", built by the
     composition stage's own ``compose`` in its ``domain``, as Final is."""
     ref = exr.read_rgb(reference)
+    half_images = None
+    if halves:
+        half_images = tuple(exr.read_rgb(h) for h in halves)
+        for path, image in zip(halves, half_images, strict=True):
+            if image.shape != ref.shape:
+                raise SpecdenoiseError(
+                    f"{path}: size {image.shape[:2]} differs from reference {reference} {ref.shape[:2]}"
+                )
     loaded = {}
     for name, path in images.items():
         loaded[name] = exr.read_rgb(path)
@@ -187,7 +263,7 @@ def view_metrics(
         )
     results = {}
     for name, image in loaded.items():
-        results[name] = image_metrics(image, ref, exposure)
+        results[name] = image_metrics(image, ref, exposure, half_images)
         if results[name]["nonfinite"]:
             log.warning(
                 "%s: %d non-finite pixel(s)", images.get(name, name), results[name]["nonfinite"]
@@ -222,6 +298,12 @@ def add_parser(sub) -> None:
         metavar="NAME",
         help="also evaluate GT.L + NAME.C and GT.C + NAME.L",
     )
+    p.add_argument(
+        "--halves",
+        nargs=2,
+        metavar=("A", "B"),
+        help="the reference's two independent halves (reference = their mean): dual-reference metrics",
+    )
     p.add_argument("--exposure", type=float, default=1.0, help="display tonemap exposure")
     p.add_argument(
         "--compose-domain", choices=DOMAINS, default=DEFAULT_DOMAIN, help="YUV domain of the swaps"
@@ -234,7 +316,9 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> None:
     images = parse_named(args.image, "--image")
-    results = view_metrics(args.reference, images, args.swap, args.exposure, args.compose_domain)
+    results = view_metrics(
+        args.reference, images, args.swap, args.exposure, args.compose_domain, args.halves
+    )
     write_json_atomic(
         args.out,
         {

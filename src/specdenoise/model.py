@@ -1,9 +1,15 @@
 """SRd's network: the U-Net of Chaitanya et al. 2017 without its recurrent connections.
 
-Direct prediction (``head="direct"``): the decoder outputs the denoised color in the
-transformed space of :mod:`specdenoise.features`. ``head="kpcn"`` (Bako et al. 2017)
-outputs instead a k×k kernel per pixel, softmax-normalized, that is applied to the
-(transformed) noisy color, so both styles can be compared on the same data.
+Heads:
+
+* ``direct`` (the poster's): the decoder outputs the denoised color in the
+  transformed space of :mod:`specdenoise.features`.
+* ``kpcn`` (Bako et al. 2017): a k×k kernel per pixel, softmax-normalized, applied
+  to the (transformed) noisy color.
+* ``residual``: the output is the guide (OIDN's denoised color, input channels
+  ``guide_offset … +3``) plus the decoder's correction. The last convolution starts
+  at zero, so an untrained model *is* OIDN and training moves away from it only
+  where the loss says so.
 
 Five encoder levels (32, 43, 57, 76, 101 channels: ≈ ×4/3 per level), 3×3 convs with
 LeakyReLU, 2×2 max-pool, nearest ×2 upsampling and skip concatenation. Four pools
@@ -21,7 +27,7 @@ from torch import nn
 from specdenoise.errors import SpecdenoiseError
 
 ENCODER_CHANNELS = (32, 43, 57, 76, 101)
-HEADS = ("direct", "kpcn")
+HEADS = ("direct", "kpcn", "residual")
 DOWNSAMPLING = 2 ** (len(ENCODER_CHANNELS) - 1)
 
 
@@ -60,7 +66,14 @@ def apply_kernels(color: torch.Tensor, weights: torch.Tensor, size: int) -> torc
 
 
 class UNet(nn.Module):
-    def __init__(self, in_channels: int, head: str = "direct", kernel_size: int = 5):
+    def __init__(
+        self,
+        in_channels: int,
+        head: str = "direct",
+        kernel_size: int = 5,
+        guide_offset: int | None = None,
+        widths: tuple[int, ...] = ENCODER_CHANNELS,
+    ):
         super().__init__()
         if head not in HEADS:
             raise SpecdenoiseError(f"unknown head {head!r}; known: {list(HEADS)}")
@@ -70,8 +83,14 @@ class UNet(nn.Module):
             raise SpecdenoiseError(
                 f"the first 3 input channels must be color, got {in_channels} channels"
             )
-        self.head, self.kernel_size = head, kernel_size
-        c0, c1, c2, c3, c4 = ENCODER_CHANNELS
+        if head == "residual" and (guide_offset is None or guide_offset + 3 > in_channels):
+            raise SpecdenoiseError(
+                f"the residual head needs the guide's 3 channels in the input (guide_offset={guide_offset})"
+            )
+        if len(widths) != len(ENCODER_CHANNELS):
+            raise SpecdenoiseError(f"widths must list {len(ENCODER_CHANNELS)} levels, got {widths}")
+        self.head, self.kernel_size, self.guide_offset = head, kernel_size, guide_offset
+        c0, c1, c2, c3, c4 = widths
         self.enc0 = nn.Sequential(Conv(in_channels, c0), Conv(c0, c0))
         self.enc1 = nn.Sequential(Conv(c0, c1), Conv(c1, c1))
         self.enc2 = nn.Sequential(Conv(c1, c2), Conv(c2, c2))
@@ -81,8 +100,11 @@ class UNet(nn.Module):
         self.dec2 = nn.Sequential(Conv(c3 + c2, c2), Conv(c2, c2))
         self.dec1 = nn.Sequential(Conv(c2 + c1, c1), Conv(c1, c1))
         self.dec0 = nn.Sequential(Conv(c1 + c0, c0), Conv(c0, c0))
-        out_channels = 3 if head == "direct" else kernel_size * kernel_size
+        out_channels = kernel_size * kernel_size if head == "kpcn" else 3
         self.output = nn.Conv2d(c0, out_channels, 3, padding=1)
+        if head == "residual":
+            nn.init.zeros_(self.output.weight)
+            nn.init.zeros_(self.output.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h, w = x.shape[-2:]
@@ -100,9 +122,17 @@ class UNet(nn.Module):
         y = self.output(y)
         if self.head == "kpcn":
             y = apply_kernels(x[:, :3], torch.softmax(y, dim=1), self.kernel_size)
+        elif self.head == "residual":
+            y = x[:, self.guide_offset : self.guide_offset + 3] + y
         return y[:, :, :h, :w]
 
 
 def build_model(architecture: dict) -> UNet:
     """The model described by a model folder's ``architecture`` record."""
-    return UNet(architecture["in_channels"], architecture["head"], architecture["kernel_size"])
+    return UNet(
+        architecture["in_channels"],
+        architecture["head"],
+        architecture["kernel_size"],
+        architecture.get("guide_offset"),
+        tuple(architecture.get("widths", ENCODER_CHANNELS)),
+    )

@@ -1,7 +1,9 @@
 """Rendering stage: one noisy, reference or aux EXR of one scene from one camera.
 
-* ``noisy`` / ``reference`` / ``reference_b``: the scene's own variant and integrator
-  (spectral by default), output channels ``R,G,B``.
+* ``noisy`` / ``reference_a`` / ``reference_b``: the scene's own variant and integrator
+  (spectral by default), output channels ``R,G,B``. A reference is the mean of two
+  independent halves (``specdenoise reference-mean``), so that its own noise can be
+  measured on every view and removed from linear error estimates.
 * ``aux``: an AOV-only integrator in ``llvm_ad_rgb``. In spectral variants
   Mitsuba's albedo AOV is a noisy estimate without the D65 white normalization
   (a white wall comes out tinted ≈ ×(1.205, 0.948, 0.909)); in RGB mode it is
@@ -30,13 +32,24 @@ from specdenoise.views import Camera
 
 log = logging.getLogger(__name__)
 
-ROLES = ("noisy", "reference", "reference_b", "aux")
+ROLES = ("noisy", "reference_a", "reference_b", "aux")
 AUX_VARIANT = "llvm_ad_rgb"
 AUX_AOVS = "albedo:albedo,nn:sh_normal,dd:depth"
+# Mitsuba's samplers; all but ``independent`` stratify each 1-D dimension (the
+# wavelength included) per pixel. ``ldsampler`` needs powers of two, ``orthogonal``
+# a prime squared, ``stratified``/``multijitter`` a square sample count.
+SAMPLERS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler")
 
 
 def build_scene_dict(
-    scene_name: str, camera: Camera, width: int, height: int, spp: int, seed: int, role: str
+    scene_name: str,
+    camera: Camera,
+    width: int,
+    height: int,
+    spp: int,
+    seed: int,
+    role: str,
+    sampler: str = "independent",
 ) -> dict:
     """The full Mitsuba scene dict (scene content + sensor + integrator) for one render."""
     scene = get_scene(scene_name)
@@ -55,7 +68,7 @@ def build_scene_dict(
             "rfilter": {"type": "box"},
             "pixel_format": "rgb",
         },
-        "sampler": {"type": "independent", "sample_count": spp, "seed": seed},
+        "sampler": {"type": sampler, "sample_count": spp, "seed": seed},
     }
     integrator = {"type": "aov", "aovs": AUX_AOVS} if role == "aux" else dict(scene.integrator)
     return {"type": "scene", "integrator": integrator, "sensor": sensor, **content}
@@ -70,13 +83,16 @@ def render(
     seed: int,
     role: str,
     threads: int = 0,
+    sampler: str = "independent",
 ):
     """Render and return ``(channels, seconds, variant)``; ``seconds`` excludes scene loading."""
     if role not in ROLES:
         raise SpecdenoiseError(f"unknown render role {role!r}; expected one of {ROLES}")
+    if sampler not in SAMPLERS:
+        raise SpecdenoiseError(f"unknown sampler {sampler!r}; expected one of {SAMPLERS}")
     if spp < 1 or width < 1 or height < 1:
         raise SpecdenoiseError(f"spp, width and height must be >= 1 (got {spp}, {width}, {height})")
-    scene_dict = build_scene_dict(scene_name, camera, width, height, spp, seed, role)
+    scene_dict = build_scene_dict(scene_name, camera, width, height, spp, seed, role, sampler)
     import drjit as dr
     import mitsuba as mi
 
@@ -93,9 +109,32 @@ def render(
     return channels, seconds, mi.variant()
 
 
+def mean_of_halves(path_a: str, path_b: str, out_path: str) -> None:
+    """Write the reference: the per-pixel mean of two independent half-spp renders."""
+    a, b = exr.read_rgb(path_a), exr.read_rgb(path_b)
+    if a.shape != b.shape:
+        raise SpecdenoiseError(
+            f"{path_b}: size {b.shape[:2]} differs from {path_a}'s {a.shape[:2]}"
+        )
+    meta_a, meta_b = exr.read_metadata(path_a), exr.read_metadata(path_b)
+    meta = {k: v for k, v in meta_a.items() if k in ("scene", "sampler", "variant")}
+    if "spp" in meta_a and "spp" in meta_b:
+        meta["spp"] = int(meta_a["spp"]) + int(meta_b["spp"])
+    mean = (a.astype(np.float64) + b) / 2.0
+    exr.write_exr(
+        out_path, exr.unstack(mean.astype(np.float32), exr.COLOR), {**meta, "role": "reference"}
+    )
+
+
 def add_parser(sub) -> None:
+    m = sub.add_parser(
+        "reference-mean", help="the reference: mean of its two independent half-spp renders"
+    )
+    m.add_argument("--halves", nargs=2, required=True, metavar=("A", "B"), help="R,G,B EXRs")
+    m.add_argument("--out", required=True, help="output EXR path")
+    m.set_defaults(func=lambda args: mean_of_halves(*args.halves, args.out))
     p = sub.add_parser(
-        "render", help="render one noisy / reference / aux EXR of a registered scene"
+        "render", help="render one noisy / reference half / aux EXR of a registered scene"
     )
     p.add_argument("--scene", required=True, help="registered scene name")
     p.add_argument(
@@ -108,6 +147,12 @@ def add_parser(sub) -> None:
     p.add_argument("--spp", type=int, required=True, help="samples per pixel")
     p.add_argument("--seed", type=int, required=True, help="sampler seed (32-bit)")
     p.add_argument("--role", choices=ROLES, required=True)
+    p.add_argument(
+        "--sampler",
+        choices=SAMPLERS,
+        default="independent",
+        help="Mitsuba sampler (default: independent)",
+    )
     p.add_argument("--threads", type=int, default=0, help="render threads (0: all cores)")
     p.add_argument("--out", required=True, help="output EXR path")
     p.set_defaults(func=run)
@@ -119,7 +164,15 @@ def run(args: argparse.Namespace) -> None:
     except (json.JSONDecodeError, TypeError) as exc:
         raise SpecdenoiseError(f"--camera: not a camera JSON object ({exc})") from None
     channels, seconds, variant = render(
-        args.scene, camera, args.width, args.height, args.spp, args.seed, args.role, args.threads
+        args.scene,
+        camera,
+        args.width,
+        args.height,
+        args.spp,
+        args.seed,
+        args.role,
+        args.threads,
+        args.sampler,
     )
     # No timings in the header: the same config must give byte-identical files
     # (run times are in the log and in Snakemake's benchmark TSVs).
@@ -128,6 +181,7 @@ def run(args: argparse.Namespace) -> None:
         "role": args.role,
         "spp": args.spp,
         "seed": args.seed,
+        "sampler": args.sampler,
         "variant": variant,
     }
     exr.write_exr(args.out, channels, meta)

@@ -125,11 +125,11 @@ def runtime_rows(
 ) -> list[dict]:
     """Rows of the runtime table: the ladder, the reference, and each denoised method."""
 
-    def mean_error(entries, method):
-        values = [v["methods"][method][metric] for v in entries if method in v["methods"]]
+    def mean_error(entries, method, key=metric):
+        values = [v["methods"][method][key] for v in entries if method in v["methods"]]
         if not values:
             raise SpecdenoiseError(
-                f"runtime: no {metric} of {method} for scene {scene} in the metrics files"
+                f"runtime: no {key} of {method} for scene {scene} in the metrics files"
             )
         return float(np.mean(values))
 
@@ -159,8 +159,10 @@ def runtime_rows(
                 "method": "reference",
                 "spp": plan["reference_spp"],
                 "seconds": method_seconds(times["reference"]),
-                "error": mean_error(floor, NOISE_FLOOR),
-                "note": "error of reference_b against reference (the noise floor)",
+                # The mean of two independent halves has ¼ of their mutual squared error.
+                # (A dual-reference metric has no halves to use here: its plain form.)
+                "error": mean_error(floor, NOISE_FLOOR, metric.removesuffix("_dual")) / 4.0,
+                "note": "¼ of reference_a against reference_b: the reference's own error",
             }
         )
     for method in DENOISED:
@@ -318,7 +320,7 @@ def add_parser(sub) -> None:
         "--metrics", nargs="+", required=True, help="metrics JSON of the scene's test views"
     )
     p.add_argument(
-        "--noise-floor", nargs="*", default=[], help="metrics JSON of reference_b vs reference"
+        "--noise-floor", nargs="*", default=[], help="metrics JSON of reference_a vs reference_b"
     )
     p.add_argument("--metric", default="relmse", help="error metric (a key of the metrics files)")
     p.add_argument("--csv", required=True)

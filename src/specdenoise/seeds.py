@@ -6,7 +6,15 @@ import zlib
 
 import numpy as np
 
-ROLES = {"noisy": 0, "reference": 1, "reference_b": 2, "aux": 3, "split": 4, "views": 5, "train": 6}
+ROLES = {
+    "noisy": 0,
+    "reference_a": 1,
+    "reference_b": 2,
+    "aux": 3,
+    "split": 4,
+    "views": 5,
+    "train": 6,
+}
 
 
 def _name_key(name: str) -> int:

@@ -1,10 +1,13 @@
-"""The seed's two tables, per scene and over all test views, as CSV and Markdown, and
-``summary.md`` with the headline numbers.
+"""The poster's two tables, per scene and over all test views, as CSV and Markdown;
+the paired comparisons with 95 % intervals; and ``summary.md`` with the headline numbers.
 
 * Table 1 (swaps): the reference's luma or chroma combined with one method's other
   half ("GT.L + Intel.C" = Y from the reference, U,V from OIDN).
-* Table 2: Noisy, SRd, Intel (OIDN), OptiX, Final, and the reference noise floor
-  (reference_b against reference) so a reader sees how far the numbers can be trusted.
+* Table 2: Noisy, SRd, Intel (OIDN), OptiX, Final (each SRd design), and the
+  reference's halves against each other, so a reader sees how far the numbers can
+  be trusted: the reference (their mean) carries about ¼ of that error.
+* Comparisons: "A beats B" claims as paired gains in dB with a bootstrap interval
+  over views and tiles (:mod:`specdenoise.stats`), per scene and over all views.
 
 Each row averages the per-view metrics (``metrics.py``) over its views, except
 ``psnr``, which is recomputed from the averaged ``mse`` so that every row keeps the
@@ -20,17 +23,20 @@ import math
 
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.files import write_csv_atomic, write_text_atomic
-from specdenoise.metrics import METRICS, psnr_from_mse, swap_names
+from specdenoise.metrics import DUAL_METRICS, METRICS, psnr_from_mse, swap_names
+from specdenoise.stats import paired_gain
 
 ALL = "all"
 OPTIX_MISSING = "not available on this machine (no CUDA OptiX output)"
-NOISE_FLOOR = "reference_b"  # name of reference_b's entry in a noise-floor metrics file
+NOISE_FLOOR = "reference_halves"  # reference_a against reference_b, in a noise-floor file
 
 TABLE1 = [
     ("GT.L + Intel.C", swap_names("oidn")[0]),
     ("GT.L + SRd.C", swap_names("srd")[0]),
+    ("GT.L + SRd (poster).C", swap_names("srd_poster")[0]),
     ("GT.C + Intel.L", swap_names("oidn")[1]),
     ("GT.C + SRd.L", swap_names("srd")[1]),
+    ("GT.C + SRd (poster).L", swap_names("srd_poster")[1]),
 ]
 
 
@@ -38,14 +44,32 @@ def table2_rows(input_spp: int) -> list[tuple[str, str]]:
     return [
         (f"Noisy ({input_spp} spp)", f"noisy_{input_spp}spp"),
         ("SRd", "srd"),
+        ("SRd (poster)", "srd_poster"),
         ("Intel (OIDN)", "oidn"),
         ("OptiX", "optix"),
         ("Final (OIDN.L + SRd.C)", "final"),
-        ("Reference noise floor (reference_b vs reference)", NOISE_FLOOR),
+        ("Final (poster: OIDN.L + SRd (poster).C)", "final_poster"),
+        ("Reference halves (reference_a vs reference_b; the reference has ≈ ¼ of it)", NOISE_FLOOR),
     ]
 
 
-COLUMNS = ("scope", "method", "n_views", *METRICS, "note")
+# "A beats B" claims: (label, A, B, per-tile error).
+COMPARISONS = [
+    ("Final vs OIDN (display MSE)", "final", "oidn", "mse"),
+    (
+        "GT.L + SRd.C vs GT.L + Intel.C (display MSE)",
+        swap_names("srd")[0],
+        swap_names("oidn")[0],
+        "mse",
+    ),
+    ("SRd vs OIDN (display chroma MSE)", "srd", "oidn", "chroma_mse"),
+    ("SRd vs OIDN (dual-reference linear chroma relMSE)", "srd", "oidn", "chroma_relmse_dual"),
+    ("Final vs Final (poster) (display MSE)", "final", "final_poster", "mse"),
+    ("Final (poster) vs OIDN (display MSE)", "final_poster", "oidn", "mse"),
+]
+COMPARISON_COLUMNS = ("scope", "comparison", "n_views", "gain_db", "low_db", "high_db", "verdict")
+
+COLUMNS = ("scope", "method", "n_views", *METRICS, *DUAL_METRICS, "note")
 
 
 def load_metrics(paths: list[str]) -> list[dict]:
@@ -69,8 +93,10 @@ def load_metrics(paths: list[str]) -> list[dict]:
 
 
 def aggregate(per_view: list[dict[str, float]]) -> dict[str, float]:
-    """Mean of each metric over views; summed ``nonfinite``; PSNR of the mean MSE."""
-    row = {key: float(sum(m[key] for m in per_view) / len(per_view)) for key in METRICS}
+    """Mean of each metric over views; summed ``nonfinite``; PSNR of the mean MSE.
+    Dual-reference metrics only where every view has them."""
+    keys = [*METRICS, *(k for k in DUAL_METRICS if all(k in m for m in per_view))]
+    row = {key: float(sum(m[key] for m in per_view) / len(per_view)) for key in keys}
     row["nonfinite"] = int(sum(m["nonfinite"] for m in per_view))
     row["psnr"] = psnr_from_mse(row["mse"])
     return row
@@ -90,7 +116,7 @@ def build_table(
         for label, method in rows:
             per_view = [v["methods"][method] for v in in_scope if method in v["methods"]]
             if not per_view:
-                note = {"optix": OPTIX_MISSING, NOISE_FLOOR: "no views with reference_b"}.get(
+                note = {"optix": OPTIX_MISSING, NOISE_FLOOR: "no reference halves"}.get(
                     method, "no metrics"
                 )
                 table.append({"scope": scope, "method": label, "n_views": 0, "note": note})
@@ -134,6 +160,11 @@ MD_HEADERS = {
     "flip": "HDR-FLIP",
     "luma_mse": "luma MSE",
     "chroma_mse": "chroma MSE",
+    "luma_relmse": "luma relMSE",
+    "chroma_relmse": "chroma relMSE",
+    "relmse_dual": "relMSE (dual)",
+    "luma_relmse_dual": "luma relMSE (dual)",
+    "chroma_relmse_dual": "chroma relMSE (dual)",
     "note": "note",
 }
 
@@ -164,7 +195,10 @@ def to_markdown(table: list[dict], title: str) -> str:
         "MSE: per-channel mean squared error of the 8-bit tonemapped images (exposure, clamp, sRGB);",
         "MSE (seed) = the same error summed over R,G,B (3×MSE), the seed poster's convention;",
         "PSNR = 10·log10(255²/MSE) = 10·log10(3·255²/MSE_seed). relMSE and HDR-FLIP on linear values;",
-        "luma/chroma MSE: BT.709 Y and U²+V² of the tonemapped [0,1] images.",
+        "luma/chroma MSE: BT.709 Y and U²+V² of the tonemapped [0,1] images;",
+        "luma/chroma relMSE: of the linear values, relative to the reference's Y² + 0.01;",
+        "(dual): (x − reference_a)·(x − reference_b) instead of (x − reference)², an unbiased",
+        "estimate of the error against the true image (the reference's own noise removed).",
         "",
     ]
     return "\n".join(lines)
@@ -175,6 +209,94 @@ def write_table(table: list[dict], csv_path: str, md_path: str, title: str) -> N
     write_text_atomic(md_path, to_markdown(table, title))
 
 
+def comparison_rows(views: list[dict], seed: int = 0) -> list[dict]:
+    """Each claim of ``COMPARISONS`` per scope, where both methods have tile errors."""
+    rows = []
+    for scope in scopes(views):
+        in_scope = [v for v in views if scope in (ALL, v["scene"])]
+        for label, a, b, metric in COMPARISONS:
+            pairs = [
+                (v["methods"][a]["tiles"][metric], v["methods"][b]["tiles"][metric])
+                for v in in_scope
+                if all(metric in v["methods"].get(m, {}).get("tiles", {}) for m in (a, b))
+            ]
+            if not pairs:
+                continue
+            c = paired_gain([p[0] for p in pairs], [p[1] for p in pairs], seed=seed)
+            verdict = (
+                "A better" if c.low_db > 0 else "B better" if c.high_db < 0 else "not significant"
+            )
+            rows.append(
+                {
+                    "scope": scope,
+                    "comparison": label,
+                    "n_views": c.n_views,
+                    "gain_db": c.gain_db,
+                    "low_db": c.low_db,
+                    "high_db": c.high_db,
+                    "verdict": verdict,
+                }
+            )
+    return rows
+
+
+def reference_quality_rows(table2: list[dict]) -> list[dict]:
+    """Per scope: the reference's own chroma error (¼ of its halves' mutual error)
+    against OIDN's chroma error; the evaluation can rank chroma where the ratio is small."""
+    rows = []
+    for scope in dict.fromkeys(r["scope"] for r in table2):
+        by = {r["method"]: r for r in table2 if r["scope"] == scope and r.get("n_views")}
+        halves = next((r for m, r in by.items() if m.startswith("Reference halves")), None)
+        oidn = by.get("Intel (OIDN)")
+        if not halves or not oidn:
+            continue
+        own = halves["chroma_mse"] / 4.0
+        rows.append(
+            {
+                "scope": scope,
+                "reference_chroma_mse": own,
+                "oidn_chroma_mse": oidn["chroma_mse"],
+                "ratio": own / oidn["chroma_mse"] if oidn["chroma_mse"] else math.nan,
+            }
+        )
+    return rows
+
+
+def comparisons_markdown(rows: list[dict], quality: list[dict]) -> str:
+    lines = [
+        "# Paired comparisons (test views)",
+        "",
+        "Gain of A over B in dB, 10·log10(error_B / error_A), with its 95 % bootstrap",
+        "interval (views, then 16×16-px tiles within each view, resampled in pairs).",
+        "Positive: A has the lower error; the claim holds where the interval excludes 0.",
+        "",
+        "| scope | comparison (A vs B) | views | gain dB | 95 % interval | verdict |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['scope']} | {r['comparison']} | {r['n_views']} | {r['gain_db']:+.2f} "
+            f"| [{r['low_db']:+.2f}, {r['high_db']:+.2f}] | {r['verdict']} |"
+        )
+    lines += [
+        "",
+        "## Can the references rank chroma?",
+        "",
+        "The reference is the mean of two independent halves, so its own display chroma MSE",
+        "is about ¼ of the halves' mutual chroma MSE. Target: at most 1/5 of OIDN's.",
+        "",
+        "| scope | reference's own chroma MSE | OIDN chroma MSE | ratio | ≤ 1/5 |",
+        "|---|---|---|---|---|",
+    ]
+    for q in quality:
+        lines.append(
+            f"| {q['scope']} | {q['reference_chroma_mse']:.3e} | {q['oidn_chroma_mse']:.3e} "
+            f"| {q['ratio']:.3f} | {'yes' if q['ratio'] <= 0.2 else 'no'} |"
+        )
+    lines.append("")
+    return "\n".join(lines)
+
+
 def read_csv(path: str) -> list[dict]:
     try:
         with open(path, newline="") as f:
@@ -183,9 +305,19 @@ def read_csv(path: str) -> list[dict]:
         raise SpecdenoiseError(f"{path}: cannot read ({exc})") from exc
 
 
-def summary_markdown(table2: list[dict], runtime: list[dict]) -> str:
-    """Headline numbers: Final against its parts and the noisy input, the noise floor, speedups."""
+def summary_markdown(
+    table2: list[dict], runtime: list[dict], comparisons: list[dict] | None = None
+) -> str:
+    """Headline numbers: Final against its parts and the noisy input, the noise floor,
+    the paired comparisons, speedups."""
     lines = ["# specdenoise: summary", ""]
+    for c in comparisons or []:
+        if c["scope"] == ALL:
+            lines.append(
+                f"- {c['comparison']}: {c['gain_db']:+.2f} dB "
+                f"[{c['low_db']:+.2f}, {c['high_db']:+.2f}] ({c['verdict']})"
+            )
+    lines.append("")
     for scope in dict.fromkeys(r["scope"] for r in table2):
         rows = {r["method"]: r for r in table2 if r["scope"] == scope and r.get("n_views")}
         lines.append(f"## {'All test views' if scope == ALL else scope}")
@@ -220,7 +352,7 @@ def add_parser(sub) -> None:
         "--metrics", nargs="+", required=True, help="per-view metrics JSON of the test views"
     )
     p.add_argument(
-        "--noise-floor", nargs="*", default=[], help="metrics JSON of reference_b vs reference"
+        "--noise-floor", nargs="*", default=[], help="metrics JSON of reference_a vs reference_b"
     )
     p.add_argument("--input-spp", type=int, required=True, help="spp of the denoisers' noisy input")
     p.add_argument(
@@ -231,6 +363,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--table1", nargs=2, required=True, metavar=("CSV", "MD"))
     p.add_argument("--table2", nargs=2, required=True, metavar=("CSV", "MD"))
+    p.add_argument("--comparisons", nargs=2, required=True, metavar=("CSV", "MD"))
     p.add_argument("--summary", required=True, help="summary Markdown path")
     p.set_defaults(func=run)
 
@@ -241,7 +374,6 @@ def run(args: argparse.Namespace) -> None:
     table1 = build_table(views, TABLE1)
     *methods, floor_row = table2_rows(args.input_spp)
     order = scopes(views)
-    # The noise floor comes from the views that have reference_b, which need not be test views.
     floor_table = build_table(floor, [floor_row], order)
     # A stable sort by scope keeps each scope's rows in table order, the noise floor last.
     table2 = sorted(
@@ -249,8 +381,12 @@ def run(args: argparse.Namespace) -> None:
     )
     write_table(table1, *args.table1, "Table 1: luma/chroma swaps with the reference (test views)")
     write_table(table2, *args.table2, "Table 2: denoisers against the reference (test views)")
+    comparisons = comparison_rows(views)
+    quality = reference_quality_rows(table2)
+    write_csv_atomic(args.comparisons[0], comparisons, COMPARISON_COLUMNS)
+    write_text_atomic(args.comparisons[1], comparisons_markdown(comparisons, quality))
     runtime = [row for path in args.runtime for row in read_csv(path)]
-    write_text_atomic(args.summary, summary_markdown(table2, runtime))
+    write_text_atomic(args.summary, summary_markdown(table2, runtime, comparisons))
     for row in table2:
         if row["scope"] == ALL and row.get("n_views"):
             print(f"{row['method']}: PSNR {row['psnr']:.3f} dB, relMSE {row['relmse']:.3e}")

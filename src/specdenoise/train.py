@@ -28,30 +28,22 @@ import torch.nn.functional as F
 from pytorch_msssim.ssim import _fspecial_gauss_1d, _ssim
 from tqdm import tqdm
 
-from specdenoise.dataset import centre_batch, check_crop, load_view, sample_batch
-from specdenoise.errors import SpecdenoiseError
-from specdenoise.features import DEFAULT_FEATURES, DEFAULT_TRANSFORM, check_features, input_channels
 from specdenoise.color import RGB_TO_YUV
+from specdenoise.dataset import centre_batch, check_crop, load_view, sample_batch
+from specdenoise.design import DEFAULTS, DESIGN_KEYS, TRAINING_KEYS, resolve_design
+from specdenoise.errors import SpecdenoiseError
+from specdenoise.features import (
+    DEFAULT_TRANSFORM,
+    channel_offset,
+    check_features,
+    input_channels,
+)
 from specdenoise.files import atomic_path, write_csv_atomic, write_json_atomic
 from specdenoise.model import UNet, build_model
 from specdenoise.seeds import seed_for
 
 log = logging.getLogger(__name__)
 
-# The schema's defaults (workflow/schemas/config.schema.yaml, section ``train``).
-DEFAULTS = {
-    "features": list(DEFAULT_FEATURES),
-    "head": "direct",
-    "kernel_size": 5,
-    "epochs": 20,
-    "steps_per_epoch": 110,
-    "batch_size": 16,
-    "crop": 64,
-    "lr": 1e-3,
-    "val_views": 2,
-    "exposure": 1.0,
-    "chroma_weight": 0.0,
-}
 # Standard MS-SSIM scale weights (Wang et al. 2003), finest first.
 MS_SSIM_WEIGHTS = (0.0448, 0.2856, 0.3001, 0.2363, 0.1333)
 # Transformed colors of ordinary content lie in about [0, 2.5] (log1p of 0…10).
@@ -105,42 +97,43 @@ def srd_loss(
     target: torch.Tensor,
     win_size: int,
     weights: list[float],
-    chroma_weight: float = 0.0,
+    loss_weights: dict[str, float],
 ) -> torch.Tensor:
-    """0.8·(1 − MS-SSIM) + 0.2·L1 in the transformed color space (the seed's loss), plus
-    ``chroma_weight``·L1 of the U,V difference: SRd's output is used only for its chroma."""
-    loss = 0.8 * (1.0 - ms_ssim(output, target, win_size, weights)) + 0.2 * F.l1_loss(
-        output, target
-    )
-    if chroma_weight:
-        loss = loss + chroma_weight * F.l1_loss(chroma(output), chroma(target))
+    """``ms_ssim``·(1 − MS-SSIM) + ``l1``·L1 + ``chroma_l1``·L1 of U,V, all in the
+    transformed color space. The poster's loss is 0.8 / 0.2 / 0; the chroma term
+    weighs what Final keeps of SRd (its U, V)."""
+    loss = output.new_zeros(())
+    if loss_weights["ms_ssim"]:
+        loss = loss + loss_weights["ms_ssim"] * (1.0 - ms_ssim(output, target, win_size, weights))
+    if loss_weights["l1"]:
+        loss = loss + loss_weights["l1"] * F.l1_loss(output, target)
+    if loss_weights["chroma_l1"]:
+        loss = loss + loss_weights["chroma_l1"] * F.l1_loss(chroma(output), chroma(target))
     return loss
 
 
 def run_config(train_cfg: dict, seed: int, spp: int, realizations: int, views: list[str]) -> dict:
     """Everything that determines the result of a training run (resume must match it)."""
-    cfg = {**DEFAULTS, **train_cfg}
+    cfg = resolve_design(train_cfg)
     features = list(check_features(cfg["features"]))
+    architecture = {
+        "in_channels": input_channels(features),
+        "head": cfg["head"],
+        "kernel_size": cfg["kernel_size"],
+    }
+    if cfg["head"] == "residual":
+        architecture["guide_offset"] = channel_offset(features, "oidn")
     return {
+        "design": cfg["design"],
         "features": features,
-        "transform": {**DEFAULT_TRANSFORM, "exposure": float(cfg["exposure"])},
-        "architecture": {
-            "in_channels": input_channels(features),
-            "head": cfg["head"],
-            "kernel_size": cfg["kernel_size"],
+        "transform": {
+            **DEFAULT_TRANSFORM,
+            "exposure": float(cfg["exposure"]),
+            "autoexposure": bool(cfg["autoexposure"]),
         },
-        "training": {
-            k: cfg[k]
-            for k in (
-                "epochs",
-                "steps_per_epoch",
-                "batch_size",
-                "crop",
-                "lr",
-                "val_views",
-                "chroma_weight",
-            )
-        },
+        "guide": {"method": "oidn", "quality": cfg["oidn_quality"]} if "oidn" in features else None,
+        "architecture": architecture,
+        "training": {k: cfg[k] for k in TRAINING_KEYS},
         "seed": int(seed),
         "data": {"spp": int(spp), "realizations": int(realizations), "views": sorted(views)},
     }
@@ -149,15 +142,22 @@ def run_config(train_cfg: dict, seed: int, spp: int, realizations: int, views: l
 def split_validation(
     view_dirs: list[str], val_views: int, seed: int
 ) -> tuple[list[str], list[str]]:
-    """(training, validation) view folders: a fixed, seeded subset of the training views."""
-    view_dirs = sorted(view_dirs)
-    if len(view_dirs) < val_views + 1:
-        raise SpecdenoiseError(
-            f"need more than train.val_views={val_views} training views, got {len(view_dirs)}"
-        )
-    order = np.random.default_rng(seed_for(seed, "train", "validation")).permutation(len(view_dirs))
-    val = sorted(view_dirs[i] for i in order[:val_views])
-    return [v for v in view_dirs if v not in val], val
+    """(training, validation) view folders: ``val_views`` seeded views of each scene
+    (a view folder's parent is its scene), so every scene is validated."""
+    by_scene: dict[str, list[str]] = {}
+    for v in sorted(view_dirs):
+        by_scene.setdefault(Path(v).parent.name, []).append(v)
+    val = []
+    for scene, views in sorted(by_scene.items()):
+        if len(views) < val_views + 1:
+            raise SpecdenoiseError(
+                f"scene {scene}: need more than train.val_views={val_views} training views, "
+                f"got {len(views)}"
+            )
+        rng = np.random.default_rng(seed_for(seed, "train", "validation", scene))
+        val += [views[i] for i in rng.permutation(len(views))[:val_views]]
+    val = sorted(val)
+    return [v for v in sorted(view_dirs) if v not in val], val
 
 
 def check_resumable(saved: dict, wanted: dict, path: Path) -> None:
@@ -197,8 +197,11 @@ def train(
     cfg = run_config(train_cfg, seed, spp, realizations, [str(v) for v in view_dirs])
     features, transform, tcfg = cfg["features"], cfg["transform"], cfg["training"]
     train_dirs, val_dirs = split_validation([str(v) for v in view_dirs], tcfg["val_views"], seed)
-    train_views = [load_view(v, spp, realizations, features, transform) for v in train_dirs]
-    val_views = [load_view(v, spp, realizations, features, transform) for v in val_dirs]
+    quality = (cfg["guide"] or {}).get("quality", "high")
+    train_views = [
+        load_view(v, spp, realizations, features, transform, quality) for v in train_dirs
+    ]
+    val_views = [load_view(v, spp, realizations, features, transform, quality) for v in val_dirs]
     check_crop(train_views + val_views, tcfg["crop"])
     win, weights = ms_ssim_settings(tcfg["crop"])
     log.info(
@@ -251,7 +254,7 @@ def train(
     while step < stop:
         rng = np.random.default_rng(seed_for(seed, "train", "batch", step))
         x, y = sample_batch(train_views, features, tcfg["batch_size"], tcfg["crop"], rng)
-        loss = srd_loss(model(x), y, win, weights, tcfg["chroma_weight"])
+        loss = srd_loss(model(x), y, win, weights, tcfg["loss"])
         if not torch.isfinite(loss):
             raise SpecdenoiseError(f"training loss became {loss.item()} at step {step}")
         optimizer.zero_grad()
@@ -266,7 +269,7 @@ def train(
             model.eval()
             with torch.no_grad():
                 vx, vy = centre_batch(val_views, tcfg["crop"])
-                val_loss = srd_loss(model(vx), vy, win, weights, tcfg["chroma_weight"]).item()
+                val_loss = srd_loss(model(vx), vy, win, weights, tcfg["loss"]).item()
             model.train()
             history.append(
                 {
@@ -325,7 +328,7 @@ def write_loss_curve(out_dir: Path, history: list[dict]) -> None:
     ax.plot(epochs, [h["train_loss"] for h in history], marker="o", label="train")
     ax.plot(epochs, [h["val_loss"] for h in history], marker="s", label="validation (train views)")
     ax.set_xlabel("epoch")
-    ax.set_ylabel("0.8·(1−MS-SSIM) + 0.2·L1")
+    ax.set_ylabel("training loss")
     ax.legend()
     fig.tight_layout()
     with atomic_path(out_dir / "loss.png") as tmp:
@@ -376,7 +379,7 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> None:
     cfg = json.loads(args.config)
-    cfg = {k: v for k, v in cfg.items() if k in DEFAULTS}
+    cfg = {k: v for k, v in cfg.items() if k in DEFAULTS or k in DESIGN_KEYS}
     train(
         args.views,
         args.out,

@@ -2,9 +2,11 @@
 # workflow lives here; stage files only declare rules.
 import json
 import math
+import os
 
 from snakemake.utils import validate
 
+from specdenoise.design import aux_features, needs_oidn_guide
 from specdenoise.scenes import get_scene
 from specdenoise.seeds import seed_for
 from specdenoise.views import scene_cameras, view_index, view_name
@@ -13,6 +15,7 @@ validate(config, schema="../schemas/config.schema.yaml")
 
 RESULTS = "results"
 RENDERS = f"{RESULTS}/renders/{{scene}}/{{view}}"
+DENOISED = f"{RESULTS}/denoised/{{scene}}/{{view}}"
 LOGS = f"{RESULTS}/logs"
 BENCHMARKS = f"{RESULTS}/benchmarks"
 
@@ -22,11 +25,16 @@ wildcard_constraints:
     view=r"v\d{3}",
     spp=r"\d+",
     k=r"\d+",
-    ref="reference|reference_b",
+    half="a|b",
+    model="srd|srd_poster",
 
 
 def scene_config(scene):
     return config["scenes"][scene]
+
+
+def reference_spp_of(scene):
+    return scene_config(scene).get("reference_spp", config["render"]["reference_spp"])
 
 
 def _check_config():
@@ -37,6 +45,11 @@ def _check_config():
         )
     for scene in config["scenes"]:
         get_scene(scene)  # unknown names fail here, with the list of known scenes
+        if reference_spp_of(scene) % 2:
+            raise ValueError(
+                f"config: scene {scene}: reference_spp={reference_spp_of(scene)} must be even "
+                "(the reference is the mean of two independent halves)"
+            )
 
 
 _check_config()
@@ -64,14 +77,6 @@ def spp_ladder_of(scene):
     if scene_config(scene)["convergence"]:
         return sorted(config["render"]["spp_ladder"])
     return [config["render"]["input_spp"]]
-
-
-def reference_spp_of(scene):
-    return scene_config(scene).get("reference_spp", config["render"]["reference_spp"])
-
-
-def noise_floor_views(scene):
-    return views_of(scene)[: config["render"]["noise_floor_views"]]
 
 
 def noisy_seed(wildcards):
@@ -107,38 +112,45 @@ def noisy_runtime(wildcards, threads):
     return render_runtime(int(wildcards.spp), threads)
 
 
+def reference_half_spp(wildcards):
+    return reference_spp_of(wildcards.scene) // 2
+
+
 def reference_runtime(wildcards, threads):
-    return render_runtime(reference_spp_of(wildcards.scene), threads)
+    return render_runtime(reference_half_spp(wildcards), threads)
 
 
 def reference_seed(wildcards):
-    return seed_for(
-        config["seed"], wildcards.ref, wildcards.scene, view_index(wildcards.view)
-    )
+    role = {"a": "reference_a", "b": "reference_b"}[wildcards.half]
+    return seed_for(config["seed"], role, wildcards.scene, view_index(wildcards.view))
 
 
-def get_noise_floor_inputs(wildcards):
-    """For every noise-floor view: both references and the input-spp noisy render."""
-    spp = config["render"]["input_spp"]
-    files = {"reference": [], "reference_b": [], "noisy": []}
-    for scene in SCENES:
-        for view in noise_floor_views(scene):
-            base = RENDERS.format(scene=scene, view=view)
-            files["reference"].append(f"{base}/reference.exr")
-            files["reference_b"].append(f"{base}/reference_b.exr")
-            files["noisy"].append(f"{base}/noisy_{spp}spp.exr")
-    return files
+# --- SRd models: the configured design, and the poster's for comparison --------
+def srd_models():
+    """Model names: "srd" (train.design) and, with train.poster_baseline, "srd_poster"."""
+    poster = config["train"]["poster_baseline"] and config["train"]["design"] != "poster"
+    return ["srd"] + (["srd_poster"] if poster else [])
+
+
+def srd_train_config(model):
+    """The train section a model is trained with (its loss, features, head by design)."""
+    cfg = dict(config["train"], oidn_quality=config["denoise"]["oidn_quality"])
+    if model == "srd_poster":
+        cfg = {k: v for k, v in cfg.items() if k not in ("features", "head", "loss")}
+        cfg["design"] = "poster"
+    return cfg
 
 
 def aux_needed():
-    """The aux render feeds SRd when it uses albedo/normal/depth, and OIDN when asked to."""
-    aux_features = {"albedo", "normal", "depth"} & set(config["train"]["features"])
-    return bool(aux_features) or config["denoise"]["oidn_aux"]
+    """The aux render feeds SRd when a model uses albedo/normal/depth, and OIDN when asked to."""
+    srd_aux = any(aux_features(srd_train_config(m)) for m in srd_models())
+    return srd_aux or config["denoise"]["oidn_aux"]
 
 
 def view_renders(scene, view, ladder):
     base = RENDERS.format(scene=scene, view=view)
-    files = [f"{base}/noisy_{spp}spp.exr" for spp in ladder] + [f"{base}/reference.exr"]
+    files = [f"{base}/noisy_{spp}spp.exr" for spp in ladder]
+    files += [f"{base}/reference{h}.exr" for h in ("", "_a", "_b")]
     return files + ([f"{base}/aux.exr"] if aux_needed() else [])
 
 
@@ -161,10 +173,6 @@ def get_renders(scene):
         f
         for view in test_views(scene)
         for f in view_renders(scene, view, spp_ladder_of(scene))
-    ]
-    files += [
-        f"{RENDERS.format(scene=scene, view=view)}/reference_b.exr"
-        for view in noise_floor_views(scene)
     ]
     return files
 
@@ -192,9 +200,7 @@ def split_of(scene):
 
 
 # --- SRd stage (train.smk): input functions below this line -------------------
-import os
-
-SRD_MODEL = f"{RESULTS}/model"
+SRD_MODEL = f"{RESULTS}/models/{{model}}"
 # What train_srd leaves in the model folder (its resumable checkpoint.pt is not an
 # output: Snakemake would delete it when a killed job fails).
 SRD_MODEL_FILES = [
@@ -203,7 +209,7 @@ SRD_MODEL_FILES = [
 ]
 SRD_ONNX = f"{SRD_MODEL}/srd.onnx"
 SRD_NOISY = f"{RENDERS}/noisy_{config['render']['input_spp']}spp.exr"
-SRD_DENOISED = f"{RESULTS}/denoised/{{scene}}/{{view}}/srd.exr"
+SRD_DENOISED = f"{RESULTS}/denoised/{{scene}}/{{view}}/{{model}}.exr"
 
 
 def srd_train_view_dirs():
@@ -217,14 +223,21 @@ def get_srd_training_inputs(wildcards):
 
 
 def get_srd_denoise_inputs(wildcards):
-    files = {"model": SRD_ONNX, "noisy": SRD_NOISY.format(**wildcards)}
-    if aux_needed():
+    files = {
+        "model": SRD_ONNX.format(model=wildcards.model),
+        "noisy": SRD_NOISY.format(**wildcards),
+    }
+    cfg = srd_train_config(wildcards.model)
+    if aux_features(cfg):
         files["aux"] = f"{RENDERS.format(**wildcards)}/aux.exr"
+    if needs_oidn_guide(cfg):
+        files["oidn"] = f"{DENOISED.format(**wildcards)}/oidn.exr"
     return files
 
 
-def srd_aux_option(wildcards, input):
-    return f"--aux {input.aux}" if "aux" in input.keys() else ""
+def srd_input_options(wildcards, input):
+    """--aux and --oidn for the files get_srd_denoise_inputs added."""
+    return " ".join(f"--{name} {input[name]}" for name in ("aux", "oidn") if name in input.keys())
 
 
 def srd_model_dir(wildcards, output):
@@ -232,19 +245,23 @@ def srd_model_dir(wildcards, output):
     return os.path.dirname(output[0])
 
 
-def srd_train_config_json():
-    return json.dumps(config["train"], sort_keys=True)
+def srd_train_config_json(wildcards):
+    return json.dumps(srd_train_config(wildcards.model), sort_keys=True)
 
 
 def srd_outputs():
-    denoised = [
-        SRD_DENOISED.format(scene=s, view=v) for s in SCENES for v in test_views(s)
-    ]
-    return SRD_MODEL_FILES + [SRD_ONNX] + denoised
+    files = []
+    for model in srd_models():
+        files += [f.format(model=model) for f in SRD_MODEL_FILES + [SRD_ONNX]]
+        files += [
+            SRD_DENOISED.format(scene=s, view=v, model=model)
+            for s in SCENES
+            for v in test_views(s)
+        ]
+    return files
 
 
 # --- OIDN + composition stage (denoise.smk): input functions below this line --
-DENOISED = f"{RESULTS}/denoised/{{scene}}/{{view}}"
 
 
 def get_oidn_inputs(wildcards):
@@ -264,12 +281,17 @@ def scene_exposure(wildcards):
     return scene_config(wildcards.scene)["exposure"]
 
 
+def final_methods():
+    """Final per SRd model: "final" from srd.exr, "final_poster" from srd_poster.exr."""
+    return [m.replace("srd", "final") for m in srd_models()]
+
+
 def denoise_outputs():
     return [
         f"{DENOISED.format(scene=s, view=v)}/{method}.exr"
         for s in SCENES
         for v in test_views(s)
-        for method in ("oidn", "final")
+        for method in ("oidn", *final_methods())
     ]
 
 
@@ -277,7 +299,10 @@ def denoise_outputs():
 # Also used here: DENOISED and scene_exposure (denoise section), SRD_MODEL (SRd section).
 EVAL_METRICS = f"{RESULTS}/metrics/{{scene}}/{{view}}"
 TABLES = f"{RESULTS}/tables"
-DENOISED_METHODS = ("srd", "oidn", "final")
+
+
+def denoised_methods():
+    return ["oidn", *srd_models(), *final_methods()]
 
 
 def get_ladder_renders(wildcards):
@@ -296,7 +321,12 @@ def ladder_images(wildcards, input):
 
 
 def get_denoised(wildcards):
-    return {m: f"{DENOISED.format(**wildcards)}/{m}.exr" for m in DENOISED_METHODS}
+    return {m: f"{DENOISED.format(**wildcards)}/{m}.exr" for m in denoised_methods()}
+
+
+def denoised_images(wildcards, input):
+    """NAME=PATH arguments of every denoised image of a view."""
+    return " ".join(f"{m}={input[m]}" for m in denoised_methods())
 
 
 def view_metrics_files(scene):
@@ -310,7 +340,7 @@ def view_metrics_files(scene):
 def noise_floor_metrics_files(scene):
     return [
         f"{EVAL_METRICS.format(scene=scene, view=view)}/noise_floor.json"
-        for view in noise_floor_views(scene)
+        for view in test_views(scene)
     ]
 
 
@@ -346,11 +376,13 @@ def runtime_plan(scene):
     for v in test_views(scene):
         noisy = bench(rules.render_noisy, v, spp=spp_in)
         aux = [bench(rules.render_aux, v)] if aux_needed() else []
-        srd = bench(rules.denoise_srd, v)
+        srd = bench(rules.denoise_srd, v, model="srd")
         oidn = bench(rules.denoise_oidn, v)
-        times.setdefault("srd", {})[v] = [noisy, *aux, srd]
         # OIDN reads the aux render only when denoise.oidn_aux is set.
         oidn_aux = aux if config["denoise"]["oidn_aux"] else []
+        # A guided SRd reads OIDN's output, so its time includes OIDN's.
+        guide = [oidn] if needs_oidn_guide(srd_train_config("srd")) else []
+        times.setdefault("srd", {})[v] = [noisy, *aux, *guide, srd]
         times.setdefault("oidn", {})[v] = [noisy, *oidn_aux, oidn]
         times.setdefault("final", {})[v] = [
             noisy,
@@ -360,8 +392,8 @@ def runtime_plan(scene):
             bench(rules.compose, v),
         ]
     times["reference"] = {
-        v: [bench(rules.render_reference, v, ref="reference")]
-        for v in noise_floor_views(scene)
+        v: [bench(rules.render_reference, v, half=h) for h in "ab"]
+        for v in test_views(scene)
     }
     return {
         "input_spp": spp_in,
@@ -388,7 +420,9 @@ def evaluate_outputs():
         for name in ("table1", "table2")
         for ext in ("csv", "md")
     ]
-    files += [f"{RESULTS}/summary.md", f"{RESULTS}/report/loss.png"]
+    files += [f"{TABLES}/comparisons.{ext}" for ext in ("csv", "md")]
+    files += [f"{RESULTS}/summary.md"]
+    files += [f"{RESULTS}/report/loss_{model}.png" for model in srd_models()]
     for scene in SCENES:
         files += [f"{TABLES}/runtime_{scene}.{ext}" for ext in ("csv", "md")]
         files += [
@@ -418,7 +452,7 @@ def preview_outputs():
 
 
 def get_final_output():
-    files = [f"{RESULTS}/split.json", f"{RESULTS}/tables/noise_floor.csv"]
+    files = [f"{RESULTS}/split.json"]
     for scene in SCENES:
         files += get_renders(scene)
     return (

@@ -1,5 +1,5 @@
 # Stage rules: see workflow/rules/common.smk for input functions.
-# MCd: OIDN on the noisy color of each test view (luminance), then the YUV
+# OIDN on the noisy color of each test view (luminance), then the YUV
 # composition with SRd's output (chroma): Y from oidn.exr, U,V from srd.exr.
 
 
@@ -28,7 +28,7 @@ rule denoise_oidn:
 
 rule compose:
     input:
-        srd=SRD_DENOISED,
+        srd=f"{DENOISED}/srd.exr",
         oidn=f"{DENOISED}/oidn.exr",
     output:
         f"{DENOISED}/final.exr",
@@ -48,3 +48,16 @@ rule compose:
     shell:
         "specdenoise compose --srd {input.srd} --oidn {input.oidn} --domain {params.domain}"
         " --exposure {params.exposure} --out {output} > {log} 2>&1"
+
+
+# Final of the poster's SRd design, for the tables.
+use rule compose as compose_poster with:
+    input:
+        srd=f"{DENOISED}/srd_poster.exr",
+        oidn=f"{DENOISED}/oidn.exr",
+    output:
+        f"{DENOISED}/final_poster.exr",
+    log:
+        f"{LOGS}/compose_poster/{{scene}}/{{view}}.log",
+    benchmark:
+        f"{BENCHMARKS}/compose_poster/{{scene}}/{{view}}.tsv"

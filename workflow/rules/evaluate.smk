@@ -6,6 +6,7 @@
 rule metrics_noisy:
     input:
         reference=f"{RENDERS}/reference.exr",
+        halves=[f"{RENDERS}/reference_a.exr", f"{RENDERS}/reference_b.exr"],
         noisy=get_ladder_renders,
     output:
         f"{EVAL_METRICS}/noisy.json",
@@ -21,15 +22,16 @@ rule metrics_noisy:
         images=ladder_images,
         exposure=scene_exposure,
     shell:
-        "specdenoise metrics --reference {input.reference} --image {params.images}"
-        " --exposure {params.exposure} --scene {wildcards.scene} --view {wildcards.view}"
-        " --out {output} > {log} 2>&1"
+        "specdenoise metrics --reference {input.reference} --halves {input.halves}"
+        " --image {params.images} --exposure {params.exposure} --scene {wildcards.scene}"
+        " --view {wildcards.view} --out {output} > {log} 2>&1"
 
 
 rule metrics_denoised:
     input:
         unpack(get_denoised),
         reference=f"{RENDERS}/reference.exr",
+        halves=[f"{RENDERS}/reference_a.exr", f"{RENDERS}/reference_b.exr"],
     output:
         f"{EVAL_METRICS}/denoised.json",
     log:
@@ -41,18 +43,21 @@ rule metrics_denoised:
         mem_mb=1000,
         runtime=10,
     params:
+        images=denoised_images,
+        swaps=srd_models() + ["oidn"],
         exposure=scene_exposure,
         domain=config["denoise"]["compose_domain"],
     shell:
-        "specdenoise metrics --reference {input.reference}"
-        " --image srd={input.srd} oidn={input.oidn} final={input.final}"
-        " --swap oidn srd --compose-domain {params.domain} --exposure {params.exposure}"
-        " --scene {wildcards.scene} --view {wildcards.view} --out {output} > {log} 2>&1"
+        "specdenoise metrics --reference {input.reference} --halves {input.halves}"
+        " --image {params.images} --swap {params.swaps} --compose-domain {params.domain}"
+        " --exposure {params.exposure} --scene {wildcards.scene} --view {wildcards.view}"
+        " --out {output} > {log} 2>&1"
 
 
+# The reference's own noise: one half against the other.
 rule metrics_noise_floor:
     input:
-        reference=f"{RENDERS}/reference.exr",
+        reference_a=f"{RENDERS}/reference_a.exr",
         reference_b=f"{RENDERS}/reference_b.exr",
     output:
         f"{EVAL_METRICS}/noise_floor.json",
@@ -67,7 +72,7 @@ rule metrics_noise_floor:
     params:
         exposure=scene_exposure,
     shell:
-        "specdenoise metrics --reference {input.reference} --image reference_b={input.reference_b}"
+        "specdenoise metrics --reference {input.reference_b} --image reference_halves={input.reference_a}"
         " --exposure {params.exposure} --scene {wildcards.scene} --view {wildcards.view}"
         " --out {output} > {log} 2>&1"
 
@@ -128,6 +133,13 @@ rule tables:
             labels={"table": "2: methods"},
         ),
         table2_md=f"{TABLES}/table2.md",
+        comparisons_csv=report(
+            f"{TABLES}/comparisons.csv",
+            caption="../report/comparisons.rst",
+            category="Tables",
+            labels={"table": "paired comparisons"},
+        ),
+        comparisons_md=f"{TABLES}/comparisons.md",
         summary=report(
             f"{RESULTS}/summary.md",
             caption="../report/summary.rst",
@@ -148,7 +160,9 @@ rule tables:
         "specdenoise tables --metrics {input.metrics} --noise-floor {input.noise_floor}"
         " --runtime {input.runtime} --input-spp {params.input_spp}"
         " --table1 {output.table1_csv} {output.table1_md}"
-        " --table2 {output.table2_csv} {output.table2_md} --summary {output.summary} > {log} 2>&1"
+        " --table2 {output.table2_csv} {output.table2_md}"
+        " --comparisons {output.comparisons_csv} {output.comparisons_md}"
+        " --summary {output.summary} > {log} 2>&1"
 
 
 rule figure_view:
@@ -186,12 +200,13 @@ rule report_loss_curve:
         f"{SRD_MODEL}/loss.png",
     output:
         report(
-            f"{RESULTS}/report/loss.png",
+            f"{RESULTS}/report/loss_{{model}}.png",
             caption="../report/loss_curve.rst",
             category="Training",
+            labels={"model": "{model}"},
         ),
     log:
-        f"{LOGS}/report_loss_curve.log",
+        f"{LOGS}/report_loss_curve/{{model}}.log",
     conda:
         "../../envs/evaluate.yaml"
     threads: 1

@@ -16,7 +16,7 @@ rule preview:
         mem_mb=500,
         runtime=5,
     params:
-        exposure=lambda w: scene_config(w.scene)["exposure"],
+        exposure=scene_exposure,
     shell:
         "specdenoise preview --scene {wildcards.scene} --noisy {input.noisy} --reference {input.reference}"
         " --exposure {params.exposure} --out {output} > {log} 2>&1"

@@ -25,37 +25,26 @@ rule render_noisy:
         " --seed {params.seed} --threads {threads} --out {output} > {log} 2>&1"
 
 
-rule render_noisy_realization:
+# Extra independent realizations of a training view: the same render, another seed.
+use rule render_noisy as render_noisy_realization with:
     output:
         f"{RENDERS}/noisy_{{spp}}spp_r{{k}}.exr",
     log:
         f"{LOGS}/render_noisy_realization/{{scene}}/{{view}}/{{spp}}_r{{k}}.log",
     benchmark:
         f"{BENCHMARKS}/render_noisy_realization/{{scene}}/{{view}}/{{spp}}_r{{k}}.tsv"
-    conda:
-        "../../envs/render.yaml"
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=noisy_runtime,
-    params:
-        camera=camera_json,
-        seed=noisy_seed,
-        width=config["image"]["width"],
-        height=config["image"]["height"],
-    shell:
-        "specdenoise render --role noisy --scene {wildcards.scene} --camera '{params.camera}'"
-        " --width {params.width} --height {params.height} --spp {wildcards.spp}"
-        " --seed {params.seed} --threads {threads} --out {output} > {log} 2>&1"
 
 
+# Each reference is the mean of two independent halves (reference_spp/2 each): their
+# difference measures the reference's own noise on every view, and metrics can
+# remove it (dual-reference estimates, specdenoise.metrics).
 rule render_reference:
     output:
-        f"{RENDERS}/{{ref}}.exr",
+        f"{RENDERS}/reference_{{half}}.exr",
     log:
-        f"{LOGS}/render_reference/{{scene}}/{{view}}/{{ref}}.log",
+        f"{LOGS}/render_reference/{{scene}}/{{view}}/{{half}}.log",
     benchmark:
-        f"{BENCHMARKS}/render_reference/{{scene}}/{{view}}/{{ref}}.tsv"
+        f"{BENCHMARKS}/render_reference/{{scene}}/{{view}}/{{half}}.tsv"
     conda:
         "../../envs/render.yaml"
     threads: config["render"]["reference_threads"]
@@ -65,13 +54,33 @@ rule render_reference:
     params:
         camera=camera_json,
         seed=reference_seed,
-        spp=lambda w: reference_spp_of(w.scene),
+        spp=reference_half_spp,
+        sampler=config["render"]["reference_sampler"],
         width=config["image"]["width"],
         height=config["image"]["height"],
     shell:
-        "specdenoise render --role {wildcards.ref} --scene {wildcards.scene} --camera '{params.camera}'"
-        " --width {params.width} --height {params.height} --spp {params.spp}"
-        " --seed {params.seed} --threads {threads} --out {output} > {log} 2>&1"
+        "specdenoise render --role reference_{wildcards.half} --scene {wildcards.scene}"
+        " --camera '{params.camera}' --width {params.width} --height {params.height}"
+        " --spp {params.spp} --sampler {params.sampler} --seed {params.seed}"
+        " --threads {threads} --out {output} > {log} 2>&1"
+
+
+rule reference_mean:
+    input:
+        a=f"{RENDERS}/reference_a.exr",
+        b=f"{RENDERS}/reference_b.exr",
+    output:
+        f"{RENDERS}/reference.exr",
+    log:
+        f"{LOGS}/reference_mean/{{scene}}/{{view}}.log",
+    conda:
+        "../../envs/render.yaml"
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    shell:
+        "specdenoise reference-mean --halves {input.a} {input.b} --out {output} > {log} 2>&1"
 
 
 rule render_aux:

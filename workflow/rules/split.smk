@@ -1,4 +1,4 @@
-# Train/test split by viewpoint, and the reference noise floor.
+# Train/test split by viewpoint.
 
 
 rule split:
@@ -21,19 +21,3 @@ rule split:
     shell:
         "specdenoise split --views '{params.views}' --test-fraction {params.test_fraction}"
         " --seed {params.seed} --out {output} > {log} 2>&1"
-
-
-rule noise_floor:
-    input:
-        unpack(get_noise_floor_inputs),
-    output:
-        f"{RESULTS}/tables/noise_floor.csv",
-    log:
-        f"{LOGS}/noise_floor.log",
-    conda:
-        "../../envs/evaluate.yaml"
-    params:
-        exposure=json.dumps({s: scene_config(s)["exposure"] for s in SCENES}),
-    shell:
-        "specdenoise noise-floor --reference {input.reference} --reference-b {input.reference_b}"
-        " --noisy {input.noisy} --exposure '{params.exposure}' --out {output} > {log} 2>&1"

@@ -1,5 +1,6 @@
 # Stage rules: see workflow/rules/common.smk for input functions.
 # SRd: train the U-Net on the training views, export it to ONNX, denoise each test view.
+# {model} is "srd" (the configured train.design) or "srd_poster" (the poster's design).
 
 
 rule train_srd:
@@ -8,9 +9,9 @@ rule train_srd:
     output:
         SRD_MODEL_FILES,
     log:
-        f"{LOGS}/train_srd/train_srd.log",
+        f"{LOGS}/train_srd/{{model}}.log",
     benchmark:
-        f"{BENCHMARKS}/train_srd/train_srd.tsv"
+        f"{BENCHMARKS}/train_srd/{{model}}.tsv"
     conda:
         "../../envs/train.yaml"
     threads: config["train"]["threads"]
@@ -22,7 +23,7 @@ rule train_srd:
         spp=config["render"]["input_spp"],
         realizations=config["render"]["train_realizations"],
         seed=config["seed"],
-        train=srd_train_config_json(),
+        train=srd_train_config_json,
         model_dir=srd_model_dir,
     shell:
         "specdenoise train --views {params.views} --spp {params.spp}"
@@ -36,7 +37,7 @@ rule export_srd:
     output:
         SRD_ONNX,
     log:
-        f"{LOGS}/export_srd/export_srd.log",
+        f"{LOGS}/export_srd/{{model}}.log",
     conda:
         "../../envs/train.yaml"
     threads: 1
@@ -55,9 +56,9 @@ rule denoise_srd:
     output:
         SRD_DENOISED,
     log:
-        f"{LOGS}/denoise_srd/{{scene}}/{{view}}.log",
+        f"{LOGS}/denoise_srd/{{scene}}/{{view}}/{{model}}.log",
     benchmark:
-        f"{BENCHMARKS}/denoise_srd/{{scene}}/{{view}}.tsv"
+        f"{BENCHMARKS}/denoise_srd/{{scene}}/{{view}}/{{model}}.tsv"
     conda:
         "../../envs/train.yaml"
     threads: config["train"]["infer_threads"]
@@ -67,8 +68,8 @@ rule denoise_srd:
     params:
         tile=config["train"]["tile"],
         overlap=config["train"]["tile_overlap"],
-        aux=srd_aux_option,
+        inputs=srd_input_options,
     shell:
-        "specdenoise denoise --method srd --model {input.model} --color {input.noisy} {params.aux}"
+        "specdenoise denoise --method srd --model {input.model} --color {input.noisy} {params.inputs}"
         " --out {output} --threads {threads} --tile {params.tile} --overlap {params.overlap}"
         " > {log} 2>&1"

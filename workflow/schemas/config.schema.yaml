@@ -40,7 +40,7 @@ properties:
         type: integer
         minimum: 1
         default: 2048
-        description: Samples per pixel of the reference (ground truth) renders; a scene may override it.
+        description: Samples per pixel of the reference (ground truth), rendered as two independent halves of reference_spp/2 (reference_a, reference_b) whose mean is the reference; a scene may override it.
       aux_spp:
         type: integer
         minimum: 1
@@ -51,11 +51,11 @@ properties:
         minimum: 1
         default: 3
         description: Independent noisy renders (different seeds) of each training view at input_spp; more pairs per expensive reference.
-      noise_floor_views:
-        type: integer
-        minimum: 0
-        default: 2
-        description: Number of views per scene that also get a second, independent reference, to measure the reference noise floor.
+      reference_sampler:
+        type: string
+        enum: [independent, stratified, multijitter, orthogonal, ldsampler]
+        default: independent
+        description: "Mitsuba sampler of the reference halves (noisy inputs always use independent: that is the noise users have). Measured per sampler in docs/decisions.md; stratified and multijitter need a square half spp, ldsampler a power of two."
       reference_threads:
         type: integer
         minimum: 1
@@ -88,7 +88,7 @@ properties:
         reference_spp:
           type: integer
           minimum: 1
-          description: Override of render.reference_spp for this scene (caustics need more).
+          description: Override of render.reference_spp for this scene (caustics need more). Even, since the reference is the mean of two halves of reference_spp/2.
         convergence:
           type: boolean
           default: true
@@ -117,23 +117,39 @@ properties:
     default: {}
     description: SRd training, export and inference.
     properties:
+      design:
+        type: string
+        enum: [guided, poster]
+        default: guided
+        description: "SRd's design (specdenoise.design). guided: also fed OIDN's output, predicts a correction to it, loss with a chroma term; poster: the published design (noisy color + albedo + normal + depth, full RGB out, 0.8·(1−MS-SSIM)+0.2·L1). features, head and loss override parts of it."
+      poster_baseline:
+        type: boolean
+        default: true
+        description: Also train the poster's design (model srd_poster) and report it in the tables next to the configured design.
       features:
         type: array
-        items: {type: string, enum: [color, albedo, normal, depth]}
+        items: {type: string, enum: [color, oidn, albedo, normal, depth]}
         minItems: 1
         uniqueItems: true
-        default: [color, albedo, normal, depth]
-        description: Network input features, in order; must start with color. Recorded in the model (config.json and ONNX metadata); resuming with another set is refused.
-      head: {type: string, enum: [direct, kpcn], default: direct, description: "direct: the U-Net predicts the color; kpcn: it predicts per-pixel softmax kernels applied to the noisy color (Bako et al. 2017)."}
+        description: "Network input features, in order; must start with color (default: the design's). oidn is OIDN's output of the same noisy color. Recorded in the model (config.json and ONNX metadata); resuming with another set is refused."
+      head: {type: string, enum: [direct, kpcn, residual], description: "direct: the U-Net predicts the color; kpcn: per-pixel softmax kernels applied to the noisy color (Bako et al. 2017); residual: a correction added to the oidn feature, starting at zero (default: the design's)."}
+      loss:
+        type: object
+        additionalProperties: false
+        description: "Weights of the loss terms, in the transformed color space (default: the design's; the poster's is 0.8/0.2/0)."
+        properties:
+          ms_ssim: {type: number, minimum: 0, description: Weight of 1 − MS-SSIM.}
+          l1: {type: number, minimum: 0, description: Weight of the L1 of R,G,B.}
+          chroma_l1: {type: number, minimum: 0, description: "Weight of the L1 of BT.709 U,V: the part of SRd that Final keeps."}
       kernel_size: {type: integer, minimum: 1, default: 5, description: Side of the kpcn head's per-pixel kernels (odd).}
       epochs: {type: integer, minimum: 1, default: 20, description: Training epochs (validation and a checkpoint after each).}
-      steps_per_epoch: {type: integer, minimum: 1, default: 110, description: "Optimizer steps per epoch (default: 2200 steps in total, about 10 minutes on 2 cores)."}
+      steps_per_epoch: {type: integer, minimum: 1, default: 110, description: "Optimizer steps per epoch."}
       batch_size: {type: integer, minimum: 1, default: 16, description: Crops per step.}
       crop: {type: integer, minimum: 16, default: 64, description: Side of the square training and validation crops in pixels; sets the MS-SSIM window and scales (see specdenoise.train.ms_ssim_settings).}
       lr: {type: number, exclusiveMinimum: 0, default: 0.001, description: Peak learning rate of Adam's one-cycle schedule.}
-      val_views: {type: integer, minimum: 1, default: 2, description: "Training views held out (seeded choice, across scenes) for per-epoch validation on their centred crops; never test views."}
-      chroma_weight: {type: number, minimum: 0, default: 0.0, description: "Weight of an extra L1 term on the BT.709 U,V difference (transformed space) added to the seed's 0.8·(1−MS-SSIM)+0.2·L1; 0 is the seed's loss."}
-      exposure: {type: number, exclusiveMinimum: 0, default: 1.0, description: "Fixed exposure of the color transform sign(x)·log1p(|x|·exposure), stored with the model."}
+      val_views: {type: integer, minimum: 1, default: 1, description: "Training views per train_test scene held out (seeded) for per-epoch validation and for choosing designs (benchmarks/validate_designs.py); never test views."}
+      exposure: {type: number, exclusiveMinimum: 0, default: 1.0, description: "Fixed factor of the color transform sign(x)·log1p(|x|·s), s = exposure × autoexposure; stored with the model."}
+      autoexposure: {type: boolean, default: true, description: "Scale each image by OIDN's autoexposure (0.18 / geometric mean of 16-px block luminances) before the color curve, so that SRd does not depend on the render's absolute brightness; false: the fixed exposure alone."}
       threads: {type: integer, minimum: 1, default: 2, description: Torch threads of the training job.}
       infer_threads: {type: integer, minimum: 1, default: 1, description: onnxruntime threads of one per-view SRd denoising job.}
       tile: {type: integer, minimum: 16, default: 512, description: Tile side of SRd inference in pixels (bounds memory on large frames).}
@@ -173,6 +189,6 @@ properties:
     properties:
       runtime_metric:
         type: string
-        enum: [mse, mse_sum3, relmse, flip, luma_mse, chroma_mse]
-        default: relmse
-        description: "Error of the error-against-run-time study and the equal-error speedup: one of the per-view metrics (relmse: linear relative MSE, ε = 0.01)."
+        enum: [mse, mse_sum3, relmse, relmse_dual, flip, luma_mse, chroma_mse, chroma_relmse_dual]
+        default: relmse_dual
+        description: "Error of the error-against-run-time study and the equal-error speedup: one of the per-view metrics (relmse: linear relative MSE, ε = 0.01; relmse_dual: its dual-reference estimate, without the reference's own noise, which would otherwise flatten the noisy ladder's curve near the reference's spp)."

@@ -1,0 +1,179 @@
+"""Compare SRd designs on validation views only: train each, then denoise and score the
+held-out training views (one per scene, ``train.val_views``) exactly as the CLI does.
+
+For every design (a JSON of ``train`` config keys over the config's own), this script
+trains a model on the training views of the default run's renders (the validation
+views are excluded by :func:`specdenoise.train.split_validation`, the same split
+training uses), exports it to ONNX, runs ``denoise_image`` (the code path of
+``specdenoise denoise``) on each validation view and prints, per scene and over
+all validation views:
+
+* display chroma MSE of SRd and OIDN, and the dual-reference linear chroma error
+  when the views have reference halves;
+* PSNR of Final, OIDN, GT.L + SRd.C and GT.L + OIDN.C;
+* paired gains with 95 % bootstrap intervals (views and 16-px tiles):
+  Final vs OIDN, GT.L + SRd.C vs GT.L + OIDN.C.
+
+Never run this on test views: designs are chosen here, test views are reported once.
+
+    .venv/bin/python benchmarks/validate_designs.py --steps 600 \\
+        poster='{"design": "poster"}' guided='{"design": "guided"}'
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from specdenoise import exr
+from specdenoise.compose import compose
+from specdenoise.denoise_cli import denoise_image
+from specdenoise.export import export
+from specdenoise.infer import load_srd
+from specdenoise.metrics import image_metrics, psnr_from_mse
+from specdenoise.stats import paired_gain
+from specdenoise.train import split_validation, train
+
+log = logging.getLogger("validate_designs")
+
+
+def load_validation_view(view_dir: Path, spp: int) -> dict:
+    noisy = exr.read_rgb(view_dir / f"noisy_{spp}spp.exr")
+    aux = exr.read_features(view_dir / "aux.exr", ("albedo", "normal", "depth"))
+    halves = None
+    if (view_dir / "reference_a.exr").is_file():
+        halves = tuple(exr.read_rgb(view_dir / f"reference_{h}.exr") for h in "ab")
+    return {
+        "inputs": {"color": noisy, **aux},
+        "reference": exr.read_rgb(view_dir / "reference.exr"),
+        "halves": halves,
+    }
+
+
+def score_view(model, view: dict, exposure: float, domain: str) -> dict:
+    """Metrics of SRd, OIDN, Final and the two GT.L swaps on one view."""
+    oidn, _ = denoise_image(view["inputs"], "oidn", exposure=exposure)
+    srd, _ = denoise_image(view["inputs"], "srd", model, oidn=oidn)
+    ref = view["reference"]
+    images = {
+        "srd": srd,
+        "oidn": oidn,
+        "final": compose(srd, oidn, domain, exposure),
+        "gt_l+srd_c": compose(srd, ref, domain, exposure),
+        "gt_l+oidn_c": compose(oidn, ref, domain, exposure),
+    }
+    return {k: image_metrics(v, ref, exposure, view["halves"]) for k, v in images.items()}
+
+
+def scope_mean(views: list[dict], method: str, metric: str) -> float:
+    return float(np.mean([v[method][metric] for v in views]))
+
+
+def scope_gain(views: list[dict], a: str, b: str, metric: str = "mse") -> str:
+    """A's gain over B with its 95 % interval, from the views' tile errors."""
+    tiles_a = [v[a]["tiles"][metric] for v in views]
+    tiles_b = [v[b]["tiles"][metric] for v in views]
+    return paired_gain(tiles_a, tiles_b).text()
+
+
+def summarize(name: str, scored: dict[str, dict]) -> list[str]:
+    """Markdown lines: one row per scope (each scene, then all views)."""
+    scenes = sorted({key.split("/")[0] for key in scored})
+    lines = []
+    for scope in [*scenes, "all"]:
+        views = [m for key, m in scored.items() if scope in ("all", key.split("/")[0])]
+        chroma_dual = "–"
+        if "chroma_relmse_dual" in views[0]["srd"]:
+            chroma_dual = (
+                f"{scope_mean(views, 'srd', 'chroma_relmse_dual'):.3e} / "
+                f"{scope_mean(views, 'oidn', 'chroma_relmse_dual'):.3e}"
+            )
+        psnr = {m: psnr_from_mse(scope_mean(views, m, "mse")) for m in views[0]}
+        lines.append(
+            f"| {name} | {scope} | {len(views)} "
+            f"| {scope_mean(views, 'srd', 'chroma_mse'):.3e} / "
+            f"{scope_mean(views, 'oidn', 'chroma_mse'):.3e} "
+            f"| {chroma_dual} "
+            f"| {psnr['final']:.2f} / {psnr['oidn']:.2f} "
+            f"| {scope_gain(views, 'final', 'oidn')} "
+            f"| {psnr['gt_l+srd_c']:.2f} / {psnr['gt_l+oidn_c']:.2f} "
+            f"| {scope_gain(views, 'gt_l+srd_c', 'gt_l+oidn_c')} "
+            f"| {scope_gain(views, 'srd', 'oidn', 'chroma_mse')} |"
+        )
+    return lines
+
+
+HEADER = [
+    (
+        "| design | scope | views | chroma MSE SRd / OIDN | dual chroma relMSE SRd / OIDN "
+        "| PSNR Final / OIDN | Final vs OIDN | PSNR GT.L+SRd.C / GT.L+OIDN.C "
+        "| GT.L+SRd.C vs GT.L+OIDN.C | SRd vs OIDN chroma |"
+    ),
+    "|---|---|---|---|---|---|---|---|---|---|",
+]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument(
+        "designs", nargs="+", metavar="NAME=JSON", help="train config overrides per design"
+    )
+    p.add_argument("--config", default="config/config.yaml")
+    p.add_argument("--results", default="results", help="the default run's results folder")
+    p.add_argument("--steps", type=int, default=600, help="training steps per design")
+    p.add_argument("--out", default="results/validation", help="model folders and the table")
+    p.add_argument("--threads", type=int, default=2)
+    args = p.parse_args()
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+
+    config = yaml.safe_load(Path(args.config).read_text())
+    train_cfg = config.get("train", {})
+    seed, render = config["seed"], config["render"]
+    spp, realizations = render["input_spp"], render["train_realizations"]
+    split = json.loads((Path(args.results) / "split.json").read_text())["scenes"]
+    view_dirs = [
+        str(Path(args.results) / "renders" / scene / view)
+        for scene in sorted(split)
+        for view in split[scene]["train"]
+    ]
+    _, val_dirs = split_validation(view_dirs, train_cfg.get("val_views", 1), seed)
+    log.info("validation views: %s", val_dirs)
+    views = {
+        f"{Path(v).parent.name}/{Path(v).name}": load_validation_view(Path(v), spp)
+        for v in val_dirs
+    }
+    exposures = {s: config["scenes"][s].get("exposure", 1.0) for s in split}
+    domain = config.get("denoise", {}).get("compose_domain", "display")
+
+    lines = list(HEADER)
+    for spec in args.designs:
+        name, _, overrides = spec.partition("=")
+        cfg = {**train_cfg, **json.loads(overrides)}
+        steps_per_epoch = cfg.get("steps_per_epoch", 110)
+        cfg["epochs"] = max(1, args.steps // steps_per_epoch)
+        model_dir = Path(args.out) / name
+        train(
+            view_dirs, model_dir, cfg, seed, spp, realizations, threads=args.threads, progress=False
+        )
+        export(model_dir, model_dir / "srd.onnx")
+        model = load_srd(model_dir / "srd.onnx", threads=args.threads)
+        scored = {
+            key: score_view(model, view, exposures[key.split("/")[0]], domain)
+            for key, view in views.items()
+        }
+        lines += summarize(name, scored)
+        print("\n".join(lines), flush=True)
+    out = Path(args.out) / "designs.md"
+    out.write_text("\n".join(lines) + "\n")
+    log.info("wrote %s", out)
+
+
+if __name__ == "__main__":
+    main()

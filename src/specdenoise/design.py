@@ -1,0 +1,68 @@
+"""SRd designs: what the network sees, how it predicts, what it is trained for.
+
+Torch-free, so that the workflow can ask a design which inputs it needs (the OIDN
+guide, the aux render) while it builds the DAG.
+"""
+
+from __future__ import annotations
+
+from specdenoise.errors import SpecdenoiseError
+from specdenoise.features import DEFAULT_FEATURES, POSTER_FEATURES, check_features
+
+# A design fixes what the network sees, how it predicts and what it is trained for;
+# the config's ``features``, ``head`` and ``loss`` keys override single parts of it.
+DESIGNS = {
+    # The published design: noisy color + aux, full RGB out, 0.8·(1 − MS-SSIM) + 0.2·L1.
+    "poster": {
+        "features": list(POSTER_FEATURES),
+        "head": "direct",
+        "loss": {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 0.0},
+    },
+    # Chosen on validation views (docs/decisions.md): OIDN's output as an extra input,
+    # a correction to it as output, and the loss on the chroma that Final keeps.
+    "guided": {
+        "features": list(DEFAULT_FEATURES),
+        "head": "residual",
+        "loss": {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 1.0},
+    },
+}
+# The schema's defaults (workflow/schemas/config.schema.yaml, section ``train``);
+# tests/unit/test_train.py checks that the two agree.
+DEFAULTS = {
+    "design": "guided",
+    "kernel_size": 5,
+    "epochs": 20,
+    "steps_per_epoch": 110,
+    "batch_size": 16,
+    "crop": 64,
+    "lr": 1e-3,
+    "val_views": 1,
+    "exposure": 1.0,
+    "autoexposure": True,
+    "oidn_quality": "high",
+}
+TRAINING_KEYS = ("epochs", "steps_per_epoch", "batch_size", "crop", "lr", "val_views", "loss")
+# The config keys a design sets; the config may override each.
+DESIGN_KEYS = ("features", "head", "loss")
+
+
+def resolve_design(train_cfg: dict) -> dict:
+    """The ``train`` config with defaults, the design's parts and the config's overrides."""
+    cfg = {**DEFAULTS, **train_cfg}
+    if cfg["design"] not in DESIGNS:
+        raise SpecdenoiseError(f"unknown train.design {cfg['design']!r}; known: {list(DESIGNS)}")
+    design = DESIGNS[cfg["design"]]
+    cfg = {**design, **cfg, "loss": {**design["loss"], **cfg.get("loss", {})}}
+    check_features(cfg["features"])
+    if cfg["head"] == "residual" and "oidn" not in cfg["features"]:
+        raise SpecdenoiseError("train.head 'residual' needs the 'oidn' feature (its guide)")
+    return cfg
+
+
+def needs_oidn_guide(train_cfg: dict) -> bool:
+    return "oidn" in resolve_design(train_cfg)["features"]
+
+
+def aux_features(train_cfg: dict) -> list[str]:
+    """The features read from the aux render."""
+    return [f for f in resolve_design(train_cfg)["features"] if f not in ("color", "oidn")]
