@@ -9,7 +9,7 @@ script measures, per registered scene and sampler, at the pipeline's resolution,
 cameras and exposures (from the config):
 
 1. the ref-vs-ref noise floor: display-referred chroma and luma MSE between two
-   renders with different seeds (the pipeline's ``reference``/``reference_b`` seeds),
+   renders with different seeds (the seeds of the pipeline's reference halves),
    averaged over the chosen views;
 2. the render time relative to ``independent``, sampler by sampler in one process and
    alternating (median of per-round ratios), and from it the floor at equal time
@@ -56,6 +56,10 @@ from specdenoise.views import Camera, scene_cameras
 REPO = Path(__file__).resolve().parents[1]
 SCHEMA = REPO / "workflow" / "schemas" / "config.schema.yaml"
 BASELINE = "independent"
+# The pipeline's reference halves: their render role and the seed roles of the two halves,
+# so that the independent pair here is the pipeline's own pair of reference halves.
+RENDER_ROLE = "reference_a"
+PAIR_SEED_ROLES = ("reference_a", "reference_b")
 PROBE_COUNTS = (16, 64, 256, 512, 1000, 1024, 2048, 4096)
 
 
@@ -170,7 +174,7 @@ def render_rgb(job: Job, camera: Camera, spp: int, seed: int, sampler: str):
         with np.load(path) as cached:
             return cached["rgb"], float(cached["seconds"])
     channels, seconds, _ = render(
-        job.scene, camera, job.width, job.height, spp, seed, "reference", job.threads, sampler
+        job.scene, camera, job.width, job.height, spp, seed, RENDER_ROLE, job.threads, sampler
     )
     rgb = exr.stack(channels, exr.COLOR, f"{job.scene} {sampler} seed {seed}")
     if path is not None:
@@ -199,7 +203,7 @@ def render_scene(job: Job, cameras: dict[int, Camera], spp: int, truth_spp: int,
     round_index = 0
     for view, camera in cameras.items():
         rounds = []
-        for role in ("reference", "reference_b"):
+        for role in PAIR_SEED_ROLES:
             seed = seed_for(job.root_seed, role, job.scene, view)
             shift = round_index % len(SAMPLERS)
             order = list(SAMPLERS[shift:] + SAMPLERS[:shift])
@@ -214,7 +218,7 @@ def render_scene(job: Job, cameras: dict[int, Camera], spp: int, truth_spp: int,
                 renders.seconds.setdefault(sampler, []).append(seconds)
                 renders.time_ratios.setdefault(sampler, []).append(seconds / done[BASELINE][1])
     for view in bias_views:
-        seed = seed_for(job.root_seed, "reference", job.scene, view, "bias_truth", truth_spp)
+        seed = seed_for(job.root_seed, PAIR_SEED_ROLES[0], job.scene, view, "bias_truth", truth_spp)
         rgb, seconds = render_rgb(job, cameras[view], truth_spp, seed, BASELINE)
         log(f"  {job.scene} truth (independent) {truth_spp} spp view {view}: {seconds:.2f} s")
         renders.truths.append(rgb)

@@ -23,8 +23,9 @@ L1/MS-SSIM loss on linear values would be dominated by the few brightest pixels.
 * **normal** → ``(n + 1) / 2`` in [0, 1]. Background pixels (n = 0) map to 0.5 in
   every channel, which no unit normal produces (|2·0.5 − 1| = 0 ≠ 1), so the
   network can still tell them apart.
-* **depth** → ``log1p(z) / log1p(max z of the image)`` in [0, 1], per image, so the
-  network sees relative depth whatever the scene's scale; background (z = 0) is 0.
+* **depth** → ``z / max z of the image`` in [0, 1], per image, so the network sees the
+  same relative depth whatever the scene's units (a log would not be scale-free);
+  background (z = 0) is 0.
 
 NaN/±Inf in any input are made finite by :func:`specdenoise.sanitize.sanitize`
 (the rule every denoiser input follows: 3×3 neighbourhood median, one warning
@@ -136,9 +137,9 @@ def normal_forward(normal: np.ndarray) -> np.ndarray:
 
 
 def depth_forward(depth: np.ndarray) -> np.ndarray:
-    logz = np.log1p(np.maximum(np.asarray(depth, dtype=np.float64), 0.0))
-    top = logz.max(initial=0.0)
-    return (logz / top if top > 0 else logz).astype(np.float32)
+    z = np.maximum(np.asarray(depth, dtype=np.float64), 0.0)
+    top = z.max(initial=0.0)
+    return (z / top if top > 0 else z).astype(np.float32)
 
 
 FORWARD = {"albedo": albedo_forward, "normal": normal_forward, "depth": depth_forward}

@@ -15,7 +15,6 @@ BASE = {
         "reference_spp": 64,
         "aux_spp": 2,
         "train_realizations": 3,
-        "noise_floor_views": 1,
     },
     "split": {"test_fraction": 0.34},
 }
@@ -92,7 +91,7 @@ def test_two_scenes_with_different_needs_get_different_jobs(repo, venv_env, tmp_
 def test_aux_render_left_out_when_nothing_reads_it(repo, venv_env, tmp_path):
     config = BASE | {
         "scenes": {"cornell_lamp": {"views": {"count": 3}}},
-        "train": {"features": ["color"]},
+        "train": {"features": ["color", "oidn"], "poster_baseline": False},
         "denoise": {"oidn_aux": False},
     }
     rules = Counter(rule for rule, _ in dry_run_jobs(repo, venv_env, tmp_path, config))
@@ -102,3 +101,18 @@ def test_aux_render_left_out_when_nothing_reads_it(repo, venv_env, tmp_path):
     config["denoise"]["oidn_aux"] = True
     rules = Counter(rule for rule, _ in dry_run_jobs(repo, venv_env, tmp_path, config))
     assert rules["render_aux"] == 3
+    # the poster's design reads albedo, normals and depth: its baseline brings aux back too
+    config["denoise"]["oidn_aux"] = False
+    config["train"]["poster_baseline"] = True
+    rules = Counter(rule for rule, _ in dry_run_jobs(repo, venv_env, tmp_path, config))
+    assert rules["render_aux"] == 3 and rules["train_srd"] == 2
+
+
+def test_every_view_gets_two_reference_halves_and_their_mean(repo, venv_env, tmp_path):
+    config = BASE | {"scenes": {"cornell_lamp": {"views": {"count": 3}}}}
+    jobs = dry_run_jobs(repo, venv_env, tmp_path, config)
+    halves = Counter((w["view"], w["half"]) for rule, w in jobs if rule == "render_reference")
+    assert halves == {(f"v{i:03d}", h): 1 for i in range(3) for h in "ab"}
+    assert sum(rule == "reference_mean" for rule, _ in jobs) == 3
+    # and a guided SRd's test-view denoising waits for OIDN's output of the same view
+    assert Counter(rule for rule, _ in jobs)["denoise_srd"] == 2  # srd + srd_poster, 1 test view

@@ -6,6 +6,8 @@ import subprocess
 import numpy as np
 import pytest
 import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from specdenoise import exr
 
@@ -84,7 +86,11 @@ def test_renders_have_the_interchange_channels(smoke_run, repo):
             for path in base.glob("noisy_*.exr"):
                 assert sorted(exr.read_exr(path)) == ["B", "G", "R"]
                 assert np.isfinite(exr.read_rgb(path)).all()
-    assert (smoke_run / "results" / "tables" / "noise_floor.csv").is_file()
+            # the reference is the mean of its two independent halves, on every view
+            a, b = (exr.read_rgb(base / f"reference_{h}.exr") for h in "ab")
+            mean = ((a.astype(np.float64) + b) / 2).astype(np.float32)
+            assert np.array_equal(exr.read_rgb(base / "reference.exr"), mean)
+            assert not np.array_equal(a, b)
 
 
 def test_only_test_views_get_the_full_spp_ladder(smoke_run, repo):
@@ -197,11 +203,43 @@ def test_final_has_oidn_luminance_and_srd_chroma_on_real_renders(smoke_run, repo
         np.testing.assert_allclose(yuv["final"][..., 1:], yuv["srd"][..., 1:], atol=1e-4)
         # and it is not trivially one of its inputs
         assert not np.allclose(images["final"], images["oidn"], atol=1e-3)
+        assert not np.allclose(images["final"], images["srd"], atol=1e-3)
+
+
+@settings(
+    max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(log10_k=st.floats(-3.0, 3.0))
+@pytest.mark.parametrize("method", ["srd", "final"])
+def test_denoising_a_brighter_render_gives_the_same_image_brighter(
+    smoke_run, tmp_path, method, log10_k
+):
+    """Scale invariance on a real render with the smoke run's model, through the CLI:
+    denoise(k·x) = k·denoise(x) within 1e-4 in the display domain (exposure 1/k)."""
+    from specdenoise.__main__ import main
+    from specdenoise.compose import display_encode
+
+    k = np.float32(10.0**log10_k)
+    base = smoke_run / "results" / "renders" / "dispersion" / "v001"
+    color = exr.read_rgb(base / "noisy_16spp.exr")
+    exr.write_exr(tmp_path / "x.exr", exr.unstack(color, exr.COLOR))
+    exr.write_exr(tmp_path / "kx.exr", exr.unstack(color * k, exr.COLOR))
+    model = smoke_run / "results" / "models" / "srd" / "srd.onnx"
+    outputs = {}
+    for name in ("x", "kx"):
+        out = tmp_path / f"{name}_{method}.exr"
+        argv = ["denoise", "--color", str(tmp_path / f"{name}.exr"), "--aux", str(base / "aux.exr")]
+        argv += ["--model", str(model), "--method", method, "--threads", "1", "--out", str(out)]
+        assert main(argv) == 0
+        outputs[name] = exr.read_rgb(out)
+    np.testing.assert_allclose(
+        display_encode(outputs["kx"], 1.0 / k), display_encode(outputs["x"], 1.0), atol=1e-4
+    )
 
 
 def test_evaluation_outputs_and_report(smoke_run, repo, venv_env):
     results = smoke_run / "results"
-    for name in ("table1", "table2"):
+    for name in ("table1", "table2", "comparisons"):
         assert (results / "tables" / f"{name}.csv").stat().st_size > 0
         assert (results / "tables" / f"{name}.md").read_text().count("|") > 10
     for scene in smoke_config(repo)["scenes"]:

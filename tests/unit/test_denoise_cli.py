@@ -10,6 +10,7 @@ import pytest
 from specdenoise import color as colour
 from specdenoise import exr
 from specdenoise.__main__ import main
+from specdenoise.oidn import denoise_oidn
 
 H, W = 24, 40
 
@@ -71,7 +72,9 @@ def test_oidn_aux_from_a_second_file(tmp_path):
 
 @pytest.fixture(scope="module")
 def onnx_path(tmp_path_factory):
-    """A small untrained SRd model exported through the SRd stage's own API."""
+    """An untrained SRd model of the default (guided) design, exported through the SRd
+    stage's own API. Its residual head gets random weights: at zero it would return
+    OIDN's output exactly, and SRd, OIDN and Final could not be told apart."""
     import torch
 
     from specdenoise.export import export
@@ -81,7 +84,9 @@ def onnx_path(tmp_path_factory):
     folder = tmp_path_factory.mktemp("model")
     cfg = run_config({}, seed=0, spp=1, realizations=1, views=[])
     torch.manual_seed(0)
-    save_model(folder, build_model(cfg["architecture"]), cfg)
+    model = build_model(cfg["architecture"])
+    torch.nn.init.normal_(model.output.weight, std=0.05)
+    save_model(folder, model, cfg)
     export(folder, folder / "srd.onnx")
     return folder / "srd.onnx"
 
@@ -113,9 +118,18 @@ def test_srd_method_matches_the_model_and_reads_aux_from_a_second_file(tmp_path,
     argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--aux", str(tmp_path / "a.exr")]
     assert main([*argv, "--model", str(onnx_path), "--method", "srd", "--out", str(out)]) == 0
     model = load_srd(onnx_path, threads=1)
-    inputs = exr.read_features(tmp_path / "a.exr", model.features[1:])
+    inputs = exr.read_features(tmp_path / "a.exr", ("albedo", "normal", "depth"))
     inputs["color"] = exr.read_rgb(tmp_path / "c.exr")
-    np.testing.assert_allclose(exr.read_rgb(out), model.denoise(inputs), rtol=1e-5, atol=1e-6)
+    inputs["oidn"] = denoise_oidn(inputs["color"])[0]
+    expected = model.denoise(inputs)
+    np.testing.assert_allclose(exr.read_rgb(out), expected, rtol=1e-5, atol=1e-6)
+    assert np.abs(expected - inputs["oidn"]).max() > 1e-3  # the model does change its guide
+    # A precomputed OIDN output (the workflow's oidn.exr) gives the same result.
+    exr.write_exr(tmp_path / "o.exr", exr.unstack(inputs["oidn"], exr.COLOR))
+    again = tmp_path / "srd_again.exr"
+    argv += ["--oidn", str(tmp_path / "o.exr")]
+    assert main([*argv, "--model", str(onnx_path), "--method", "srd", "--out", str(again)]) == 0
+    np.testing.assert_allclose(exr.read_rgb(again), expected, rtol=1e-6, atol=1e-7)
 
 
 def test_feature_the_model_needs_is_missing(tmp_path, capsys, onnx_path):

@@ -11,14 +11,14 @@ from specdenoise.__main__ import main
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.export import PARITY_TOLERANCE, export
 from specdenoise.exr import read_rgb, write_exr
-from specdenoise.features import DEFAULT_FEATURES, network_input
+from specdenoise.features import POSTER_FEATURES, color_forward, network_input
 from specdenoise.infer import blend_weights, load_srd, tile_layout, tiled
 from specdenoise.model import build_model
 from specdenoise.train import load_trained, run_config, save_model
 
 
 def make_model_dir(folder, **train_cfg):
-    cfg = run_config(train_cfg, seed=0, spp=1, realizations=1, views=[])
+    cfg = run_config({"design": "poster"} | train_cfg, seed=0, spp=1, realizations=1, views=[])
     torch.manual_seed(0)
     save_model(folder, build_model(cfg["architecture"]), cfg)
     return folder
@@ -55,7 +55,7 @@ def test_export_parity_on_random_input(tmp_path, head):
 def test_parity_on_a_synthetic_render(onnx_path):
     model = load_srd(onnx_path, threads=1)
     torch_model, _ = load_trained(onnx_path.parent)
-    x = network_input(scene(37, 61), model.features, model.transform)
+    x, _ = network_input(scene(37, 61), model.features, model.transform)
     with torch.no_grad():
         expected = (
             torch_model(torch.from_numpy(x.transpose(2, 0, 1)[None].copy()))[0]
@@ -72,8 +72,32 @@ def test_metadata_alone_describes_the_model(onnx_path):
     )
     assert onnx.load(str(onnx_path)).opset_import[0].version == 17
     model = load_srd(onnx_path)
-    assert model.features == DEFAULT_FEATURES
+    assert model.features == POSTER_FEATURES
     assert model.transform["color"] == "signed_log1p"
+
+
+def test_an_untrained_guided_model_returns_its_guide(tmp_path):
+    # The residual head starts at zero: training can only move away from OIDN's output.
+    folder = make_model_dir(tmp_path, design="guided")
+    export(folder, folder / "srd.onnx")
+    model = load_srd(folder / "srd.onnx", threads=1)
+    assert model.features == ("color", "oidn", "albedo", "normal", "depth")
+    assert model.guide == {"method": "oidn", "quality": "high"}
+    inputs = scene(21, 34)
+    inputs["oidn"] = np.abs(inputs["color"] * 0.5 + 0.1).astype(np.float32)
+    np.testing.assert_allclose(model.denoise(inputs), inputs["oidn"], rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize("k", [1e-3, 0.37, 1.0, 25.0, 1e3])
+def test_srd_output_scales_with_the_input(onnx_path, k):
+    model = load_srd(onnx_path, threads=1)
+    inputs = scene(24, 40)
+    scaled = inputs | {"color": inputs["color"] * np.float32(k)}
+    out, out_k = model.denoise(inputs), model.denoise(scaled)
+    # Compared in the network's own (log) domain: relative where values are large.
+    np.testing.assert_allclose(
+        color_forward(out_k / k, 1.0), color_forward(out, 1.0), rtol=1e-3, atol=1e-4
+    )
 
 
 def test_denoise_shapes_and_odd_sizes(onnx_path):

@@ -155,7 +155,7 @@ def test_cli_writes_json_with_swaps(tmp_path):
     assert rc == 0
     data = json.loads(out.read_text())
     assert set(data["methods"]) == {"x", "gt_l+x_c", "gt_c+x_l"}
-    assert set(data["methods"]["x"]) == set(metrics.METRICS)
+    assert set(data["methods"]["x"]) == set(metrics.METRICS) | {"tiles"}
     # x is the reference darkened: its chroma (a ratio-free U,V scaled by 0.8) differs less than its luma.
     assert data["methods"]["gt_c+x_l"]["luma_mse"] > data["methods"]["gt_l+x_c"]["luma_mse"]
     assert data["compose_domain"] == compose.DEFAULT_DOMAIN
@@ -182,3 +182,44 @@ def test_size_mismatch_names_the_file(tmp_path, capsys):
         ]
     )
     assert rc == 2 and not (tmp_path / "m.json").exists()
+
+
+def test_dual_reference_estimate_removes_the_references_own_noise():
+    rng = np.random.default_rng(3)
+    truth = rng.uniform(1.0, 2.0, (96, 128, 3))
+    # Two independent noisy halves (5-10 % relative noise, like a converged reference; the
+    # estimator's denominator comes from their mean), and a test image with less error.
+    a = truth + rng.normal(0.0, 0.1, truth.shape)
+    b = truth + rng.normal(0.0, 0.1, truth.shape)
+    x = truth + rng.normal(0.0, 0.05, truth.shape)
+    ref = (a + b) / 2
+    against_ref = metrics.image_metrics(x, ref, halves=(a, b))
+    # what the metric should be: the error against the truth, denominators as the estimator's
+    eps = metrics.RELMSE_EPSILON
+    true_relmse = float(np.mean((x - truth) ** 2 / (ref**2 + eps)))
+    # the plain estimate carries the reference's own variance (0.1² / 2 = 2 × 0.05²) ...
+    assert against_ref["relmse"] > 2.5 * true_relmse
+    # ... the dual one does not (within its sampling error: a few percent here)
+    assert against_ref["relmse_dual"] == pytest.approx(true_relmse, rel=0.1)
+    yuv = metrics.color.rgb_to_yuv
+    denominator = yuv(ref)[..., 0] ** 2 + eps
+    true_chroma = float(np.mean(np.sum((yuv(x) - yuv(truth))[..., 1:] ** 2, -1) / denominator))
+    assert against_ref["chroma_relmse"] > 2.5 * true_chroma
+    assert against_ref["chroma_relmse_dual"] == pytest.approx(true_chroma, rel=0.1)
+    assert len(against_ref["tiles"]["chroma_relmse_dual"]) == 6 * 8  # 16-px tiles of 96×128
+
+
+def test_tiles_average_to_the_image_metric():
+    rng = np.random.default_rng(4)
+    ref = rng.uniform(0.0, 1.0, (40, 56, 3)).astype(np.float32)  # partial edge tiles
+    x = (ref + rng.normal(0.0, 0.05, ref.shape)).astype(np.float32)
+    m = metrics.image_metrics(x, ref)
+    from specdenoise.stats import tile_means
+
+    assert len(m["tiles"]["mse"]) == tile_means(np.ones((40, 56))).size == 3 * 4
+    # a pixel-weighted mean of the tile means is the image's mean
+    sizes = np.outer([16, 16, 8], [16, 16, 16, 8]).ravel()
+    assert np.average(m["tiles"]["mse"], weights=sizes) == pytest.approx(m["mse"], rel=1e-9)
+    assert np.average(m["tiles"]["chroma_mse"], weights=sizes) == pytest.approx(
+        m["chroma_mse"], rel=1e-9
+    )

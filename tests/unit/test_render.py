@@ -114,7 +114,9 @@ def test_line_lamp_gives_real_color_noise():
     """Noisy-vs-reference chroma error must stand far above the reference noise floor."""
     w, h = 32, 24
     noisy = exr.stack(render("cornell_lamp", FRONT, w, h, 16, 1, "noisy")[0], exr.COLOR, "noisy")
-    ref = exr.stack(render("cornell_lamp", FRONT, w, h, 1024, 2, "reference_a")[0], exr.COLOR, "ref")
+    ref = exr.stack(
+        render("cornell_lamp", FRONT, w, h, 1024, 2, "reference_a")[0], exr.COLOR, "ref"
+    )
     ref_b = exr.stack(
         render("cornell_lamp", FRONT, w, h, 1024, 3, "reference_b")[0], exr.COLOR, "ref_b"
     )

@@ -87,7 +87,9 @@ def test_runtime_cli_end_to_end(tmp_path):
         v: times["srd"][v] + [times["oidn"][v][1], tsv(b / "compose" / f"{v}.tsv", 0.5)]
         for v in views
     }
-    times["reference"] = {"v000": [tsv(b / "render_reference" / "v000.tsv", 20.0)]}
+    times["reference"] = {
+        "v000": [tsv(b / "render_reference" / f"v000_{h}.tsv", 10.0) for h in "ab"]
+    }
     plan = {"input_spp": 16, "reference_spp": 256, "ladder": [4, 16], "times": times}
     files = [
         metrics_file(
@@ -97,7 +99,7 @@ def test_runtime_cli_end_to_end(tmp_path):
         )
         for v in views
     ]
-    floor = [metrics_file(tmp_path / "floor.json", "v000", {"reference_b": 0.006})]
+    floor = [metrics_file(tmp_path / "floor.json", "v000", {"reference_halves": 0.024})]
     out = tmp_path / "out"
     rc = main(
         [
@@ -132,9 +134,9 @@ def test_runtime_cli_end_to_end(tmp_path):
     assert float(final["speedup_seconds"]) == pytest.approx(40.0 / 7.5)
     assert final["extrapolated"] == "True" and "extrapolated" in final["note"]
     assert rows["oidn"]["extrapolated"] == "True"
-    assert (
-        float(rows["reference"]["error"]) == 0.006 and float(rows["reference"]["seconds"]) == 20.0
-    )
+    # The reference (mean of two halves) carries ¼ of the halves' mutual error; both halves' time.
+    assert float(rows["reference"]["error"]) == pytest.approx(0.006)
+    assert float(rows["reference"]["seconds"]) == 20.0
     assert (out / "r.png").stat().st_size > 1000 and (
         out / "r.svg"
     ).read_text().lstrip().startswith("<?xml")

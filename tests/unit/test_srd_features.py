@@ -8,8 +8,10 @@ from hypothesis.extra.numpy import arrays
 
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
-    DEFAULT_FEATURES,
     DEFAULT_TRANSFORM,
+    POSTER_FEATURES,
+    autoexposure,
+    channel_offset,
     check_features,
     color_forward,
     color_inverse,
@@ -37,9 +39,8 @@ def test_negative_values_keep_their_sign():
 
 @settings(max_examples=50, deadline=None)
 @given(arrays(np.float32, (4, 3), elements=st.floats(-1e6, 1e6, width=32)), st.floats(0.01, 100.0))
-def test_color_round_trip_any_finite_value(rgb, exposure):
-    transform = {**DEFAULT_TRANSFORM, "exposure": exposure}
-    back = color_inverse(color_forward(rgb, transform), transform)
+def test_color_round_trip_any_finite_value(rgb, scale):
+    back = color_inverse(color_forward(rgb, scale), scale)
     np.testing.assert_allclose(back, rgb, rtol=1e-5, atol=1e-6)
 
 
@@ -59,13 +60,14 @@ def test_normals_map_to_unit_interval_and_background_is_distinct():
     assert np.abs(m[0, :2] - 0.5).max(axis=-1).min() == 0.5
 
 
-def test_depth_is_log_normalized_per_image_and_handles_all_zero():
+def test_depth_is_normalized_per_image_and_handles_all_zero():
     d = np.array([[[0.0], [1.0], [1e6]]], dtype=np.float32)
     out = depth_forward(d)
     assert out.max() == pytest.approx(1.0) and out.min() == 0.0
     assert np.all(depth_forward(np.zeros((2, 2, 1), np.float32)) == 0)
-    # Scale invariance of the relative depth order.
-    assert np.all(np.diff(out[0, :, 0]) > 0)
+    assert np.all(np.diff(out[0, :, 0]) > 0)  # order kept
+    # Scale invariance: a scene in other units (×1000) gives the same normalized depth.
+    np.testing.assert_allclose(depth_forward(d * 1e3), out, rtol=1e-6)
 
 
 def inputs(h=4, w=5, value=0.5):
@@ -78,8 +80,9 @@ def inputs(h=4, w=5, value=0.5):
 
 
 def test_network_input_stacks_features_in_order():
-    x = network_input(inputs(), DEFAULT_FEATURES)
-    assert x.shape == (4, 5, input_channels(DEFAULT_FEATURES)) == (4, 5, 10)
+    x, scale = network_input(inputs(), POSTER_FEATURES)
+    assert x.shape == (4, 5, input_channels(POSTER_FEATURES)) == (4, 5, 10)
+    assert scale == pytest.approx(0.18 / 0.5)  # autoexposure of a flat 0.5 image
     assert np.all(x[..., 3:6] == 1.0)  # albedo clamped
     assert np.all(x[..., 6:9] == 0.5)  # background normal
     assert x.dtype == np.float32
@@ -90,7 +93,7 @@ def test_nan_and_inf_are_replaced_with_a_counting_warning(bad, caplog):
     data = inputs()
     data["color"][0, 0, 1] = bad
     data["depth"][1, 1, 0] = bad
-    x = network_input(data, DEFAULT_FEATURES)
+    x, _ = network_input(data, POSTER_FEATURES)
     assert np.all(np.isfinite(x))
     # The neighbours' value, not 0 or a huge number.
     np.testing.assert_allclose(x[0, 0, 1], x[0, 1, 1])
@@ -100,7 +103,7 @@ def test_nan_and_inf_are_replaced_with_a_counting_warning(bad, caplog):
 
 
 def test_clean_input_does_not_warn(caplog):
-    network_input(inputs(1, 1), DEFAULT_FEATURES)
+    network_input(inputs(1, 1), POSTER_FEATURES)
     assert not [r for r in caplog.records if r.levelname == "WARNING"]
 
 
@@ -108,11 +111,11 @@ def test_missing_feature_and_bad_shapes_are_named():
     data = inputs()
     del data["normal"]
     with pytest.raises(SpecdenoiseError, match="normal"):
-        network_input(data, DEFAULT_FEATURES)
+        network_input(data, POSTER_FEATURES)
     data = inputs()
     data["albedo"] = data["albedo"][:3]
     with pytest.raises(SpecdenoiseError, match="albedo"):
-        network_input(data, DEFAULT_FEATURES)
+        network_input(data, POSTER_FEATURES)
 
 
 def test_feature_list_validation():
@@ -120,3 +123,30 @@ def test_feature_list_validation():
     for bad in (["albedo", "color"], ["color", "color"], ["color", "uv"], []):
         with pytest.raises(SpecdenoiseError):
             check_features(bad)
+
+
+def test_guide_feature_takes_the_colors_curve_and_offset():
+    data = inputs(value=0.5) | {"oidn": np.full((4, 5, 3), 0.25, np.float32)}
+    features = ("color", "oidn", "albedo")
+    x, scale = network_input(data, features, DEFAULT_TRANSFORM)
+    assert channel_offset(features, "oidn") == 3
+    np.testing.assert_allclose(x[..., 3:6], color_forward(np.float32(0.25), scale), rtol=1e-6)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-3.0, 3.0), st.integers(0, 2**16))
+def test_autoexposure_scales_inversely_with_the_image(log10_k, seed):
+    rgb = np.random.default_rng(seed).exponential(0.3, (37, 50, 3)).astype(np.float32)
+    k = 10.0**log10_k
+    assert autoexposure(rgb * np.float32(k)) * k == pytest.approx(autoexposure(rgb), rel=1e-5)
+    # the network input does not change with the brightness of the render
+    data = {"color": rgb}
+    x, _ = network_input(data, ("color",))
+    xk, _ = network_input({"color": rgb * np.float32(k)}, ("color",))
+    np.testing.assert_allclose(xk, x, rtol=1e-4, atol=1e-5)
+
+
+def test_autoexposure_of_black_or_broken_images_is_one():
+    assert autoexposure(np.zeros((5, 5, 3), np.float32)) == 1.0
+    assert autoexposure(np.full((5, 5, 3), np.nan, np.float32)) == 1.0
+    assert autoexposure(-np.ones((5, 5, 3), np.float32)) == 1.0

@@ -13,6 +13,9 @@ from specdenoise.metrics import METRICS, psnr_sum3
 def entry(mse, **extra):
     m = {k: 0.1 for k in METRICS}
     m.update(nonfinite=0, mse=mse, mse_sum3=3 * mse, psnr=0.0, **extra)
+    # four tiles whose mean is the view's mse; chroma like mse / 100
+    spread = [0.5, 1.0, 1.0, 1.5]
+    m["tiles"] = {"mse": [mse * f for f in spread], "chroma_mse": [mse * f / 100 for f in spread]}
     return m
 
 
@@ -48,7 +51,7 @@ def metric_files(tmp_path):
             files.append(
                 write_view(tmp_path / f"{scene}_{view}_denoised.json", scene, view, denoised)
             )
-    floor = [write_view(tmp_path / "a_floor.json", "a", "v000", {"reference_b": entry(0.5)})]
+    floor = [write_view(tmp_path / "a_floor.json", "a", "v000", {tables.NOISE_FLOOR: entry(0.5)})]
     return files, floor
 
 
@@ -75,19 +78,34 @@ def test_tables_cli(tmp_path, metric_files):
             "--table2",
             str(out / "t2.csv"),
             str(out / "t2.md"),
+            "--comparisons",
+            str(out / "cmp.csv"),
+            str(out / "cmp.md"),
             "--summary",
             str(out / "summary.md"),
         ]
     )
     assert rc == 0
     t1, t2 = read(out / "t1.csv"), read(out / "t2.csv")
-    assert [r["scope"] for r in t1] == ["a"] * 4 + ["b"] * 4 + ["all"] * 4
-    assert [r["method"] for r in t1[:4]] == [
+    assert [r["scope"] for r in t1] == ["a"] * 6 + ["b"] * 6 + ["all"] * 6
+    assert [r["method"] for r in t1[:6]] == [
         "GT.L + Intel.C",
         "GT.L + SRd.C",
+        "GT.L + SRd (poster).C",
         "GT.C + Intel.L",
         "GT.C + SRd.L",
+        "GT.C + SRd (poster).L",
     ]
+    # no poster model in these files: its rows say so instead of inventing numbers
+    assert t1[2]["n_views"] == "0" and t1[2]["note"] == "no metrics"
+    comparisons = {(r["scope"], r["comparison"]): r for r in read(out / "cmp.csv")}
+    final_vs_oidn = comparisons[("all", "Final vs OIDN (display MSE)")]
+    # final's error is 3/2 of oidn's on every tile: -1.76 dB, an interval that excludes 0
+    assert float(final_vs_oidn["gain_db"]) == pytest.approx(10 * math.log10(2 / 3))
+    assert final_vs_oidn["verdict"] == "B better"
+    assert float(final_vs_oidn["high_db"]) < 0
+    assert ("all", "Final vs Final (poster) (display MSE)") not in comparisons
+    assert "Can the references rank chroma?" in (out / "cmp.md").read_text()
     rows = {(r["scope"], r["method"]): r for r in t2}
     # Mean over the two views of a: (1 + 2) / 2 for SRd; over all four views (1+2+4+8)/4.
     assert float(rows[("a", "SRd")]["mse"]) == pytest.approx(1.5)

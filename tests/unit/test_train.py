@@ -8,8 +8,10 @@ import pytest
 import pytorch_msssim
 import torch
 
+from specdenoise.design import DEFAULTS, DESIGNS
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.exr import ExrError, write_exr
+from specdenoise.features import DEFAULT_FEATURES
 from specdenoise.model import UNet
 from specdenoise.train import (
     MS_SSIM_WEIGHTS,
@@ -23,6 +25,7 @@ from specdenoise.train import (
 
 SPP = 4
 CONFIG = {"epochs": 2, "steps_per_epoch": 3, "batch_size": 2, "crop": 16, "lr": 2e-3}
+POSTER_LOSS = DESIGNS["poster"]["loss"]
 
 
 def rgb_channels(rgb):
@@ -96,11 +99,11 @@ def test_ms_ssim_matches_pytorch_msssim_where_it_applies():
 def test_loss_is_zero_for_a_perfect_output_and_finite_on_extremes():
     win, w = ms_ssim_settings(32)
     x = torch.rand(2, 3, 32, 32)
-    assert srd_loss(x, x, win, w).item() == pytest.approx(0.0, abs=1e-5)
+    assert srd_loss(x, x, win, w, POSTER_LOSS).item() == pytest.approx(0.0, abs=1e-5)
     huge = torch.full((1, 3, 32, 32), float(np.log1p(1e6)))
     zero = torch.zeros(1, 3, 32, 32)
     for a, b in [(huge, zero), (zero, zero), (zero, huge), (-huge, huge)]:
-        value = srd_loss(a.clone().requires_grad_(), b, win, w)
+        value = srd_loss(a.clone().requires_grad_(), b, win, w, DESIGNS["guided"]["loss"])
         value.backward()
         assert torch.isfinite(value)
 
@@ -114,7 +117,7 @@ def test_loss_decreases_on_a_tiny_overfit():
     optimizer = torch.optim.Adam(model.parameters(), lr=2e-3)
     losses = []
     for _ in range(25):
-        loss = srd_loss(model(x), target, win, w)
+        loss = srd_loss(model(x), target, win, w, POSTER_LOSS)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
@@ -123,14 +126,28 @@ def test_loss_decreases_on_a_tiny_overfit():
     assert losses[-1] < 0.5 * losses[0]
 
 
-def test_validation_views_are_a_fixed_subset_of_training_views():
-    views = [f"v{i:03d}" for i in range(7)]
+def test_validation_views_are_a_fixed_subset_of_each_scenes_training_views():
+    views = [f"{scene}/v{i:03d}" for scene in ("lamp", "metals") for i in range(7)]
     train_a, val_a = split_validation(views, 2, seed=5)
     assert split_validation(list(reversed(views)), 2, seed=5) == (train_a, val_a)
-    assert len(val_a) == 2 and not set(val_a) & set(train_a)
-    assert sorted(train_a + val_a) == views
+    assert len(val_a) == 4 and not set(val_a) & set(train_a)
+    assert sorted(v.split("/")[0] for v in val_a) == ["lamp", "lamp", "metals", "metals"]
+    assert sorted(train_a + val_a) == sorted(views)
     with pytest.raises(SpecdenoiseError, match="val_views"):
-        split_validation(views[:2], 2, seed=5)
+        split_validation(views[:2] + views[7:], 2, seed=5)
+
+
+def test_defaults_are_the_schemas(repo):
+    import yaml
+
+    schema = yaml.safe_load((repo / "workflow/schemas/config.schema.yaml").read_text())
+    train_schema = schema["properties"]["train"]["properties"]
+    schema_defaults = {k: v["default"] for k, v in train_schema.items() if "default" in v}
+    # oidn_quality comes from the denoise section (the guide is the OIDN that Final uses).
+    ours = {k: v for k, v in DEFAULTS.items() if k != "oidn_quality"}
+    assert {k: schema_defaults[k] for k in ours} == ours
+    # Keys a design sets have no schema default: the design supplies them.
+    assert not {"features", "head", "loss"} & set(schema_defaults)
 
 
 def test_training_writes_the_model_folder(views, tmp_path):
@@ -139,8 +156,15 @@ def test_training_writes_the_model_folder(views, tmp_path):
     for name in ("config.json", "model.pt", "loss.csv", "loss.png", "checkpoint.pt"):
         assert (tmp_path / name).is_file()
     cfg = json.loads((tmp_path / "config.json").read_text())
-    assert cfg["features"] == ["color", "albedo", "normal", "depth"]
-    assert cfg["architecture"] == {"in_channels": 10, "head": "direct", "kernel_size": 5}
+    assert cfg["design"] == "guided" and cfg["features"] == list(DEFAULT_FEATURES)
+    assert cfg["architecture"] == {
+        "in_channels": 13,
+        "head": "residual",
+        "kernel_size": 5,
+        "guide_offset": 3,
+    }
+    assert cfg["guide"] == {"method": "oidn", "quality": "high"}
+    assert cfg["transform"]["autoexposure"] is True
     rows = list(csv.DictReader((tmp_path / "loss.csv").open()))
     assert [int(r["epoch"]) for r in rows] == [1, 2]
     assert all(np.isfinite(float(r["val_loss"])) for r in rows)
@@ -169,7 +193,7 @@ def test_different_seed_gives_different_weights(views, tmp_path):
 def test_resume_with_another_feature_set_is_refused(views, tmp_path):
     run(views, tmp_path, max_steps=1)
     with pytest.raises(SpecdenoiseError, match="features"):
-        run(views, tmp_path, cfg={**CONFIG, "features": ["color", "albedo"]})
+        run(views, tmp_path, cfg={**CONFIG, "features": ["color", "oidn", "albedo"]})
     with pytest.raises(SpecdenoiseError, match="training"):
         run(views, tmp_path, cfg={**CONFIG, "lr": 1e-4})
 
@@ -203,19 +227,26 @@ def test_bad_inputs_are_named(views, tmp_path):
         run(views, tmp_path / "b", realizations=3)
 
 
-def test_chroma_weight_penalizes_a_hue_shift_more_than_the_seed_loss():
-    import torch
-
-    from specdenoise.train import ms_ssim_settings, srd_loss
-
+def test_chroma_term_penalizes_a_hue_shift_more_than_the_posters_loss():
     win, weights = ms_ssim_settings(32)
     target = torch.rand(2, 3, 32, 32, generator=torch.Generator().manual_seed(0)) + 0.2
     shifted = target + torch.tensor([0.05, -0.05, 0.0]).view(1, 3, 1, 1)
-    seed_loss = srd_loss(shifted, target, win, weights)
-    assert srd_loss(shifted, target, win, weights, chroma_weight=0.0) == seed_loss
-    assert srd_loss(shifted, target, win, weights, chroma_weight=1.0) > seed_loss
+    with_chroma = {**POSTER_LOSS, "chroma_l1": 1.0}
+    poster = srd_loss(shifted, target, win, weights, POSTER_LOSS)
+    assert srd_loss(shifted, target, win, weights, with_chroma) > poster
     # a pure luminance offset (equal in R, G, B) has no U,V: the extra term is zero
     gray = target + 0.05
     assert torch.isclose(
-        srd_loss(gray, target, win, weights, 1.0), srd_loss(gray, target, win, weights)
+        srd_loss(gray, target, win, weights, with_chroma),
+        srd_loss(gray, target, win, weights, POSTER_LOSS),
     )
+
+
+def test_the_poster_design_is_reproducible_by_name(views, tmp_path):
+    summary = run(
+        views, tmp_path, cfg={**CONFIG, "epochs": 1, "steps_per_epoch": 1, "design": "poster"}
+    )
+    assert summary["features"] == ["color", "albedo", "normal", "depth"]
+    assert summary["architecture"] == {"in_channels": 10, "head": "direct", "kernel_size": 5}
+    assert summary["training"]["loss"] == {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 0.0}
+    assert summary["guide"] is None
