@@ -15,10 +15,11 @@ cameras and exposures (from the config):
    alternating (median of per-round ratios), and from it the floor at equal time
    (floor × time ratio, since noise variance scales as 1/spp);
 3. bias: each sampler's mean image (its two renders averaged) against an
-   ``independent`` render at a higher sample count and a seed of its own, by a
-   Welch t-test per block of pixels (luminance and R,G,B), Šidák-corrected over the
-   blocks, and a z-test of the whole image's mean. ``independent``'s own pair goes
-   through the same test as a control of the test's calibration.
+   ``independent`` render at a higher sample count (two halves with seeds of their
+   own), by a Welch t-test per block of pixels (luminance and R,G,B) whose variances
+   come from each side's own pair, Šidák-corrected over the blocks, and a z-test of
+   the whole image's mean. ``independent``'s own pair goes through the same test as a
+   control of the test's calibration.
 
 It also lists how each sampler rounds a requested sample count (``sample_count()``
 of the loaded sampler): a sampler that silently renders more samples than asked
@@ -27,6 +28,8 @@ would make an equal-spp comparison unfair.
     .venv/bin/python benchmarks/bench_reference_samplers.py [--scenes ...] [--spp 1024] [--views 0 5]
 
 Prints Markdown tables and writes them to ``--out`` (default /tmp/samplers.md).
+With ``--cache DIR`` each render is kept as .npz (with its seconds) and reused, so a
+rerun repeats only the analysis; its time ratios are then those of the first run.
 """
 
 from __future__ import annotations
@@ -60,6 +63,8 @@ BASELINE = "independent"
 # so that the independent pair here is the pipeline's own pair of reference halves.
 RENDER_ROLE = "reference_a"
 PAIR_SEED_ROLES = ("reference_a", "reference_b")
+# Relative difference of two means of one constant value summed in float32 in different orders.
+FLOAT_ROUNDING = 1e-5
 PROBE_COUNTS = (16, 64, 256, 512, 1000, 1024, 2048, 4096)
 
 
@@ -161,7 +166,8 @@ class SceneRenders:
     spp: dict[str, int] = field(default_factory=dict)
     seconds: dict[str, list[float]] = field(default_factory=dict)
     time_ratios: dict[str, list[float]] = field(default_factory=dict)
-    truths: list[np.ndarray] = field(default_factory=list)
+    # Per bias view, the truth's two independent halves (independent sampler, truth_spp / 2 each).
+    truths: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     truth_spp: int = 0
 
 
@@ -218,11 +224,22 @@ def render_scene(job: Job, cameras: dict[int, Camera], spp: int, truth_spp: int,
                 renders.seconds.setdefault(sampler, []).append(seconds)
                 renders.time_ratios.setdefault(sampler, []).append(seconds / done[BASELINE][1])
     for view in bias_views:
-        seed = seed_for(job.root_seed, PAIR_SEED_ROLES[0], job.scene, view, "bias_truth", truth_spp)
-        rgb, seconds = render_rgb(job, cameras[view], truth_spp, seed, BASELINE)
-        log(f"  {job.scene} truth (independent) {truth_spp} spp view {view}: {seconds:.2f} s")
-        renders.truths.append(rgb)
+        renders.truths.append(render_truth(job, view, cameras[view], truth_spp))
     return renders
+
+
+def render_truth(job: Job, view: int, camera: Camera, truth_spp: int):
+    """The bias test's reference: two independent halves of truth_spp / 2 (seeds of their own),
+    so that its variance, rare bright paths included, is measured on itself."""
+    halves = []
+    for role in PAIR_SEED_ROLES:
+        seed = seed_for(job.root_seed, role, job.scene, view, "bias_truth", truth_spp)
+        rgb, seconds = render_rgb(job, camera, truth_spp // 2, seed, BASELINE)
+        log(
+            f"  {job.scene} truth half (independent) {truth_spp // 2} spp view {view}: {seconds:.2f} s"
+        )
+        halves.append(rgb)
+    return tuple(halves)
 
 
 # --- noise floor and equal time ------------------------------------------------------------
@@ -262,16 +279,14 @@ def pair_estimate(a: np.ndarray, b: np.ndarray) -> Estimate:
     """The mean of two independent renders of one pixel, a and b, each of variance σ²:
     Var[(a+b)/2] = σ²/2 and E[(a−b)²] = 2σ², so (a−b)²/4 estimates the mean's variance
     without bias, from one degree of freedom per pixel. It is the sampler's real
-    variance (stratification included), since the two seeds are independent."""
+    variance (stratification included), since the two seeds are independent.
+
+    Each side of the bias test gets its variance from its own pair: a variance taken
+    from other renders misses the rare bright paths (probability ~1/spp per pixel)
+    that a render happens to catch, and such a pixel would then reject wrongly. With
+    its own pair, one such path in one half moves the mean by f/2 and the variance
+    estimate to f²/4, i.e. t ≈ 1."""
     return Estimate((a + b) / 2.0, (a - b) ** 2 / 4.0)
-
-
-def truth_estimate(truth: np.ndarray, indep_a: np.ndarray, indep_b: np.ndarray, spp_ratio: float):
-    """The high-spp independent render; (a−b)²/2 of the baseline pair estimates one
-    baseline render's variance, and independent samples are i.i.d., so the truth's
-    variance is that times spp_baseline / spp_truth. (Luminance gets the same from
-    the pair's luminance differences, which keeps the correlation of R, G and B.)"""
-    return Estimate(truth, (indep_a - indep_b) ** 2 / 2.0 * spp_ratio)
 
 
 def to_blocks(x: np.ndarray, size: int) -> np.ndarray:
@@ -301,8 +316,9 @@ def block_stats(est: Estimate, size: int):
 
 
 def welch_pvalues(tested: list[Estimate], truth: list[Estimate], size: int) -> np.ndarray:
-    """Two-sided Welch t-test per block (and channel) over all views; NaN where both block
-    means have zero variance and agree (e.g. black background: nothing to test)."""
+    """Two-sided Welch t-test per block (and channel) over all views. A block whose four
+    renders are constant pixel by pixel is untested (NaN: black background, a visible
+    emitter) if the two sides agree to float32 accumulation rounding, rejected (0) if not."""
     pvalues = []
     for est_t, est_r in zip(tested, truth, strict=True):
         m_t, v_t, dof_t = block_stats(est_t, size)
@@ -312,7 +328,8 @@ def welch_pvalues(tested: list[Estimate], truth: list[Estimate], size: int) -> n
             dof = v**2 / (v_t**2 / dof_t + v_r**2 / dof_r)
             t = np.abs(m_t - m_r) / np.sqrt(v)
             p = 2.0 * stats.t.sf(t, np.maximum(dof, 1.0))
-        p = np.where(v > 0, p, np.where(m_t == m_r, np.nan, 0.0))
+        agree = np.abs(m_t - m_r) <= FLOAT_ROUNDING * np.maximum(np.abs(m_t), np.abs(m_r))
+        p = np.where(v > 0, p, np.where(agree, np.nan, 0.0))
         pvalues.append(p.ravel())
     return np.concatenate(pvalues)
 
@@ -355,15 +372,8 @@ def pixel_correlation_check(a: np.ndarray, b: np.ndarray, size: int) -> float:
 
 def bias_rows(renders: SceneRenders, block: int, alpha: float) -> dict[str, dict]:
     views = len(renders.truths)
-    indep = renders.pairs[BASELINE][:views]
-    ratio = renders.spp[BASELINE] / renders.truth_spp
-    truth_rgb = [
-        truth_estimate(t, a, b, ratio) for t, (a, b) in zip(renders.truths, indep, strict=True)
-    ]
-    truth_lum = [
-        truth_estimate(color.luminance(t), color.luminance(a), color.luminance(b), ratio)
-        for t, (a, b) in zip(renders.truths, indep, strict=True)
-    ]
+    truth_rgb = [pair_estimate(a, b) for a, b in renders.truths]
+    truth_lum = [pair_estimate(color.luminance(a), color.luminance(b)) for a, b in renders.truths]
     rows = {}
     for sampler in SAMPLERS:
         pairs = renders.pairs[sampler][:views]
@@ -481,7 +491,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--spp", type=int, default=1024, help="spp of each sampler's renders")
     p.add_argument("--views", type=int, nargs="+", default=[0, 5], help="view indices")
     p.add_argument(
-        "--truth-spp", type=int, default=4096, help="spp of the independent bias reference"
+        "--truth-spp",
+        type=int,
+        default=4096,
+        help="spp of the independent bias reference (two halves)",
     )
     p.add_argument(
         "--bias-views", type=int, help="test bias on the first N views only (default: all)"
@@ -518,7 +531,8 @@ def scene_section(args, config: dict, name: str, width: int, height: int):
         *floor_table(floors),
         "",
         (
-            f"Bias against one independent {args.truth_spp}-spp render per view (views {bias_views}), "
+            f"Bias against an independent {args.truth_spp}-spp render per view (two halves of "
+            f"{args.truth_spp // 2} spp; views {bias_views}), "
             f"{args.block}×{args.block}-pixel blocks:"
         ),
         "",

@@ -12,7 +12,9 @@ all validation views:
   when the views have reference halves;
 * PSNR of Final, OIDN, GT.L + SRd.C and GT.L + OIDN.C;
 * paired gains with 95 % bootstrap intervals (views and 16-px tiles):
-  Final vs OIDN, GT.L + SRd.C vs GT.L + OIDN.C.
+  Final vs OIDN, GT.L + SRd.C vs GT.L + OIDN.C;
+* the baseline to beat: the best global blend of SRd's and OIDN's U, V (one α,
+  least squares on these same views, so optimistic for the blend).
 
 Never run this on test views: designs are chosen here, test views are reported once.
 
@@ -30,8 +32,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from specdenoise import exr
-from specdenoise.compose import compose
+from specdenoise import color, exr
+from specdenoise.compose import compose, display_decode, display_encode
 from specdenoise.denoise_cli import denoise_image
 from specdenoise.export import export
 from specdenoise.infer import load_srd
@@ -55,19 +57,41 @@ def load_validation_view(view_dir: Path, spp: int) -> dict:
     }
 
 
-def score_view(model, view: dict, exposure: float, domain: str) -> dict:
-    """Metrics of SRd, OIDN, Final and the two GT.L swaps on one view."""
+def denoise_view(model, view: dict, exposure: float, domain: str) -> dict:
+    """SRd, OIDN, Final and the two GT.L swaps of one view."""
     oidn, _ = denoise_image(view["inputs"], "oidn", exposure=exposure)
     srd, _ = denoise_image(view["inputs"], "srd", model, oidn=oidn)
     ref = view["reference"]
-    images = {
+    return {
         "srd": srd,
         "oidn": oidn,
         "final": compose(srd, oidn, domain, exposure),
         "gt_l+srd_c": compose(srd, ref, domain, exposure),
         "gt_l+oidn_c": compose(oidn, ref, domain, exposure),
     }
-    return {k: image_metrics(v, ref, exposure, view["halves"]) for k, v in images.items()}
+
+
+def display_uv(rgb: np.ndarray, exposure: float) -> np.ndarray:
+    return color.rgb_to_yuv(display_encode(rgb, exposure))[..., 1:]
+
+
+def fit_global_blend(denoised: dict, views: dict, exposures: dict) -> float:
+    """The α of U,V = α·SRd + (1 − α)·OIDN (display domain) with the least squared error
+    against the references of the given views: the "best global blend" baseline."""
+    num = den = 0.0
+    for key, images in denoised.items():
+        e = exposures[key.split("/")[0]]
+        uv_s, uv_o = display_uv(images["srd"], e), display_uv(images["oidn"], e)
+        d, r = uv_s - uv_o, display_uv(views[key]["reference"], e) - uv_o
+        num, den = num + float(np.sum(d * r)), den + float(np.sum(d * d))
+    return num / den if den > 0 else 0.0
+
+
+def blend(images: dict, alpha: float, exposure: float) -> np.ndarray:
+    yuv_o = color.rgb_to_yuv(display_encode(images["oidn"], exposure))
+    uv = (1 - alpha) * yuv_o[..., 1:] + alpha * display_uv(images["srd"], exposure)
+    yuv = np.concatenate([yuv_o[..., :1], uv], axis=-1)
+    return display_decode(color.yuv_to_rgb(yuv), exposure).astype(np.float32)
 
 
 def scope_mean(views: list[dict], method: str, metric: str) -> float:
@@ -103,7 +127,8 @@ def summarize(name: str, scored: dict[str, dict]) -> list[str]:
             f"| {scope_gain(views, 'final', 'oidn')} "
             f"| {psnr['gt_l+srd_c']:.2f} / {psnr['gt_l+oidn_c']:.2f} "
             f"| {scope_gain(views, 'gt_l+srd_c', 'gt_l+oidn_c')} "
-            f"| {scope_gain(views, 'srd', 'oidn', 'chroma_mse')} |"
+            f"| {scope_gain(views, 'srd', 'oidn', 'chroma_mse')} "
+            f"| {psnr['blend']:.2f} | {scope_gain(views, 'final', 'blend')} |"
         )
     return lines
 
@@ -112,9 +137,10 @@ HEADER = [
     (
         "| design | scope | views | chroma MSE SRd / OIDN | dual chroma relMSE SRd / OIDN "
         "| PSNR Final / OIDN | Final vs OIDN | PSNR GT.L+SRd.C / GT.L+OIDN.C "
-        "| GT.L+SRd.C vs GT.L+OIDN.C | SRd vs OIDN chroma |"
+        "| GT.L+SRd.C vs GT.L+OIDN.C | SRd vs OIDN chroma | PSNR global blend "
+        "| Final vs blend |"
     ),
-    "|---|---|---|---|---|---|---|---|---|---|",
+    "|---|---|---|---|---|---|---|---|---|---|---|---|",
 ]
 
 
@@ -129,7 +155,8 @@ def main() -> None:
     p.add_argument("--results", default="results", help="the default run's results folder")
     p.add_argument("--steps", type=int, default=600, help="training steps per design")
     p.add_argument("--out", default="results/validation", help="model folders and the table")
-    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--threads", type=int, default=1, help="torch/onnxruntime threads")
+    p.add_argument("--reuse", action="store_true", help="score existing models, do not retrain")
     args = p.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
 
@@ -159,16 +186,27 @@ def main() -> None:
         steps_per_epoch = cfg.get("steps_per_epoch", 110)
         cfg["epochs"] = max(1, args.steps // steps_per_epoch)
         model_dir = Path(args.out) / name
-        train(
-            view_dirs, model_dir, cfg, seed, spp, realizations, threads=args.threads, progress=False
-        )
-        export(model_dir, model_dir / "srd.onnx")
+        if not (args.reuse and (model_dir / "srd.onnx").is_file()):
+            train(view_dirs, model_dir, cfg, seed, spp, realizations, args.threads, progress=False)
+            export(model_dir, model_dir / "srd.onnx")
         model = load_srd(model_dir / "srd.onnx", threads=args.threads)
-        scored = {
-            key: score_view(model, view, exposures[key.split("/")[0]], domain)
+        denoised = {
+            key: denoise_view(model, view, exposures[key.split("/")[0]], domain)
             for key, view in views.items()
         }
-        lines += summarize(name, scored)
+        alpha = fit_global_blend(denoised, views, exposures)
+        for key, images in denoised.items():
+            images["blend"] = blend(images, alpha, exposures[key.split("/")[0]])
+        scored = {
+            key: {
+                m: image_metrics(
+                    im, views[key]["reference"], exposures[key.split("/")[0]], views[key]["halves"]
+                )
+                for m, im in images.items()
+            }
+            for key, images in denoised.items()
+        }
+        lines += summarize(f"{name} (blend α = {alpha:.2f})", scored)
         print("\n".join(lines), flush=True)
     out = Path(args.out) / "designs.md"
     out.write_text("\n".join(lines) + "\n")

@@ -20,7 +20,7 @@ scenes:
   metals:
     views: {count: 10}
     # Rough metals converge fast: at 2048 spp two references differ 13x less than a 64-spp render.
-    reference_spp: 1024
+    reference_spp: 1152  # two stratified halves of 576 = 24²
   thin_film:
     views: {count: 10}
     exposure: 2.5

@@ -8,7 +8,7 @@ image: {width: 1024, height: 768}
 render:
   spp_ladder: [256, 1024, 4096]
   input_spp: 1024
-  reference_spp: 32768
+  reference_spp: 32768  # two halves of 16384
   aux_spp: 64
   train_realizations: 3
   reference_threads: 16
@@ -21,7 +21,7 @@ scenes:
     exposure: 0.7
   metals:
     views: {count: 47}
-    reference_spp: 16384
+    reference_spp: 16200  # two stratified halves of 8100 = 90²
   thin_film:
     views: {count: 47}
     exposure: 2.5
@@ -34,6 +34,6 @@ train:
   steps_per_epoch: 900
   batch_size: 16
   crop: 128
-  val_views: 6
+  val_views: 2  # per train_test scene
   threads: 16
   infer_threads: 4

@@ -1,4 +1,4 @@
-"""Composition: luminance from MCd (OIDN), chroma from SRd, in BT.709 YUV.
+"""Composition: luminance from OIDN, chroma from SRd, in BT.709 YUV.
 
 Why BT.709 (:mod:`specdenoise.color`): Mitsuba's RGB output uses the sRGB /
 Rec. 709 primaries, and under those primaries BT.709's luma weights make Y the
@@ -18,12 +18,8 @@ Two domains, chosen by ``denoise.compose_domain``:
   −10 weigh 64× more than +10). Every finite value, 1e6 included, round-trips;
   on [0, 1] the encoding equals ``color.tonemap``.
 
-Default ``display``, by measurement (cornell_lamp, 128×96, 64 spp, SRd's three
-validation views, an SRd trained for 240 steps): display beat linear in PSNR
-and chroma MSE on each view and in the mean of every metric, e.g. PSNR 24.7 vs
-23.7 dB, chroma MSE 0.0031 vs 0.0037, relMSE 0.044 vs 0.051. In linear YUV, U
-and V scale with intensity, so SRd's chroma on OIDN's (different) luminance
-changes saturation; the display encoding compresses that mismatch.
+Default ``display``, chosen by measurement (``docs/decisions.md``): in linear YUV,
+U and V scale with intensity, so SRd's chroma on OIDN's luminance changes saturation.
 
 Negative RGB after recombination is kept, not clamped: the renders themselves
 hold out-of-gamut values (lamp scene: 3–5% of the channel values at 64 spp,

@@ -31,7 +31,7 @@ DESIGNS = {
 DEFAULTS = {
     "design": "guided",
     "kernel_size": 5,
-    "epochs": 20,
+    "epochs": 14,
     "steps_per_epoch": 110,
     "batch_size": 16,
     "crop": 64,

@@ -7,9 +7,9 @@ Two families, both against the high-spp reference:
   ``color.to_uint8`` (round to 0–255). On those 8-bit images:
 
   - ``mse``: the standard per-channel mean squared error (0–255 scale);
-  - ``mse_sum3``: the seed poster's MSE, the squared error *summed over the three
+  - ``mse_sum3``: the poster's MSE, the squared error *summed over the three
     channels* per pixel, i.e. ``3 · mse``;
-  - ``psnr``: ``10·log10(255² / mse)``, which equals the seed's
+  - ``psnr``: ``10·log10(255² / mse)``, which equals the poster's
     ``10·log10(3·255² / mse_sum3)`` (:func:`psnr_sum3`), so one column serves both;
   - ``ssim``: scikit-image's SSIM over the three channels (7-px window, smaller on
     images under 7 px; undefined, NaN, when a side is under 3 px);
@@ -100,7 +100,7 @@ def mse(test8: np.ndarray, ref8: np.ndarray) -> float:
 
 
 def mse_sum3(test8: np.ndarray, ref8: np.ndarray) -> float:
-    """The seed's MSE: per-pixel squared error summed over the three channels, averaged over pixels."""
+    """The poster's MSE: per-pixel squared error summed over the three channels, averaged over pixels."""
     err = (test8.astype(np.float64) - ref8.astype(np.float64)) ** 2
     return float(np.mean(np.sum(err, axis=-1)))
 
@@ -111,7 +111,7 @@ def psnr_from_mse(value: float) -> float:
 
 
 def psnr_sum3(value: float) -> float:
-    """The seed's PSNR in dB, ``10·log10(3·255² / mse_sum3)``."""
+    """The poster's PSNR in dB, ``10·log10(3·255² / mse_sum3)``."""
     return math.inf if value == 0.0 else 10.0 * math.log10(3.0 * PEAK**2 / value)
 
 
@@ -233,7 +233,7 @@ def view_metrics(
     halves: tuple[str, str] | None = None,
 ) -> dict:
     """Metrics of each named image file against ``reference``, plus the swap images of ``swaps``:
-    the seed's "GT.L + X.C" (Y from the reference, U,V from X) and "GT.C + X.L", built by the
+    the poster's "GT.L + X.C" (Y from the reference, U,V from X) and "GT.C + X.L", built by the
     composition stage's own ``compose`` in its ``domain``, as Final is."""
     ref = exr.read_rgb(reference)
     half_images = None

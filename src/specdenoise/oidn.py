@@ -1,4 +1,4 @@
-"""MCd: Intel Open Image Denoise (through ``pyoidn``) on the noisy color, for luminance.
+"""OIDN: Intel Open Image Denoise (through ``pyoidn``) on the noisy color, for luminance.
 
 OIDN runs on the CPU with the weights shipped in the wheel, in HDR mode, given
 by default only the noisy color (``oidn_aux=true`` adds albedo and normal, for
@@ -12,8 +12,7 @@ values at 64 spp, 0.3% in the 2048-spp reference). So each pixel
 with a negative channel is first pulled toward its own gray (Y, Y, Y) just far
 enough that no channel is negative: its BT.709 luminance is kept exactly, only
 saturation is lost, and only OIDN's output (whose chroma the composition drops)
-sees it. Measured on three 128×96 views: OIDN's linear luminance MSE 0.0218
-with this map vs 0.0233 with a plain clamp.
+sees it (measured against a plain clamp: ``docs/decisions.md``).
 
 OptiX: Mitsuba's ``mi.OptixDenoiser`` exists only in ``cuda_*`` variants;
 :func:`optix_available` probes for it honestly so that tables can say so.

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import time
 
 import numpy as np
@@ -36,9 +37,38 @@ ROLES = ("noisy", "reference_a", "reference_b", "aux")
 AUX_VARIANT = "llvm_ad_rgb"
 AUX_AOVS = "albedo:albedo,nn:sh_normal,dd:depth"
 # Mitsuba's samplers; all but ``independent`` stratify each 1-D dimension (the
-# wavelength included) per pixel. ``ldsampler`` needs powers of two, ``orthogonal``
-# a prime squared, ``stratified``/``multijitter`` a square sample count.
+# wavelength included) per pixel. Mitsuba silently rounds a sample count the sampler
+# cannot take: ``stratified`` up to a square, ``orthogonal`` to a prime squared,
+# ``ldsampler`` to a power of 4, ``multijitter`` to ⌊√n⌋·⌈n/⌊√n⌋⌉ (measured:
+# docs/decisions.md). ``ldsampler`` is biased here (means 0.4–1.7 % low).
 SAMPLERS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler")
+
+
+def sampler_sample_count(sampler: str, spp: int) -> int:
+    """The sample count Mitsuba's ``sampler`` renders when asked for ``spp``."""
+    if sampler == "stratified":
+        return math.ceil(math.sqrt(spp)) ** 2
+    if sampler == "multijitter":
+        root = math.isqrt(spp)
+        return root * math.ceil(spp / root)
+    if sampler == "ldsampler":
+        return 4 ** math.ceil(math.log(spp, 4) - 1e-12)
+    if sampler == "orthogonal":
+        prime = math.ceil(math.sqrt(spp))
+        while prime < 2 or any(prime % d == 0 for d in range(2, math.isqrt(prime) + 1)):
+            prime += 1
+        return prime**2
+    return spp
+
+
+def check_sample_count(sampler: str, spp: int, what: str = "spp") -> None:
+    """Refuse a count the sampler would round: the files would lie about their spp."""
+    actual = sampler_sample_count(sampler, spp)
+    if actual != spp:
+        raise SpecdenoiseError(
+            f"{what}={spp}: the {sampler} sampler would render {actual} samples per pixel; "
+            f"choose a count it takes exactly"
+        )
 
 
 def build_scene_dict(
@@ -90,6 +120,7 @@ def render(
         raise SpecdenoiseError(f"unknown render role {role!r}; expected one of {ROLES}")
     if sampler not in SAMPLERS:
         raise SpecdenoiseError(f"unknown sampler {sampler!r}; expected one of {SAMPLERS}")
+    check_sample_count(sampler, spp)
     if spp < 1 or width < 1 or height < 1:
         raise SpecdenoiseError(f"spp, width and height must be >= 1 (got {spp}, {width}, {height})")
     scene_dict = build_scene_dict(scene_name, camera, width, height, spp, seed, role, sampler)

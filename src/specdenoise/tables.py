@@ -11,7 +11,7 @@ the paired comparisons with 95 % intervals; and ``summary.md`` with the headline
 
 Each row averages the per-view metrics (``metrics.py``) over its views, except
 ``psnr``, which is recomputed from the averaged ``mse`` so that every row keeps the
-seed's identity PSNR = 10·log10(3·255²/MSE_sum3). ``nonfinite`` is summed.
+poster's identity PSNR = 10·log10(3·255²/MSE_sum3). ``nonfinite`` is summed.
 """
 
 from __future__ import annotations
@@ -142,7 +142,7 @@ def fmt(key: str, value) -> str:
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
     if key in ("mse", "mse_sum3", "psnr"):
-        return f"{value:.3f}"  # the seed's precision
+        return f"{value:.3f}"  # the poster's precision
     if key in ("ssim", "flip"):
         return f"{value:.4f}"
     return f"{value:.3e}"
@@ -153,7 +153,7 @@ MD_HEADERS = {
     "n_views": "views",
     "nonfinite": "non-finite px",
     "mse": "MSE",
-    "mse_sum3": "MSE (seed: Σ RGB)",
+    "mse_sum3": "MSE (poster: Σ RGB)",
     "psnr": "PSNR dB",
     "ssim": "SSIM",
     "relmse": "relMSE",
@@ -193,8 +193,8 @@ def to_markdown(table: list[dict], title: str) -> str:
         lines.append("")
     lines += [
         "MSE: per-channel mean squared error of the 8-bit tonemapped images (exposure, clamp, sRGB);",
-        "MSE (seed) = the same error summed over R,G,B (3×MSE), the seed poster's convention;",
-        "PSNR = 10·log10(255²/MSE) = 10·log10(3·255²/MSE_seed). relMSE and HDR-FLIP on linear values;",
+        "MSE (poster) = the same error summed over R,G,B (3×MSE), the poster's convention;",
+        "PSNR = 10·log10(255²/MSE) = 10·log10(3·255²/MSE_poster). relMSE and HDR-FLIP on linear values;",
         "luma/chroma MSE: BT.709 Y and U²+V² of the tonemapped [0,1] images;",
         "luma/chroma relMSE: of the linear values, relative to the reference's Y² + 0.01;",
         "(dual): (x − reference_a)·(x − reference_b) instead of (x − reference)², an unbiased",
@@ -346,7 +346,7 @@ def summary_markdown(
 
 def add_parser(sub) -> None:
     p = sub.add_parser(
-        "tables", help="the seed's Table 1 (swaps) and Table 2 (methods), and summary.md"
+        "tables", help="the poster's Table 1 (swaps) and Table 2 (methods), and summary.md"
     )
     p.add_argument(
         "--metrics", nargs="+", required=True, help="per-view metrics JSON of the test views"

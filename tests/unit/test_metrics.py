@@ -12,8 +12,17 @@ from specdenoise import compose, exr, metrics
 from specdenoise.__main__ import main
 from specdenoise.errors import SpecdenoiseError
 
-# The (MSE, PSNR) pairs of the seed poster's tables that we were given.
-SEED_PAIRS = [(1002.680, 22.890), (30.204, 38.101), (10133.635, 12.844)]
+# The poster's eight (MSE, PSNR) pairs: MSE summed over R,G,B on 0–255 values.
+POSTER_PAIRS = {
+    "GT.L+Intel.C": (62.454, 34.946),
+    "GT.L+SRd.C": (30.204, 38.101),
+    "GT.C+Intel.L": (867.81, 23.518),
+    "GT.C+SRd.L": (1002.680, 22.890),
+    "SRd": (1029.242, 22.776),
+    "Intel": (921.562, 23.256),
+    "OptiX": (10133.635, 12.844),
+    "Final": (900.713, 23.356),
+}
 
 
 def smooth(h=24, w=32):
@@ -23,13 +32,15 @@ def smooth(h=24, w=32):
     )
 
 
-@pytest.mark.parametrize("mse_sum3,psnr", SEED_PAIRS)
-def test_seed_pairs_reproduced_to_three_decimals(mse_sum3, psnr):
-    assert round(metrics.psnr_sum3(mse_sum3), 3) == psnr
+@pytest.mark.parametrize("mse_sum3,psnr", POSTER_PAIRS.values(), ids=POSTER_PAIRS)
+def test_poster_pairs_reproduced_to_three_decimals(mse_sum3, psnr):
+    # Within one unit of the third decimal: the poster rounds most PSNRs and truncates two
+    # (SRd: 22.7768 printed 22.776; Intel: 23.2568 printed 23.256).
+    assert metrics.psnr_sum3(mse_sum3) == pytest.approx(psnr, abs=1e-3)
     # The same number with the standard formula needs the per-channel MSE (a third).
-    assert round(metrics.psnr_from_mse(mse_sum3 / 3.0), 3) == psnr
-    # ...and the standard formula on the summed MSE is not the seed's convention.
-    assert round(metrics.psnr_from_mse(mse_sum3), 3) != psnr
+    assert metrics.psnr_from_mse(mse_sum3 / 3.0) == pytest.approx(psnr, abs=1e-3)
+    # ...and the standard formula on the summed MSE is not the poster's convention.
+    assert metrics.psnr_from_mse(mse_sum3) != pytest.approx(psnr, abs=1.0)
 
 
 images8 = arrays(np.uint8, st.tuples(st.integers(1, 8), st.integers(1, 8), st.just(3)))
@@ -37,7 +48,7 @@ images8 = arrays(np.uint8, st.tuples(st.integers(1, 8), st.integers(1, 8), st.ju
 
 @settings(max_examples=60, deadline=None)
 @given(images8, st.data())
-def test_seed_psnr_equals_standard_per_channel_psnr(a, data):
+def test_poster_psnr_equals_standard_per_channel_psnr(a, data):
     b = data.draw(arrays(np.uint8, a.shape))
     m, m3 = metrics.mse(a, b), metrics.mse_sum3(a, b)
     assert m3 == pytest.approx(3.0 * m, rel=1e-12, abs=1e-12)

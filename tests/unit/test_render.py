@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from specdenoise import color, exr
+from specdenoise.errors import SpecdenoiseError
 from specdenoise.render import render
 from specdenoise.scenes import SCENES, get_scene, register
 from specdenoise.scenes.materials import diffuse
@@ -130,3 +131,36 @@ def test_line_lamp_gives_real_color_noise():
 def test_scene_registry_names_known_scenes():
     with pytest.raises(Exception, match="known scenes: .*cornell_lamp"):
         get_scene("no_such_scene")
+
+
+@pytest.mark.parametrize("sampler", ["stratified", "multijitter", "orthogonal", "ldsampler"])
+def test_predicted_sample_counts_are_mitsubas(sampler):
+    """What Mitsuba renders for a requested count; the render stage refuses any rounding."""
+    from specdenoise.render import build_scene_dict, check_sample_count, sampler_sample_count
+    from specdenoise.variant import mitsuba
+
+    mi = mitsuba("llvm_ad_rgb")
+    for spp in (16, 64, 512, 576, 1000, 1024, 2048):
+        scene = build_scene_dict("cornell_lamp", FRONT, 4, 4, spp, 1, "aux", sampler)
+        actual = mi.load_dict(scene["sensor"]).sampler().sample_count()
+        assert sampler_sample_count(sampler, spp) == actual, (sampler, spp)
+    with pytest.raises(SpecdenoiseError, match="would render"):
+        check_sample_count("stratified", 512)
+    check_sample_count("stratified", 576)  # 24²: exact, no error
+
+
+def test_reference_mean_is_the_mean_of_its_halves(tmp_path):
+    from specdenoise.__main__ import main
+
+    rng = np.random.default_rng(0)
+    halves = [rng.uniform(0, 2, (5, 7, 3)).astype(np.float32) for _ in range(2)]
+    for name, image in zip("ab", halves, strict=True):
+        exr.write_exr(tmp_path / f"{name}.exr", exr.unstack(image, exr.COLOR), {"spp": 576})
+    argv = ["reference-mean", "--halves", str(tmp_path / "a.exr"), str(tmp_path / "b.exr")]
+    assert main([*argv, "--out", str(tmp_path / "ref.exr")]) == 0
+    np.testing.assert_allclose(exr.read_rgb(tmp_path / "ref.exr"), (halves[0] + halves[1]) / 2)
+    assert int(exr.read_metadata(tmp_path / "ref.exr")["spp"]) == 1152
+    exr.write_exr(tmp_path / "small.exr", exr.unstack(halves[0][:3], exr.COLOR))
+    argv = ["reference-mean", "--halves", str(tmp_path / "a.exr"), str(tmp_path / "small.exr")]
+    assert main([*argv, "--out", str(tmp_path / "bad.exr")]) == 2
+    assert not (tmp_path / "bad.exr").exists()

@@ -7,6 +7,7 @@ import os
 from snakemake.utils import validate
 
 from specdenoise.design import aux_features, needs_oidn_guide
+from specdenoise.render import check_sample_count
 from specdenoise.scenes import get_scene
 from specdenoise.seeds import seed_for
 from specdenoise.views import scene_cameras, view_index, view_name
@@ -50,6 +51,11 @@ def _check_config():
                 f"config: scene {scene}: reference_spp={reference_spp_of(scene)} must be even "
                 "(the reference is the mean of two independent halves)"
             )
+        check_sample_count(
+            config["render"]["reference_sampler"],
+            reference_spp_of(scene) // 2,
+            f"config: scene {scene}: half of reference_spp",
+        )
 
 
 _check_config()
@@ -128,7 +134,9 @@ def reference_seed(wildcards):
 # --- SRd models: the configured design, and the poster's for comparison --------
 def srd_models():
     """Model names: "srd" (train.design) and, with train.poster_baseline, "srd_poster"."""
-    poster = config["train"]["poster_baseline"] and config["train"]["design"] != "poster"
+    poster = (
+        config["train"]["poster_baseline"] and config["train"]["design"] != "poster"
+    )
     return ["srd"] + (["srd_poster"] if poster else [])
 
 
@@ -237,7 +245,9 @@ def get_srd_denoise_inputs(wildcards):
 
 def srd_input_options(wildcards, input):
     """--aux and --oidn for the files get_srd_denoise_inputs added."""
-    return " ".join(f"--{name} {input[name]}" for name in ("aux", "oidn") if name in input.keys())
+    return " ".join(
+        f"--{name} {input[name]}" for name in ("aux", "oidn") if name in input.keys()
+    )
 
 
 def srd_model_dir(wildcards, output):

@@ -1,4 +1,4 @@
-# Evaluation: per-view metrics (specdenoise metrics), the seed's two tables, error
+# Evaluation: per-view metrics (specdenoise metrics), the poster's two tables, error
 # against run time, report figures. Each rule reads only what its numbers come from,
 # so a new composition reruns compose, its metrics and what is built from them.
 

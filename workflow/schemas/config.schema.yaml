@@ -54,8 +54,8 @@ properties:
       reference_sampler:
         type: string
         enum: [independent, stratified, multijitter, orthogonal, ldsampler]
-        default: independent
-        description: "Mitsuba sampler of the reference halves (noisy inputs always use independent: that is the noise users have). Measured per sampler in docs/decisions.md; stratified and multijitter need a square half spp, ldsampler a power of two."
+        default: stratified
+        description: "Mitsuba sampler of the reference halves (noisy inputs always use independent: that is the noise users have). stratified (default): up to 2.2x less chroma noise at equal time, unbiased (docs/decisions.md); it needs a square half spp (reference_spp/2 = 1024 = 32²). A count the sampler would round is refused."
       reference_threads:
         type: integer
         minimum: 1
@@ -109,7 +109,7 @@ properties:
     default: {}
     description: Train/test split by viewpoint.
     properties:
-      test_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.3, description: Fraction of each train_test scene's views held out for testing (the seed's 210/700).}
+      test_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.3, description: Fraction of each train_test scene's views held out for testing (the poster's 210/700).}
   train:
     # Section owned by the SRd stage (workflow/rules/train.smk).
     type: object
@@ -142,7 +142,7 @@ properties:
           l1: {type: number, minimum: 0, description: Weight of the L1 of R,G,B.}
           chroma_l1: {type: number, minimum: 0, description: "Weight of the L1 of BT.709 U,V: the part of SRd that Final keeps."}
       kernel_size: {type: integer, minimum: 1, default: 5, description: Side of the kpcn head's per-pixel kernels (odd).}
-      epochs: {type: integer, minimum: 1, default: 20, description: Training epochs (validation and a checkpoint after each).}
+      epochs: {type: integer, minimum: 1, default: 14, description: "Training epochs (validation and a checkpoint after each). Default 14 × 110 steps: both models train side by side in about 12 minutes on 2 cores."}
       steps_per_epoch: {type: integer, minimum: 1, default: 110, description: "Optimizer steps per epoch."}
       batch_size: {type: integer, minimum: 1, default: 16, description: Crops per step.}
       crop: {type: integer, minimum: 16, default: 64, description: Side of the square training and validation crops in pixels; sets the MS-SSIM window and scales (see specdenoise.train.ms_ssim_settings).}
@@ -150,7 +150,7 @@ properties:
       val_views: {type: integer, minimum: 1, default: 1, description: "Training views per train_test scene held out (seeded) for per-epoch validation and for choosing designs (benchmarks/validate_designs.py); never test views."}
       exposure: {type: number, exclusiveMinimum: 0, default: 1.0, description: "Fixed factor of the color transform sign(x)·log1p(|x|·s), s = exposure × autoexposure; stored with the model."}
       autoexposure: {type: boolean, default: true, description: "Scale each image by OIDN's autoexposure (0.18 / geometric mean of 16-px block luminances) before the color curve, so that SRd does not depend on the render's absolute brightness; false: the fixed exposure alone."}
-      threads: {type: integer, minimum: 1, default: 2, description: Torch threads of the training job.}
+      threads: {type: integer, minimum: 1, default: 1, description: "Torch threads of one training job. The default run trains two models (srd, srd_poster) side by side on one thread each: torch's thread pool spin-waits, and two threads on a core shared with another job ran over 5× slower here (docs/decisions.md)."}
       infer_threads: {type: integer, minimum: 1, default: 1, description: onnxruntime threads of one per-view SRd denoising job.}
       tile: {type: integer, minimum: 16, default: 512, description: Tile side of SRd inference in pixels (bounds memory on large frames).}
       tile_overlap: {type: integer, minimum: 0, default: 32, description: Overlap of neighbouring inference tiles in pixels, blended with linear ramps (at most tile/2).}

@@ -79,6 +79,8 @@ groups:
   denoise_oidn: view_batch
   denoise_srd: view_batch
   compose: view_batch
+  compose_poster: view_batch
+  reference_mean: view_batch
   metrics_noisy: view_batch
   metrics_denoised: view_batch
   metrics_noise_floor: view_batch
