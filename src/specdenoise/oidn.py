@@ -67,10 +67,9 @@ def denoise_oidn(
     ``albedo`` and ``normal`` (H×W×3, optional, normal only with albedo, as in
     OIDN) are the aux features; ``source`` names the input in warnings. The
     seconds are the wall time of input preparation and OIDN, including OIDN's
-    one-time device setup but not the Python import (pyoidn imports torch when
-    it is installed: ~2 s here).
+    one-time device setup but not the Python import.
     """
-    import pyoidn
+    pyoidn = import_pyoidn()
 
     start = time.perf_counter()
 
@@ -89,6 +88,26 @@ def denoise_oidn(
         into_nonnegative_gamut(finite), **aux, hdr=True, clean_aux=False, quality=quality
     )
     return out, time.perf_counter() - start
+
+
+def import_pyoidn():
+    """pyoidn, imported without torch unless torch is loaded already.
+
+    pyoidn's ``utils`` tries ``import torch`` at import time for its optional tensor
+    support (≈ 2.5 s here); we pass NumPy arrays only, whose code path never uses it.
+    A ``None`` entry in ``sys.modules`` makes that import fail fast, as if torch were
+    not installed; the entry is removed again right after.
+    """
+    if "pyoidn" in sys.modules or "torch" in sys.modules:
+        import pyoidn
+
+        return pyoidn
+    sys.modules["torch"] = None
+    try:
+        import pyoidn
+    finally:
+        del sys.modules["torch"]
+    return pyoidn
 
 
 @dataclass(frozen=True)

@@ -248,3 +248,81 @@ def test_evaluation_outputs_and_report(smoke_run, repo, venv_env):
     assert (results / "summary.md").is_file()
     snakemake(repo, smoke_run, venv_env, "--report", str(results / "report.html"))
     assert (results / "report.html").stat().st_size > 10_000
+
+
+# Denoising must happen: SRd's and Final's chroma error (dual-reference, so the smoke
+# run's noisy 128-spp references do not mask it) at most 1/8 of the noisy input's.
+# Measured on the smoke run: 16-86x lower. The identity control below gets 1x.
+CHROMA_GAIN = 8.0
+
+
+def chroma_gains(smoke_run, repo, denoised_path) -> dict[str, float]:
+    """Noisy-input chroma error over the denoised image's, per test view."""
+    from specdenoise.metrics import image_metrics
+
+    cfg = smoke_config(repo)
+    spp = cfg["render"]["input_spp"]
+    gains = {}
+    for denoised in sorted((smoke_run / "results" / "denoised").glob("*/*/final.exr")):
+        scene, view = denoised.parent.parent.name, denoised.parent.name
+        base = smoke_run / "results" / "renders" / scene / view
+        ref = exr.read_rgb(base / "reference.exr")
+        halves = tuple(exr.read_rgb(base / f"reference_{h}.exr") for h in "ab")
+        noisy = exr.read_rgb(base / f"noisy_{spp}spp.exr")
+        image = exr.read_rgb(denoised_path(scene, view))
+        errors = [
+            image_metrics(x, ref, halves=halves)["chroma_relmse_dual"] for x in (noisy, image)
+        ]
+        gains[f"{scene}/{view}"] = errors[0] / errors[1]
+    return gains
+
+
+@pytest.mark.parametrize("method", ["srd", "final"])
+def test_srd_and_final_remove_most_of_the_color_noise(smoke_run, repo, method):
+    denoised = smoke_run / "results" / "denoised"
+    gains = chroma_gains(smoke_run, repo, lambda s, v: denoised / s / v / f"{method}.exr")
+    assert min(gains.values()) >= CHROMA_GAIN, gains
+
+
+def test_an_identity_srd_fails_the_color_noise_check(smoke_run, repo, tmp_path, monkeypatch):
+    """Mutation control: SRd replaced by 'return the noisy color' through the real CLI."""
+    from specdenoise.__main__ import main
+    from specdenoise.infer import SRd
+
+    monkeypatch.setattr(SRd, "denoise", lambda self, inputs, **kw: inputs["color"])
+    model = smoke_run / "results" / "models" / "srd" / "srd.onnx"
+    spp = smoke_config(repo)["render"]["input_spp"]
+
+    def identity_final(scene, view):
+        base = smoke_run / "results" / "renders" / scene / view
+        out = tmp_path / f"{scene}_{view}.exr"
+        argv = ["denoise", "--color", str(base / f"noisy_{spp}spp.exr"), "--aux"]
+        argv += [str(base / "aux.exr"), "--model", str(model), "--method", "srd"]
+        assert main([*argv, "--threads", "1", "--out", str(out)]) == 0
+        return out
+
+    gains = chroma_gains(smoke_run, repo, identity_final)
+    assert max(gains.values()) < CHROMA_GAIN, gains
+
+
+def test_denoise_final_imports_no_torch(smoke_run, repo, venv_env, tmp_path):
+    """The user's inference path (OIDN + SRd in onnxruntime + composition) never loads torch."""
+    import sys
+
+    base = smoke_run / "results" / "renders" / "dispersion" / "v001"
+    model = smoke_run / "results" / "models" / "srd" / "srd.onnx"
+    argv = ["denoise", "--color", str(base / "noisy_16spp.exr"), "--aux", str(base / "aux.exr")]
+    argv += ["--model", str(model), "--method", "final", "--out", str(tmp_path / "f.exr")]
+    code = (
+        "import sys; from specdenoise.__main__ import main; "
+        f"rc = main({argv!r}); print('TORCH' if 'torch' in sys.modules else 'NO-TORCH', rc)"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        check=False,
+        capture_output=True,
+        text=True,
+        env=venv_env,
+        timeout=300,
+    )
+    assert done.stdout.split()[-2:] == ["NO-TORCH", "0"], done.stderr[-2000:]

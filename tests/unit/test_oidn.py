@@ -1,7 +1,9 @@
-"""MCd (OIDN): sanitizing, the luminance-preserving gamut map, denoising, the CLI, OptiX probe."""
+"""OIDN: sanitizing, the luminance-preserving gamut map, denoising, the CLI, OptiX probe."""
 
 import logging
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -168,3 +170,29 @@ def test_optix_probe_answers_truthfully():
     assert bool(status) is status.available and status.reason
     if not os.path.exists("/dev/nvidiactl"):  # no NVIDIA driver: OptiX cannot be there
         assert not status and status.reason.startswith("not available on this machine")
+
+
+def test_denoise_cli_imports_no_torch(tmp_path, venv_env):
+    """The inference path (`specdenoise denoise --method oidn`) never loads torch."""
+    rgb = np.random.default_rng(0).uniform(0.0, 1.0, (12, 16, 3)).astype(np.float32)
+    exr.write_exr(tmp_path / "c.exr", exr.unstack(rgb, exr.COLOR))
+    code = (
+        "import sys; from specdenoise.__main__ import main; "
+        f"rc = main(['denoise', '--color', r'{tmp_path / 'c.exr'}', '--method', 'oidn', "
+        f"'--out', r'{tmp_path / 'o.exr'}', '--threads', '1']); "
+        "print('TORCH' if 'torch' in sys.modules else 'NO-TORCH', rc)"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        check=False,
+        capture_output=True,
+        text=True,
+        env=venv_env,
+        timeout=120,
+    )
+    assert done.stdout.split()[-2:] == ["NO-TORCH", "0"], done.stderr[-2000:]
+    import torch  # noqa: F401  (and torch still imports normally afterwards, in this process)
+
+    from specdenoise.oidn import denoise_oidn
+
+    assert np.all(np.isfinite(denoise_oidn(rgb)[0]))
