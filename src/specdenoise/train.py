@@ -189,10 +189,13 @@ def train(
     threads: int = 1,
     max_steps: int | None = None,
     progress: bool = True,
+    device: str = "cpu",
 ) -> dict:
     """Train (or resume) into ``out_dir``; returns the run summary. ``max_steps`` stops
-    early after that many steps in total (the run is then resumable, not finished)."""
+    early after that many steps in total (the run is then resumable, not finished).
+    ``device``: ``cpu``, ``cuda`` or ``auto`` (:func:`training_device`)."""
     torch.set_num_threads(max(1, threads))
+    device = training_device(device)
     out_dir = Path(out_dir)
     cfg = run_config(train_cfg, seed, spp, realizations, [str(v) for v in view_dirs])
     features, transform, tcfg = cfg["features"], cfg["transform"], cfg["training"]
@@ -213,13 +216,17 @@ def train(
     )
 
     torch.manual_seed(seed_for(seed, "train", "init"))
-    model = build_model(cfg["architecture"])
+    model = build_model(cfg["architecture"]).to(device)
     total = tcfg["epochs"] * tcfg["steps_per_epoch"]
     optimizer = torch.optim.Adam(model.parameters(), lr=tcfg["lr"])
     scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=tcfg["lr"], total_steps=total)
     step, history, epoch_sum = 0, [], 0.0
     checkpoint = out_dir / "checkpoint.pt"
-    state = torch.load(checkpoint, weights_only=False) if checkpoint.is_file() else None
+    state = (
+        torch.load(checkpoint, weights_only=False, map_location="cpu")
+        if checkpoint.is_file()
+        else None
+    )
     if state is not None and state["finished"]:
         # A finished run is not resumed: being asked again means its outputs are
         # stale (Snakemake reruns the job when inputs or settings changed).
@@ -254,6 +261,7 @@ def train(
     while step < stop:
         rng = np.random.default_rng(seed_for(seed, "train", "batch", step))
         x, y = sample_batch(train_views, features, tcfg["batch_size"], tcfg["crop"], rng)
+        x, y = x.to(device), y.to(device)
         loss = srd_loss(model(x), y, win, weights, tcfg["loss"])
         if not torch.isfinite(loss):
             raise SpecdenoiseError(f"training loss became {loss.item()} at step {step}")
@@ -268,7 +276,7 @@ def train(
         if step % tcfg["steps_per_epoch"] == 0:
             model.eval()
             with torch.no_grad():
-                vx, vy = centre_batch(val_views, tcfg["crop"])
+                vx, vy = (t.to(device) for t in centre_batch(val_views, tcfg["crop"]))
                 val_loss = srd_loss(model(vx), vy, win, weights, tcfg["loss"]).item()
             model.train()
             history.append(
@@ -301,9 +309,23 @@ def train(
         "finished": True,
         "validation_views": [Path(v).name for v in val_dirs],
     }
-    save_model(out_dir, model, summary)
+    save_model(out_dir, model.cpu(), summary)
     write_loss_curve(out_dir, history)
     return {**summary, "history": history}
+
+
+def training_device(name: str) -> torch.device:
+    """``cpu``; ``cuda`` (an error where torch sees no CUDA device); ``auto``: CUDA if any."""
+    if name not in ("cpu", "cuda", "auto"):
+        raise SpecdenoiseError(f"train.device must be cpu, cuda or auto, got {name!r}")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise SpecdenoiseError(
+            "train.device=cuda, but torch sees no CUDA device here (torch "
+            f"{torch.__version__}, CUDA build: {torch.version.cuda or 'none'})"
+        )
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    return torch.device(name)
 
 
 def save_model(out_dir: Path, model: UNet, record: dict) -> None:
@@ -341,7 +363,7 @@ def load_trained(model_dir: str | Path) -> tuple[UNet, dict]:
     model_dir = Path(model_dir)
     try:
         cfg = json.loads((model_dir / "config.json").read_text())
-        state = torch.load(model_dir / "model.pt", weights_only=False)
+        state = torch.load(model_dir / "model.pt", weights_only=False, map_location="cpu")
     except (OSError, json.JSONDecodeError) as exc:
         raise SpecdenoiseError(f"{model_dir}: not a trained SRd model folder ({exc})") from None
     model = build_model(cfg["architecture"])
@@ -367,6 +389,9 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, required=True, help="the config's root seed")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument(
+        "--device", choices=("cpu", "cuda", "auto"), default="cpu", help="training device"
+    )
+    p.add_argument(
         "--max-steps",
         type=int,
         default=None,
@@ -390,4 +415,5 @@ def run(args: argparse.Namespace) -> None:
         threads=args.threads,
         max_steps=args.max_steps,
         progress=not args.no_progress,
+        device=args.device,
     )

@@ -250,3 +250,15 @@ def test_the_poster_design_is_reproducible_by_name(views, tmp_path):
     assert summary["architecture"] == {"in_channels": 10, "head": "direct", "kernel_size": 5}
     assert summary["training"]["loss"] == {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 0.0}
     assert summary["guide"] is None
+
+
+def test_training_device_choice_is_explicit():
+    from specdenoise.train import training_device
+
+    assert training_device("cpu").type == "cpu"
+    assert training_device("auto").type == ("cuda" if torch.cuda.is_available() else "cpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(SpecdenoiseError, match="no CUDA device"):
+            training_device("cuda")
+    with pytest.raises(SpecdenoiseError, match="cpu, cuda or auto"):
+        training_device("tpu")

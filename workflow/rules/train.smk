@@ -24,11 +24,12 @@ rule train_srd:
         realizations=config["render"]["train_realizations"],
         seed=config["seed"],
         train=srd_train_config_json,
+        device=config["train"]["device"],
         model_dir=srd_model_dir,
     shell:
         "specdenoise train --views {params.views} --spp {params.spp}"
         " --realizations {params.realizations} --config '{params.train}' --seed {params.seed}"
-        " --threads {threads} --out {params.model_dir} > {log} 2>&1"
+        " --threads {threads} --device {params.device} --out {params.model_dir} > {log} 2>&1"
 
 
 rule export_srd:

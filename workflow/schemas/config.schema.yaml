@@ -150,6 +150,7 @@ properties:
       val_views: {type: integer, minimum: 1, default: 1, description: "Training views per train_test scene held out (seeded) for per-epoch validation and for choosing designs (benchmarks/validate_designs.py); never test views."}
       exposure: {type: number, exclusiveMinimum: 0, default: 1.0, description: "Fixed factor of the color transform sign(x)·log1p(|x|·s), s = exposure × autoexposure; stored with the model."}
       autoexposure: {type: boolean, default: true, description: "Scale each image by OIDN's autoexposure (0.18 / geometric mean of 16-px block luminances) before the color curve, so that SRd does not depend on the render's absolute brightness; false: the fixed exposure alone."}
+      device: {type: string, enum: [cpu, cuda, auto], default: cpu, description: "Training device: cpu; cuda (fails clearly where torch sees no CUDA device); auto: cuda where there is one. On a cluster, ask for a GPU in the SLURM profile's train_srd resources."}
       threads: {type: integer, minimum: 1, default: 1, description: "Torch threads of one training job. The default run trains two models (srd, srd_poster) side by side on one thread each: torch's thread pool spin-waits, and two threads on a core shared with another job ran over 5× slower here (docs/decisions.md)."}
       infer_threads: {type: integer, minimum: 1, default: 1, description: onnxruntime threads of one per-view SRd denoising job.}
       tile: {type: integer, minimum: 16, default: 512, description: Tile side of SRd inference in pixels (bounds memory on large frames).}

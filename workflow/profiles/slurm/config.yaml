@@ -55,7 +55,7 @@ default-resources:
 # Per-rule resources that depend on the cluster, not on the workflow.
 set-resources:
   # SRd training (workflow/rules/train.smk). On CPU nodes the rule's own threads,
-  # mem_mb and runtime apply. For a GPU node (when the config trains on a GPU),
+  # mem_mb and runtime apply. For a GPU node (config: train.device: cuda or auto),
   # uncomment the lines that fit your cluster: `gpu` (+ `gpu_model`) becomes
   # sbatch --gpus=[model:]N; or give the generic resource directly with slurm_extra.
   train_srd:
