@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import signal
 import sys
 
 from specdenoise.errors import SpecdenoiseError
@@ -37,6 +38,10 @@ def build_parser(stages: dict[str, str] = STAGES) -> argparse.ArgumentParser:
     return parser
 
 
+def terminated(signum, frame) -> None:
+    raise SystemExit(128 + signum)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     # Import only the requested stage's module when we can tell which it is.
@@ -47,6 +52,9 @@ def main(argv: list[str] | None = None) -> int:
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(levelname)s %(name)s: %(message)s",
     )
+    # SIGTERM (a scheduler's cancel, a killed workflow) unwinds like Ctrl-C, so the
+    # atomic writers (specdenoise.files.atomic_path) remove their temporary files.
+    signal.signal(signal.SIGTERM, terminated)
     try:
         args.func(args)
     except SpecdenoiseError as exc:

@@ -25,7 +25,7 @@ from specdenoise import color, exr
 from specdenoise.compose import DEFAULT_DOMAIN, DOMAINS, compose, require_same_size
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import autoexposure
-from specdenoise.files import atomic_path
+from specdenoise.files import atomic_path, check_output_paths
 from specdenoise.oidn import QUALITIES, denoise_oidn, set_threads
 from specdenoise.sanitize import sanitize
 
@@ -109,9 +109,13 @@ def write_outputs(
         return
     from matplotlib.image import imsave
 
-    with atomic_path(preview_path, suffix=".png") as tmp:
-        imsave(tmp, color.to_uint8(color.tonemap(rgb, exposure)), format="png")
-        exr.write_exr(out_path, channels, meta)
+    try:
+        with atomic_path(preview_path, suffix=".png") as tmp:
+            imsave(tmp, color.to_uint8(color.tonemap(rgb, exposure)), format="png")
+            exr.write_exr(out_path, channels, meta)
+    except OSError as exc:
+        reason = exr.write_error_reason(exc)
+        raise SpecdenoiseError(f"{preview_path}: cannot write ({reason})") from None
 
 
 def add_parser(sub) -> None:
@@ -197,6 +201,10 @@ def exposure_option(text: str) -> str | float:
 
 
 def run(args: argparse.Namespace) -> None:
+    check_output_paths(
+        {"--out": args.out, "--preview": args.preview},
+        {"--color": args.color, "--aux": args.aux, "--oidn": args.oidn, "--model": args.model},
+    )
     features = ("color",) + (OIDN_AUX if args.oidn_aux and args.method != "srd" else ())
     model = None
     if args.method in ("srd", "final"):

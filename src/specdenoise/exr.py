@@ -61,8 +61,18 @@ def write_exr(
     }
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     header.update({META_PREFIX + k: v for k, v in (metadata or {}).items()})
-    with atomic_path(path, suffix=".exr") as tmp:
-        OpenEXR.File(header, payload).write(str(tmp))
+    try:
+        with atomic_path(path, suffix=".exr") as tmp:
+            OpenEXR.File(header, payload).write(str(tmp))
+    except (OSError, RuntimeError) as exc:  # OpenEXR reports a full disk as RuntimeError
+        raise ExrError(f"{path}: cannot write ({write_error_reason(exc)})") from None
+
+
+def write_error_reason(exc: Exception) -> str:
+    """One line: the OS's words for an OSError (read-only, full, a directory …)."""
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
 
 
 def read_exr(path: str | os.PathLike) -> dict[str, np.ndarray]:

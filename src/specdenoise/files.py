@@ -54,3 +54,30 @@ def csv_text(rows, columns) -> str:
 
 def write_csv_atomic(path: str | os.PathLike, rows, columns) -> None:
     write_text_atomic(path, csv_text(rows, columns))
+
+
+def check_output_paths(outputs: dict[str, str | None], inputs: dict[str, str | None]) -> None:
+    """Refuse outputs that would destroy an input, collide, or cannot be files.
+
+    ``outputs`` and ``inputs`` map option names (``--out``) to paths (None: not given).
+    """
+    from specdenoise.errors import SpecdenoiseError
+
+    given_inputs = {opt: Path(p) for opt, p in inputs.items() if p}
+    seen: dict[Path, str] = {}
+    for option, value in outputs.items():
+        if value is None:
+            continue
+        if not str(value).strip():
+            raise SpecdenoiseError(f"{option}: empty path")
+        path = Path(value)
+        if path.is_dir():
+            raise SpecdenoiseError(f"{option} {path}: is a directory, not a file path")
+        for in_option, in_path in given_inputs.items():
+            if path.resolve() == in_path.resolve():
+                raise SpecdenoiseError(
+                    f"{option} {path}: is the {in_option} input; refusing to overwrite an input"
+                )
+        if path.resolve() in seen:
+            raise SpecdenoiseError(f"{option} {path}: is also {seen[path.resolve()]}")
+        seen[path.resolve()] = option

@@ -26,11 +26,12 @@ from pathlib import Path
 
 import numpy as np
 import onnxruntime as ort
-from onnxruntime.capi.onnxruntime_pybind11_state import Fail, InvalidProtobuf
+from onnxruntime.capi import onnxruntime_pybind11_state as ort_state
 
 from specdenoise.errors import SpecdenoiseError
-from specdenoise.features import color_inverse, network_input
+from specdenoise.features import color_inverse, input_channels, network_input
 from specdenoise.model import DOWNSAMPLING
+from specdenoise.sanitize import sanitize
 
 DEFAULT_TILE = 512
 DEFAULT_OVERLAP = 32
@@ -95,6 +96,53 @@ def tiled(fn, image: np.ndarray, tile: int, overlap: int) -> np.ndarray:
     return total / weight
 
 
+# What onnxruntime raises for a file it cannot load (zero bytes, not ONNX, bad graph).
+ORT_LOAD_ERRORS = (
+    ort_state.Fail,
+    ort_state.InvalidArgument,
+    ort_state.InvalidGraph,
+    ort_state.InvalidProtobuf,
+    ort_state.NoModel,
+    ort_state.NoSuchFile,
+    ort_state.NotImplemented,
+    ort_state.RuntimeException,
+)
+# Outputs with more non-finite values than this fraction are an error, not a warning.
+MAX_NONFINITE_OUTPUT = 1e-3
+
+
+def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> None:
+    """The model's graph and metadata agree with what inference will feed and expect:
+    one N×C×H×W input with C the features' channels and free H, W; one 3-channel output;
+    a color transform this code implements. Each problem is one error naming the file."""
+
+    def fail(problem: str):
+        raise SpecdenoiseError(f"{source}: not a usable SRd model: {problem}")
+
+    try:
+        channels = input_channels(meta["features"])
+    except SpecdenoiseError as exc:
+        fail(str(exc))
+    inputs, outputs = session.get_inputs(), session.get_outputs()
+    if len(inputs) != 1 or len(outputs) != 1:
+        fail(f"expected 1 input and 1 output, graph has {len(inputs)} and {len(outputs)}")
+    shape = inputs[0].shape
+    if len(shape) != 4 or shape[1] != channels:
+        fail(f"input shape {shape}; its features {meta['features']} need N×{channels}×H×W")
+    if any(isinstance(d, int) for d in shape[2:]):
+        fail(f"input shape {shape} has a fixed height/width; export it with dynamic axes")
+    out_shape = outputs[0].shape  # the exporter may leave its channel count symbolic
+    if len(out_shape) != 4 or (isinstance(out_shape[1], int) and out_shape[1] != 3):
+        fail(f"output shape {out_shape}; expected N×3×H×W (R,G,B)")
+    transform = meta["transform"]
+    if not isinstance(transform, dict) or transform.get("color") != "signed_log1p":
+        fail(f"unknown color transform {transform!r}")
+    for key in ("exposure", "color_max"):
+        value = transform.get(key)
+        if not isinstance(value, int | float) or not (0 < value < float("inf")):
+            fail(f"transform {key}={value!r}; expected a finite number > 0")
+
+
 class SRd:
     """A loaded SRd ONNX model (see the module docstring)."""
 
@@ -102,20 +150,29 @@ class SRd:
         self.session, self.source = session, source
         meta = session.get_modelmeta().custom_metadata_map
         try:
-            self.features = tuple(json.loads(meta["specdenoise:features"]))
-            self.transform = json.loads(meta["specdenoise:transform"])
-            self.architecture = json.loads(meta["specdenoise:architecture"])
+            parsed = {
+                key: json.loads(meta[f"specdenoise:{key}"])
+                for key in ("features", "transform", "architecture")
+            }
             self.guide = json.loads(meta.get("specdenoise:guide", "null"))
         except (KeyError, json.JSONDecodeError) as exc:
             raise SpecdenoiseError(
                 f"{source}: not an SRd model (metadata {exc} missing or broken)"
             ) from None
+        check_contract(session, parsed, source)
+        self.features = tuple(parsed["features"])
+        self.transform, self.architecture = parsed["transform"], parsed["architecture"]
         self.input_name = session.get_inputs()[0].name
 
     def run_network(self, x: np.ndarray) -> np.ndarray:
         """Transformed h×w×C input → transformed h×w×3 output."""
         batch = np.ascontiguousarray(x.transpose(2, 0, 1)[None], dtype=np.float32)
-        return self.session.run(None, {self.input_name: batch})[0][0].transpose(1, 2, 0)
+        out = self.session.run(None, {self.input_name: batch})[0]
+        if out.ndim != 4 or out.shape[1] != 3:
+            raise SpecdenoiseError(
+                f"{self.source}: the network returned shape {out.shape}, expected 1×3×H×W"
+            )
+        return out[0].transpose(1, 2, 0)
 
     def denoise(
         self,
@@ -125,6 +182,14 @@ class SRd:
     ) -> np.ndarray:
         x, scale = network_input(inputs, self.features, self.transform)
         y = tiled(self.run_network, x, tile, overlap)
+        bad = np.count_nonzero(~np.isfinite(y))
+        if bad > MAX_NONFINITE_OUTPUT * y.size:
+            raise SpecdenoiseError(
+                f"{self.source}: the network's output is {100 * bad / y.size:.2g} % non-finite "
+                f"(more than {100 * MAX_NONFINITE_OUTPUT:g} %); the model is broken"
+            )
+        if bad:
+            y = sanitize(y, f"{self.source} output")[0]
         return color_inverse(y, scale, self.transform["color_max"])
 
 
@@ -139,6 +204,7 @@ def load_srd(onnx_path: str | Path, threads: int = 0, optimization: str = "all")
     options.graph_optimization_level = OPTIMIZATION_LEVELS[optimization]
     try:
         session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-    except (InvalidProtobuf, Fail) as exc:
-        raise SpecdenoiseError(f"{path}: not a loadable ONNX model ({exc})") from None
+    except ORT_LOAD_ERRORS as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise SpecdenoiseError(f"{path}: not a loadable ONNX model ({reason})") from None
     return SRd(session, str(path))

@@ -229,14 +229,14 @@ def test_unreadable_and_missing_files(tmp_path, capsys):
     assert "none.exr: no such file" in line and not out.exists()
 
 
-def test_failed_preview_leaves_no_exr(tmp_path):
+def test_failed_preview_leaves_no_exr(tmp_path, capsys):
     _, color, _ = scene_channels()
     write_by_hand(tmp_path / "c.exr", color)
     out = tmp_path / "out.exr"
     (tmp_path / "blocked").write_text("a file where the preview's folder should be")
     argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn", "--out", str(out)]
-    with pytest.raises(OSError):
-        main([*argv, "--preview", str(tmp_path / "blocked" / "p.png")])
+    line = run_failing([*argv, "--preview", str(tmp_path / "blocked" / "p.png")], capsys)
+    assert "blocked/p.png: cannot write" in line
     assert not out.exists()
 
 
@@ -274,3 +274,104 @@ def test_help_lists_every_option(capsys):
     ):
         assert option in text
     assert "albedo.R" in text and "N.X" in text
+
+
+def snapshot(folder):
+    """Every file under ``folder`` with its bytes: inputs must stay, nothing may be left."""
+    return {p.relative_to(folder): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ({"--out": "c.exr"}, "is the --color input; refusing to overwrite an input"),
+        ({"--out": "a.exr", "--aux": "a.exr"}, "is the --aux input"),
+        ({"--preview": "c.exr"}, "is the --color input"),
+        ({"--preview": "out.exr"}, "--preview out.exr: is also --out"),
+        ({"--out": "folder"}, "is a directory, not a file path"),
+        ({"--out": ""}, "--out: empty path"),
+        ({"--out": "no/such/../../c.exr"}, "is the --color input"),
+    ],
+)
+def test_outputs_never_destroy_inputs(tmp_path, capsys, monkeypatch, case, message):
+    _, color, aux = scene_channels()
+    monkeypatch.chdir(tmp_path)
+    write_by_hand(tmp_path / "c.exr", {**color, **aux})
+    write_by_hand(tmp_path / "a.exr", aux)
+    (tmp_path / "folder").mkdir()
+    before = snapshot(tmp_path)
+    options = {"--color": "c.exr", "--method": "oidn", "--out": "out.exr"} | case
+    argv = ["denoise", *(x for kv in options.items() for x in kv)]
+    line = run_failing(argv, capsys)
+    assert message in line and "Traceback" not in line
+    assert snapshot(tmp_path) == before
+
+
+def test_unwritable_output_is_one_line_and_leaves_nothing(tmp_path, capsys):
+    """A write that the OS refuses (here: the output's folder is a file) is one line."""
+    _, color, _ = scene_channels()
+    write_by_hand(tmp_path / "c.exr", color)
+    (tmp_path / "blocker").write_text("a file where a folder should be")
+    before = snapshot(tmp_path)
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn"]
+    line = run_failing([*argv, "--out", str(tmp_path / "blocker" / "out.exr")], capsys)
+    assert "cannot write" in line or "Not a directory" in line or "File exists" in line
+    assert snapshot(tmp_path) == before
+
+
+def test_broken_model_files_are_one_line(tmp_path, capsys, onnx_path):
+    import onnx
+
+    _, color, aux = scene_channels()
+    write_by_hand(tmp_path / "c.exr", {**color, **aux})
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--out", str(tmp_path / "o.exr")]
+    (tmp_path / "empty.onnx").write_bytes(b"")
+    line = run_failing([*argv, "--model", str(tmp_path / "empty.onnx")], capsys)
+    assert "empty.onnx: not a loadable ONNX model" in line
+    # metadata that disagrees with the graph: one feature fewer than the input has channels
+    proto = onnx.load(str(onnx_path))
+    for entry in proto.metadata_props:
+        if entry.key == "specdenoise:features":
+            entry.value = '["color", "oidn", "albedo", "normal"]'
+    onnx.save(proto, str(tmp_path / "wrong.onnx"))
+    line = run_failing([*argv, "--model", str(tmp_path / "wrong.onnx")], capsys)
+    assert "wrong.onnx: not a usable SRd model: input shape" in line and "need N×12×H×W" in line
+    for entry in proto.metadata_props:
+        if entry.key == "specdenoise:features":
+            entry.value = '["color", "uv"]'
+    onnx.save(proto, str(tmp_path / "unknown.onnx"))
+    line = run_failing([*argv, "--model", str(tmp_path / "unknown.onnx")], capsys)
+    assert "unknown feature" in line
+    assert not (tmp_path / "o.exr").exists()
+
+
+def test_a_model_that_emits_nan_is_an_error_not_a_nan_image(tmp_path, capsys, onnx_path):
+    from specdenoise.infer import SRd
+
+    _, color, aux = scene_channels()
+    write_by_hand(tmp_path / "c.exr", {**color, **aux})
+    out = tmp_path / "o.exr"
+    broken = SRd.run_network
+
+    def nan_network(self, x):
+        return broken(self, x) * np.float32(np.nan)
+
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--model", str(onnx_path)]
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(SRd, "run_network", nan_network)
+        for method in ("srd", "final"):
+            line = run_failing([*argv, "--method", method, "--out", str(out)], capsys)
+            assert "non-finite" in line and "model is broken" in line
+    assert not out.exists()
+
+
+def test_exposure_must_be_finite_and_positive(tmp_path, capsys):
+    _, color, _ = scene_channels()
+    write_by_hand(tmp_path / "c.exr", color)
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn", "--out"]
+    for bad in ("inf", "0", "-1", "nan", "bright"):
+        with pytest.raises(SystemExit) as exit_info:
+            main([*argv, str(tmp_path / "o.exr"), "--exposure", bad])
+        assert exit_info.value.code == 2
+        assert "--exposure" in capsys.readouterr().err
+    assert not (tmp_path / "o.exr").exists()
