@@ -36,12 +36,22 @@ DEFAULTS = {
     "batch_size": 16,
     "crop": 64,
     "lr": 1e-3,
+    "grad_clip": 1.0,
     "val_views": 1,
     "exposure": 1.0,
     "autoexposure": True,
     "oidn_quality": "high",
 }
-TRAINING_KEYS = ("epochs", "steps_per_epoch", "batch_size", "crop", "lr", "val_views", "loss")
+TRAINING_KEYS = (
+    "epochs",
+    "steps_per_epoch",
+    "batch_size",
+    "crop",
+    "lr",
+    "grad_clip",
+    "val_views",
+    "loss",
+)
 # The config keys a design sets; the config may override each.
 DESIGN_KEYS = ("features", "head", "loss")
 

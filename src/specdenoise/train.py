@@ -267,6 +267,8 @@ def train(
             raise SpecdenoiseError(f"training loss became {loss.item()} at step {step}")
         optimizer.zero_grad()
         loss.backward()
+        if tcfg["grad_clip"]:
+            torch.nn.utils.clip_grad_norm_(model.parameters(), tcfg["grad_clip"])
         optimizer.step()
         scheduler.step()
         step += 1

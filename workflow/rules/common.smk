@@ -3,6 +3,7 @@
 import json
 import math
 import os
+import sys
 
 from snakemake.utils import validate
 
@@ -13,6 +14,10 @@ from specdenoise.seeds import seed_for
 from specdenoise.views import scene_cameras, view_index, view_name
 
 validate(config, schema="../schemas/config.schema.yaml")
+
+# Rules call the `specdenoise` CLI installed beside the Python that runs Snakemake, so
+# `.venv/bin/snakemake ...` works without activating the environment.
+os.environ["PATH"] = os.pathsep.join([os.path.dirname(sys.executable), os.environ["PATH"]])
 
 RESULTS = "results"
 RENDERS = f"{RESULTS}/renders/{{scene}}/{{view}}"
