@@ -1,5 +1,7 @@
 import os
 import pathlib
+import subprocess
+import sys
 
 import pytest
 
@@ -17,3 +19,27 @@ def venv_env() -> dict:
     env = dict(os.environ)
     env["PATH"] = f"{REPO / '.venv' / 'bin'}{os.pathsep}{env.get('PATH', '')}"
     return env
+
+
+@pytest.fixture(scope="session")
+def cli_loads_torch(venv_env):
+    """Run `specdenoise ARGV...` in a fresh Python; return (exit code, whether torch got loaded)."""
+
+    def run(argv: list[str]) -> tuple[int, bool]:
+        code = (
+            "import sys; from specdenoise.__main__ import main; "
+            f"rc = main({argv!r}); print('TORCH' if 'torch' in sys.modules else 'NO-TORCH', rc)"
+        )
+        done = subprocess.run(
+            [sys.executable, "-c", code],
+            check=False,
+            capture_output=True,
+            text=True,
+            env=venv_env,
+            timeout=300,
+        )
+        words = done.stdout.split()
+        assert len(words) >= 2, done.stderr[-2000:]
+        return int(words[-1]), words[-2] == "TORCH"
+
+    return run

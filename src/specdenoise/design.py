@@ -10,13 +10,14 @@ from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import DEFAULT_FEATURES, POSTER_FEATURES, check_features
 
 # A design fixes what the network sees, how it predicts and what it is trained for;
-# the config's ``features``, ``head`` and ``loss`` keys override single parts of it.
+# the config's ``features``, ``head``, ``loss`` and ``lr`` keys override single parts.
 DESIGNS = {
     # The published design: noisy color + aux, full RGB out, 0.8·(1 − MS-SSIM) + 0.2·L1.
     "poster": {
         "features": list(POSTER_FEATURES),
         "head": "direct",
         "loss": {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 0.0},
+        "lr": 1e-3,
     },
     # Chosen on validation views (docs/decisions.md): OIDN's output as an extra input,
     # a correction to it as output, and the loss on the chroma that Final keeps.
@@ -24,6 +25,8 @@ DESIGNS = {
         "features": list(DEFAULT_FEATURES),
         "head": "residual",
         "loss": {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 1.0},
+        # At 1e-3 it diverged at the one-cycle peak, with or without clipping.
+        "lr": 3e-4,
     },
 }
 # The schema's defaults (workflow/schemas/config.schema.yaml, section ``train``);
@@ -35,7 +38,6 @@ DEFAULTS = {
     "steps_per_epoch": 110,
     "batch_size": 16,
     "crop": 64,
-    "lr": 1e-3,
     "grad_clip": 1.0,
     "val_views": 1,
     "exposure": 1.0,
@@ -53,7 +55,7 @@ TRAINING_KEYS = (
     "loss",
 )
 # The config keys a design sets; the config may override each.
-DESIGN_KEYS = ("features", "head", "loss")
+DESIGN_KEYS = ("features", "head", "loss", "lr")
 
 
 def resolve_design(train_cfg: dict) -> dict:

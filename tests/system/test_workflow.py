@@ -305,24 +305,10 @@ def test_an_identity_srd_fails_the_color_noise_check(smoke_run, repo, tmp_path, 
     assert max(gains.values()) < CHROMA_GAIN, gains
 
 
-def test_denoise_final_imports_no_torch(smoke_run, repo, venv_env, tmp_path):
+def test_denoise_final_imports_no_torch(smoke_run, tmp_path, cli_loads_torch):
     """The user's inference path (OIDN + SRd in onnxruntime + composition) never loads torch."""
-    import sys
-
     base = smoke_run / "results" / "renders" / "dispersion" / "v001"
     model = smoke_run / "results" / "models" / "srd" / "srd.onnx"
     argv = ["denoise", "--color", str(base / "noisy_16spp.exr"), "--aux", str(base / "aux.exr")]
     argv += ["--model", str(model), "--method", "final", "--out", str(tmp_path / "f.exr")]
-    code = (
-        "import sys; from specdenoise.__main__ import main; "
-        f"rc = main({argv!r}); print('TORCH' if 'torch' in sys.modules else 'NO-TORCH', rc)"
-    )
-    done = subprocess.run(
-        [sys.executable, "-c", code],
-        check=False,
-        capture_output=True,
-        text=True,
-        env=venv_env,
-        timeout=300,
-    )
-    assert done.stdout.split()[-2:] == ["NO-TORCH", "0"], done.stderr[-2000:]
+    assert cli_loads_torch(argv) == (0, False)

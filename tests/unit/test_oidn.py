@@ -2,8 +2,6 @@
 
 import logging
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -172,27 +170,13 @@ def test_optix_probe_answers_truthfully():
         assert not status and status.reason.startswith("not available on this machine")
 
 
-def test_denoise_cli_imports_no_torch(tmp_path, venv_env):
+def test_denoise_cli_imports_no_torch(tmp_path, cli_loads_torch):
     """The inference path (`specdenoise denoise --method oidn`) never loads torch."""
     rgb = np.random.default_rng(0).uniform(0.0, 1.0, (12, 16, 3)).astype(np.float32)
     exr.write_exr(tmp_path / "c.exr", exr.unstack(rgb, exr.COLOR))
-    code = (
-        "import sys; from specdenoise.__main__ import main; "
-        f"rc = main(['denoise', '--color', r'{tmp_path / 'c.exr'}', '--method', 'oidn', "
-        f"'--out', r'{tmp_path / 'o.exr'}', '--threads', '1']); "
-        "print('TORCH' if 'torch' in sys.modules else 'NO-TORCH', rc)"
-    )
-    done = subprocess.run(
-        [sys.executable, "-c", code],
-        check=False,
-        capture_output=True,
-        text=True,
-        env=venv_env,
-        timeout=120,
-    )
-    assert done.stdout.split()[-2:] == ["NO-TORCH", "0"], done.stderr[-2000:]
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn"]
+    argv += ["--out", str(tmp_path / "o.exr"), "--threads", "1"]
+    assert cli_loads_torch(argv) == (0, False)
     import torch  # noqa: F401  (and torch still imports normally afterwards, in this process)
-
-    from specdenoise.oidn import denoise_oidn
 
     assert np.all(np.isfinite(denoise_oidn(rgb)[0]))

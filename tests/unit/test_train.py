@@ -8,7 +8,7 @@ import pytest
 import pytorch_msssim
 import torch
 
-from specdenoise.design import DEFAULTS, DESIGNS
+from specdenoise.design import DEFAULTS, DESIGN_KEYS, DESIGNS
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.exr import ExrError, write_exr
 from specdenoise.features import DEFAULT_FEATURES
@@ -147,7 +147,7 @@ def test_defaults_are_the_schemas(repo):
     ours = {k: v for k, v in DEFAULTS.items() if k != "oidn_quality"}
     assert {k: schema_defaults[k] for k in ours} == ours
     # Keys a design sets have no schema default: the design supplies them.
-    assert not {"features", "head", "loss"} & set(schema_defaults)
+    assert not set(DESIGN_KEYS) & set(schema_defaults)
 
 
 def test_training_writes_the_model_folder(views, tmp_path):

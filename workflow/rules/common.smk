@@ -7,7 +7,7 @@ import sys
 
 from snakemake.utils import validate
 
-from specdenoise.design import aux_features, needs_oidn_guide
+from specdenoise.design import DESIGN_KEYS, aux_features, needs_oidn_guide
 from specdenoise.render import check_sample_count
 from specdenoise.scenes import get_scene
 from specdenoise.seeds import seed_for
@@ -149,7 +149,7 @@ def srd_train_config(model):
     """The train section a model is trained with (its loss, features, head by design)."""
     cfg = dict(config["train"], oidn_quality=config["denoise"]["oidn_quality"])
     if model == "srd_poster":
-        cfg = {k: v for k, v in cfg.items() if k not in ("features", "head", "loss")}
+        cfg = {k: v for k, v in cfg.items() if k not in DESIGN_KEYS}
         cfg["design"] = "poster"
     return cfg
 

@@ -146,7 +146,7 @@ properties:
       steps_per_epoch: {type: integer, minimum: 1, default: 110, description: "Optimizer steps per epoch."}
       batch_size: {type: integer, minimum: 1, default: 16, description: Crops per step.}
       crop: {type: integer, minimum: 16, default: 64, description: Side of the square training and validation crops in pixels; sets the MS-SSIM window and scales (see specdenoise.train.ms_ssim_settings).}
-      lr: {type: number, exclusiveMinimum: 0, default: 0.001, description: Peak learning rate of Adam's one-cycle schedule.}
+      lr: {type: number, exclusiveMinimum: 0, description: "Peak learning rate of Adam's one-cycle schedule (default: the design's; guided 3e-4, poster 1e-3)."}
       grad_clip: {type: number, minimum: 0, default: 1.0, description: "Largest gradient norm of a step (torch clip_grad_norm_); 0 turns clipping off. Without it the guided design diverged at the one-cycle peak of the default run (docs/decisions.md)."}
       val_views: {type: integer, minimum: 1, default: 1, description: "Training views per train_test scene held out (seeded) for per-epoch validation and for choosing designs (benchmarks/validate_designs.py); never test views."}
       exposure: {type: number, exclusiveMinimum: 0, default: 1.0, description: "Fixed factor of the color transform sign(x)·log1p(|x|·s), s = exposure × autoexposure; stored with the model."}
