@@ -262,3 +262,20 @@ def test_training_device_choice_is_explicit():
             training_device("cuda")
     with pytest.raises(SpecdenoiseError, match="cpu, cuda or auto"):
         training_device("tpu")
+
+
+def test_training_is_deterministic_across_processes(views, tmp_path, venv_env):
+    """Two `specdenoise train` processes on the same data and seed: identical weights."""
+    import subprocess
+    import sys
+
+    for name in ("a", "b"):
+        cmd = [sys.executable, "-m", "specdenoise", "train", "--views", *views, "--spp", "4"]
+        cmd += ["--realizations", "2", "--config", json.dumps(CONFIG), "--seed", "3"]
+        cmd += ["--threads", "1", "--no-progress", "--out", str(tmp_path / name)]
+        subprocess.run(cmd, check=True, env=venv_env, capture_output=True, timeout=300)
+    a, b = weights(tmp_path / "a"), weights(tmp_path / "b")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert (tmp_path / "a" / "config.json").read_bytes() == (
+        tmp_path / "b" / "config.json"
+    ).read_bytes()
