@@ -198,11 +198,15 @@ def test_denoise_cli_srd_method(onnx_path, tmp_path, capsys):
     np.testing.assert_allclose(
         read_rgb(tmp_path / "out.exr"), load_srd(onnx_path).denoise(inputs), rtol=1e-6
     )
-    # An aux file without the normal channels: a one-line error naming file and channels.
+    # An aux file without the normal channels: a one-line error naming file and channels,
+    # and nothing written (a fresh output path: the first run's output already exists).
     del aux["N.X"]
     write_exr(tmp_path / "aux.exr", aux)
+    argv[argv.index("--out") + 1] = str(tmp_path / "out2.exr")
     assert main(argv) == 2
-    assert "aux.exr" in capsys.readouterr().err and not (tmp_path / "out2.exr").exists()
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "aux.exr" in err and "N.X" in err
+    assert not (tmp_path / "out2.exr").exists()
 
 
 def test_not_a_model_file(tmp_path):
