@@ -19,8 +19,8 @@ scenes:
     exposure: 0.7
   metals:
     views: {count: 10}
-    # Rough metals converge fast: at 2048 spp two references differ 13x less than a 64-spp render.
-    reference_spp: 1152  # two stratified halves of 576 = 24²
+    # Halves of 1024 spp: a square (stratified) and a power of two (bit-reproducible on 2 threads).
+    reference_spp: 2048
   thin_film:
     views: {count: 10}
     exposure: 2.5

@@ -21,7 +21,7 @@ scenes:
     exposure: 0.7
   metals:
     views: {count: 47}
-    reference_spp: 16200  # two stratified halves of 8100 = 90²
+    reference_spp: 8192  # two stratified halves of 4096 = 64²
   thin_film:
     views: {count: 47}
     exposure: 2.5

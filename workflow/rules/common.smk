@@ -56,11 +56,21 @@ def _check_config():
                 f"config: scene {scene}: reference_spp={reference_spp_of(scene)} must be even "
                 "(the reference is the mean of two independent halves)"
             )
+        half = reference_spp_of(scene) // 2
         check_sample_count(
             config["render"]["reference_sampler"],
-            reference_spp_of(scene) // 2,
+            half,
             f"config: scene {scene}: half of reference_spp",
         )
+        if config["render"]["reference_threads"] > 1 and half & (half - 1):
+            # Measured: 576 and 600 spp on 2 threads differ between runs in the last
+            # bits; 512 and 1024 are bit-identical (work split across threads).
+            print(
+                f"config: warning: scene {scene}: reference halves of {half} spp on "
+                f"{config['render']['reference_threads']} threads are not bit-reproducible; "
+                "use a power of two",
+                file=sys.stderr,
+            )
 
 
 _check_config()
