@@ -9,6 +9,11 @@ from __future__ import annotations
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import DEFAULT_FEATURES, POSTER_FEATURES, check_features
 
+# The U-Net's encoder widths (≈ ×4/3 per level) and what its four 2×2 pools need the
+# image size to divide by (specdenoise.model pads to it; inference tiles align to it).
+ENCODER_CHANNELS = (32, 43, 57, 76, 101)
+DOWNSAMPLING = 2 ** (len(ENCODER_CHANNELS) - 1)
+
 # A design fixes what the network sees, how it predicts and what it is trained for;
 # the config's ``features``, ``head``, ``loss`` and ``lr`` keys override single parts.
 DESIGNS = {

@@ -28,9 +28,9 @@ import numpy as np
 import onnxruntime as ort
 from onnxruntime.capi import onnxruntime_pybind11_state as ort_state
 
+from specdenoise.design import DOWNSAMPLING
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import color_inverse, input_channels, network_input
-from specdenoise.model import DOWNSAMPLING
 from specdenoise.sanitize import sanitize
 
 DEFAULT_TILE = 512

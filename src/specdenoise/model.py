@@ -24,11 +24,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from specdenoise.design import DOWNSAMPLING, ENCODER_CHANNELS
 from specdenoise.errors import SpecdenoiseError
 
-ENCODER_CHANNELS = (32, 43, 57, 76, 101)
 HEADS = ("direct", "kpcn", "residual")
-DOWNSAMPLING = 2 ** (len(ENCODER_CHANNELS) - 1)
 
 
 class Conv(nn.Sequential):

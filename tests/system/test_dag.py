@@ -12,7 +12,7 @@ BASE = {
     "render": {
         "spp_ladder": [4, 16, 64],
         "input_spp": 16,
-        "reference_spp": 64,
+        "reference_spp": 128,  # two stratified halves of 64 = 8²
         "aux_spp": 2,
         "train_realizations": 3,
     },

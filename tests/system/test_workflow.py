@@ -132,11 +132,14 @@ def test_deleting_one_render_reruns_only_that_render(smoke_run, repo, venv_env):
 
 
 def test_same_config_gives_byte_identical_renders(smoke_run, repo, venv_env, tmp_path):
+    """Every render of a second, separate run is byte-identical to the smoke run's (the
+    reference means, made from these halves, are checked in test_renders_have_...)."""
     snakemake(repo, tmp_path, venv_env, "--until", *RENDER_RULES)
-    first = sorted((smoke_run / "results" / "renders").rglob("*.exr"))
+    renders = smoke_run / "results" / "renders"
+    first = sorted(p for p in renders.rglob("*.exr") if p.name != "reference.exr")
     second = sorted((tmp_path / "results" / "renders").rglob("*.exr"))
     assert [p.relative_to(smoke_run) for p in first] == [p.relative_to(tmp_path) for p in second]
-    for a, b in zip(first, second):
+    for a, b in zip(first, second, strict=True):
         assert a.read_bytes() == b.read_bytes(), a
 
 
@@ -171,6 +174,14 @@ def test_lint_and_format_are_clean(repo, venv_env):
         (
             {"render": {"spp_ladder": [4, 16], "input_spp": 8}},
             "render.input_spp=8 is not in render.spp_ladder",
+        ),
+        (
+            {"render": {"spp_ladder": [4, 16], "input_spp": 16, "reference_spp": 100}},
+            "half of reference_spp=50: the stratified sampler would render 64 samples",
+        ),
+        (
+            {"render": {"spp_ladder": [4, 16], "input_spp": 16, "reference_spp": 129}},
+            "reference_spp=129 must be even",
         ),
     ],
 )

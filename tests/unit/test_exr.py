@@ -47,7 +47,7 @@ def test_failed_write_leaves_nothing_behind(tmp_path, monkeypatch):
         raise RuntimeError("disk full")
 
     monkeypatch.setattr(OpenEXR, "File", broken)
-    with pytest.raises(RuntimeError):
+    with pytest.raises(exr.ExrError, match=r"x.exr: cannot write \(disk full\)"):
         exr.write_exr(tmp_path / "x.exr", {"R": np.zeros((2, 2))})
     assert list(tmp_path.iterdir()) == []
 

@@ -17,7 +17,9 @@ validate(config, schema="../schemas/config.schema.yaml")
 
 # Rules call the `specdenoise` CLI installed beside the Python that runs Snakemake, so
 # `.venv/bin/snakemake ...` works without activating the environment.
-os.environ["PATH"] = os.pathsep.join([os.path.dirname(sys.executable), os.environ["PATH"]])
+shell.prefix(
+    f"set -euo pipefail; export PATH='{os.path.dirname(sys.executable)}':\"$PATH\"; "
+)
 
 RESULTS = "results"
 RENDERS = f"{RESULTS}/renders/{{scene}}/{{view}}"
