@@ -116,3 +116,17 @@ def test_every_view_gets_two_reference_halves_and_their_mean(repo, venv_env, tmp
     assert sum(rule == "reference_mean" for rule, _ in jobs) == 3
     # and a guided SRd's test-view denoising waits for OIDN's output of the same view
     assert Counter(rule for rule, _ in jobs)["denoise_srd"] == 2  # srd + srd_poster, 1 test view
+
+
+def test_paper_config_submission_count_is_the_documented_one(repo):
+    """docs/cluster.md and the README state the paper config's SLURM submissions."""
+    import sys
+
+    sys.path.insert(0, str(repo / "tests" / "system" / "slurm"))
+    from submissions import count_submissions, dry_run
+
+    total = sum(
+        count_submissions(dry_run(["--configfile", str(repo / "config" / "paper.yaml")])).values()
+    )
+    assert f"**{total}**" in (repo / "docs" / "cluster.md").read_text()
+    assert f"**{total} SLURM submissions**" in (repo / "README.md").read_text()

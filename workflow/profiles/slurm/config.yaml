@@ -80,7 +80,9 @@ groups:
   denoise_srd: view_batch
   compose: view_batch
   compose_poster: view_batch
-  reference_mean: view_batch
+  # The mean of each view's two reference halves (a second each); its own group:
+  # in view_batch it would feed training, which feeds view_batch again (a cycle).
+  reference_mean: mean_batch
   metrics_noisy: view_batch
   metrics_denoised: view_batch
   metrics_noise_floor: view_batch
@@ -91,3 +93,4 @@ groups:
 group-components:
   render_batch: 40
   view_batch: 20
+  mean_batch: 40
