@@ -40,6 +40,7 @@ from specdenoise.infer import load_srd
 from specdenoise.metrics import image_metrics, psnr_from_mse
 from specdenoise.stats import paired_gain
 from specdenoise.train import split_validation, train
+from specdenoise.views import view_name
 
 log = logging.getLogger("validate_designs")
 
@@ -105,12 +106,18 @@ def scope_gain(views: list[dict], a: str, b: str, metric: str = "mse") -> str:
     return paired_gain(tiles_a, tiles_b).text()
 
 
-def summarize(name: str, scored: dict[str, dict]) -> list[str]:
-    """Markdown lines: one row per scope (each scene, then all views)."""
+def summarize(name: str, scored: dict[str, dict], training_scenes: set[str]) -> list[str]:
+    """Markdown lines: one row per scope (each scene, then all views of the scenes that
+    are also tested; a training-only scene's view has its own row only)."""
     scenes = sorted({key.split("/")[0] for key in scored})
     lines = []
     for scope in [*scenes, "all"]:
-        views = [m for key, m in scored.items() if scope in ("all", key.split("/")[0])]
+        views = [
+            m
+            for key, m in scored.items()
+            if scope == key.split("/")[0]
+            or (scope == "all" and key.split("/")[0] not in training_scenes)
+        ]
         chroma_dual = "–"
         if "chroma_relmse_dual" in views[0]["srd"]:
             chroma_dual = (
@@ -165,10 +172,15 @@ def main() -> None:
     seed, render = config["seed"], config["render"]
     spp, realizations = render["input_spp"], render["train_realizations"]
     split = json.loads((Path(args.results) / "split.json").read_text())["scenes"]
+    train_views = {scene: split[scene]["train"] for scene in split}
+    training_scenes = {s for s, c in config["scenes"].items() if c.get("usage") == "training"}
+    for scene in training_scenes:  # train-only (procedural) scenes: all their views
+        count = config["scenes"][scene]["views"]["count"]
+        train_views[scene] = [view_name(i) for i in range(count)]
     view_dirs = [
         str(Path(args.results) / "renders" / scene / view)
-        for scene in sorted(split)
-        for view in split[scene]["train"]
+        for scene in sorted(train_views)
+        for view in train_views[scene]
     ]
     _, val_dirs = split_validation(view_dirs, train_cfg.get("val_views", 1), seed)
     log.info("validation views: %s", val_dirs)
@@ -176,7 +188,7 @@ def main() -> None:
         f"{Path(v).parent.name}/{Path(v).name}": load_validation_view(Path(v), spp)
         for v in val_dirs
     }
-    exposures = {s: config["scenes"][s].get("exposure", 1.0) for s in split}
+    exposures = {s: config["scenes"][s].get("exposure", 1.0) for s in train_views}
     domain = config.get("denoise", {}).get("compose_domain", "display")
 
     lines = list(HEADER)
@@ -194,7 +206,8 @@ def main() -> None:
             key: denoise_view(model, view, exposures[key.split("/")[0]], domain)
             for key, view in views.items()
         }
-        alpha = fit_global_blend(denoised, views, exposures)
+        tested = {k: v for k, v in denoised.items() if k.split("/")[0] not in training_scenes}
+        alpha = fit_global_blend(tested, views, exposures)
         for key, images in denoised.items():
             images["blend"] = blend(images, alpha, exposures[key.split("/")[0]])
         scored = {
@@ -206,7 +219,7 @@ def main() -> None:
             }
             for key, images in denoised.items()
         }
-        lines += summarize(f"{name} (blend α = {alpha:.2f})", scored)
+        lines += summarize(f"{name} (blend α = {alpha:.2f})", scored, training_scenes)
         print("\n".join(lines), flush=True)
     out = Path(args.out) / "designs.md"
     out.write_text("\n".join(lines) + "\n")

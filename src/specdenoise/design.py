@@ -9,8 +9,9 @@ from __future__ import annotations
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import DEFAULT_FEATURES, POSTER_FEATURES, check_features
 
-# The U-Net's encoder widths (≈ ×4/3 per level) and what its four 2×2 pools need the
-# image size to divide by (specdenoise.model pads to it; inference tiles align to it).
+# The poster's U-Net encoder widths (Chaitanya et al. 2017: ≈ ×4/3 per level) and what
+# its four 2×2 pools need the image size to divide by (specdenoise.model pads to it;
+# inference tiles align to it). A design may choose other widths, never other levels.
 ENCODER_CHANNELS = (32, 43, 57, 76, 101)
 DOWNSAMPLING = 2 ** (len(ENCODER_CHANNELS) - 1)
 
@@ -23,6 +24,7 @@ DESIGNS = {
         "head": "direct",
         "loss": {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 0.0},
         "lr": 1e-3,
+        "widths": list(ENCODER_CHANNELS),
     },
     # Chosen on validation views (docs/decisions.md): OIDN's output as an extra input,
     # a correction to it as output, and the loss on the chroma that Final keeps.
@@ -32,6 +34,7 @@ DESIGNS = {
         "loss": {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 1.0},
         # At 1e-3 it diverged at the one-cycle peak, with or without clipping.
         "lr": 3e-4,
+        "widths": list(ENCODER_CHANNELS),
     },
 }
 # The schema's defaults (workflow/schemas/config.schema.yaml, section ``train``);
@@ -60,7 +63,7 @@ TRAINING_KEYS = (
     "loss",
 )
 # The config keys a design sets; the config may override each.
-DESIGN_KEYS = ("features", "head", "loss", "lr")
+DESIGN_KEYS = ("features", "head", "loss", "lr", "widths")
 
 
 def resolve_design(train_cfg: dict) -> dict:
@@ -71,6 +74,11 @@ def resolve_design(train_cfg: dict) -> dict:
     design = DESIGNS[cfg["design"]]
     cfg = {**design, **cfg, "loss": {**design["loss"], **cfg.get("loss", {})}}
     check_features(cfg["features"])
+    widths = cfg["widths"]
+    if len(widths) != len(ENCODER_CHANNELS) or any(int(w) != w or w < 1 for w in widths):
+        raise SpecdenoiseError(
+            f"train.widths must be {len(ENCODER_CHANNELS)} positive integers, got {widths}"
+        )
     if cfg["head"] == "residual" and "oidn" not in cfg["features"]:
         raise SpecdenoiseError("train.head 'residual' needs the 'oidn' feature (its guide)")
     return cfg

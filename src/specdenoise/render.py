@@ -80,11 +80,16 @@ def build_scene_dict(
     seed: int,
     role: str,
     sampler: str = "independent",
+    variation: int = 0,
 ) -> dict:
-    """The full Mitsuba scene dict (scene content + sensor + integrator) for one render."""
+    """The full Mitsuba scene dict (scene content + sensor + integrator) for one render;
+    ``variation`` picks the scene of a procedural family (0 for the others)."""
     scene = get_scene(scene_name)
+    if variation and not scene.procedural:
+        raise SpecdenoiseError(f"scene {scene_name} is not procedural: variation must be 0")
     mi = mitsuba(AUX_VARIANT if role == "aux" else scene.variant)
-    content = scene.build("aux" if role == "aux" else "spectral")
+    mode = "aux" if role == "aux" else "spectral"
+    content = scene.build(mode, variation) if scene.procedural else scene.build(mode)
     sensor = {
         "type": "perspective",
         "fov": camera.fov,
@@ -114,6 +119,7 @@ def render(
     role: str,
     threads: int = 0,
     sampler: str = "independent",
+    variation: int = 0,
 ):
     """Render and return ``(channels, seconds, variant)``; ``seconds`` excludes scene loading."""
     if role not in ROLES:
@@ -123,7 +129,9 @@ def render(
     check_sample_count(sampler, spp)
     if spp < 1 or width < 1 or height < 1:
         raise SpecdenoiseError(f"spp, width and height must be >= 1 (got {spp}, {width}, {height})")
-    scene_dict = build_scene_dict(scene_name, camera, width, height, spp, seed, role, sampler)
+    scene_dict = build_scene_dict(
+        scene_name, camera, width, height, spp, seed, role, sampler, variation
+    )
     import drjit as dr
     import mitsuba as mi
 
@@ -184,6 +192,12 @@ def add_parser(sub) -> None:
         default="independent",
         help="Mitsuba sampler (default: independent)",
     )
+    p.add_argument(
+        "--variation",
+        type=int,
+        default=0,
+        help="seed of a procedural scene's variation (each view its own scene; default 0)",
+    )
     p.add_argument("--threads", type=int, default=0, help="render threads (0: all cores)")
     p.add_argument("--out", required=True, help="output EXR path")
     p.set_defaults(func=run)
@@ -204,6 +218,7 @@ def run(args: argparse.Namespace) -> None:
         args.role,
         args.threads,
         args.sampler,
+        args.variation,
     )
     # No timings in the header: the same config must give byte-identical files
     # (run times are in the log and in Snakemake's benchmark TSVs).
@@ -215,6 +230,8 @@ def run(args: argparse.Namespace) -> None:
         "sampler": args.sampler,
         "variant": variant,
     }
+    if args.variation:
+        meta["variation"] = args.variation
     exr.write_exr(args.out, channels, meta)
     log.info(
         "%s %s %d spp in %.3f s (%s) -> %s",

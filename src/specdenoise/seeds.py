@@ -14,6 +14,7 @@ ROLES = {
     "split": 4,
     "views": 5,
     "train": 6,
+    "variation": 7,
 }
 
 

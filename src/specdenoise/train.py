@@ -120,6 +120,7 @@ def run_config(train_cfg: dict, seed: int, spp: int, realizations: int, views: l
         "in_channels": input_channels(features),
         "head": cfg["head"],
         "kernel_size": cfg["kernel_size"],
+        "widths": [int(w) for w in cfg["widths"]],
     }
     if cfg["head"] == "residual":
         architecture["guide_offset"] = channel_offset(features, "oidn")

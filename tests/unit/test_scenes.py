@@ -5,12 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from specdenoise.errors import SpecdenoiseError
 from specdenoise.render import render
 from specdenoise.scenes import SCENES, get_scene
 from specdenoise.variant import mitsuba
 from specdenoise.views import scene_cameras
 
-LIBRARY = ("cornell_lamp", "dispersion", "metals", "thin_film")
+LIBRARY = ("cornell_lamp", "dispersion", "metals", "random_rooms", "thin_film")
 
 
 @pytest.mark.parametrize("name", LIBRARY)
@@ -127,3 +128,55 @@ def test_prism_mesh_is_closed_and_outward(colour):
 
 def test_library_scenes_are_all_imported():
     assert set(LIBRARY) <= set(SCENES)
+
+
+# --- The procedural training family ---------------------------------------------
+
+
+def _summary(content: dict) -> dict:
+    """Shape name → (shape type, BSDF type): what a room is made of, comparable across builds."""
+    return {
+        k: (v["type"], v.get("bsdf", {}).get("type"))
+        for k, v in content.items()
+        if isinstance(v, dict) and "type" in v
+    }
+
+
+def test_random_rooms_is_one_room_per_variation_and_the_same_room_again():
+    mitsuba("llvm_ad_spectral")
+    build = get_scene("random_rooms").build
+    rooms = [build("spectral", v) for v in range(12)]
+    assert repr(build("spectral", 5)) == repr(rooms[5])  # deterministic in its seed
+    assert len({repr(r) for r in rooms}) == 12
+    # Every light kind and several object kinds occur over a dozen rooms.
+    lights = {next(iter(r["lamp"]["emitter"]["radiance"].values())) for r in rooms}
+    assert lights == {"irregular", "regular", "d65"}
+    kinds = {b for r in rooms for (_, b) in _summary(r).values()}
+    assert {"roughconductor", "thin_film", "roughplastic", "diffuse"} <= kinds
+
+
+def test_random_rooms_aux_mode_has_the_same_shapes_without_spectral_plugins():
+    build = get_scene("random_rooms").build
+    for variation in range(6):
+        mitsuba("llvm_ad_spectral")
+        spectral = _summary(build("spectral", variation))
+        mitsuba("llvm_ad_rgb")
+        aux = _summary(build("aux", variation))
+        assert spectral.keys() == aux.keys()
+        assert [s for s, _ in spectral.values()] == [s for s, _ in aux.values()]
+        assert "thin_film" not in {b for _, b in aux.values()}
+
+
+def test_random_rooms_views_render_different_rooms():
+    scene = get_scene("random_rooms")
+    assert scene.procedural and not get_scene("cornell_lamp").procedural
+    cam = scene_cameras(scene.camera, {"count": 1})[0]
+    a = render("random_rooms", cam, 16, 12, 4, seed=3, role="aux", variation=1)[0]
+    b = render("random_rooms", cam, 16, 12, 4, seed=3, role="aux", variation=2)[0]
+    assert not np.array_equal(a["albedo.R"], b["albedo.R"])
+
+
+def test_a_variation_of_a_hand_made_scene_is_refused():
+    cam = scene_cameras(get_scene("metals").camera, {"count": 1})[0]
+    with pytest.raises(SpecdenoiseError, match="not procedural"):
+        render("metals", cam, 4, 4, 1, seed=1, role="aux", variation=3)

@@ -77,6 +77,8 @@ def _check_config():
 
 _check_config()
 SCENES = sorted(config["scenes"])
+# Scenes with test views (training scenes have none): tables, plots and figures.
+EVALUATED_SCENES = [s for s in SCENES if config["scenes"][s]["usage"] != "training"]
 
 
 def cameras(scene):
@@ -97,7 +99,7 @@ def camera_json(wildcards):
 
 def spp_ladder_of(scene):
     """Convergence scenes get the full ladder; the others only the denoisers' input."""
-    if scene_config(scene)["convergence"]:
+    if scene_config(scene)["convergence"] and scene_config(scene)["usage"] != "training":
         return sorted(config["render"]["spp_ladder"])
     return [config["render"]["input_spp"]]
 
@@ -113,6 +115,14 @@ def noisy_seed(wildcards):
         int(wildcards.spp),
         k,
     )
+
+
+def scene_variation(wildcards):
+    """--variation of a procedural scene's view (each view its own scene), else nothing."""
+    if not get_scene(wildcards.scene).procedural:
+        return ""
+    seed = seed_for(config["seed"], "variation", wildcards.scene, view_index(wildcards.view))
+    return f"--variation {seed}"
 
 
 def aux_seed(wildcards):
@@ -203,15 +213,22 @@ def get_renders(scene):
 
 
 def test_views(scene):
-    """Views denoised and evaluated: the test split of train_test scenes, all views of evaluation scenes."""
-    if scene_config(scene)["usage"] == "evaluation":
+    """Views denoised and evaluated: the test split of train_test scenes, all views of
+    evaluation scenes, none of training scenes."""
+    usage = scene_config(scene)["usage"]
+    if usage == "evaluation":
         return views_of(scene)
+    if usage == "training":
+        return []
     return split_of(scene)["test"]
 
 
 def train_views(scene):
-    if scene_config(scene)["usage"] == "evaluation":
+    usage = scene_config(scene)["usage"]
+    if usage == "evaluation":
         return []
+    if usage == "training":
+        return views_of(scene)
     return split_of(scene)["train"]
 
 
@@ -382,7 +399,7 @@ def get_all_metrics(wildcards):
     return {
         "metrics": [f for s in SCENES for f in view_metrics_files(s)],
         "noise_floor": [f for s in SCENES for f in noise_floor_metrics_files(s)],
-        "runtime": [f"{TABLES}/runtime_{s}.csv" for s in SCENES],
+        "runtime": [f"{TABLES}/runtime_{s}.csv" for s in EVALUATED_SCENES],
     }
 
 
@@ -450,7 +467,7 @@ def evaluate_outputs():
     files += [f"{TABLES}/comparisons.{ext}" for ext in ("csv", "md")]
     files += [f"{RESULTS}/summary.md"]
     files += [f"{RESULTS}/report/loss_{model}.png" for model in srd_models()]
-    for scene in SCENES:
+    for scene in EVALUATED_SCENES:
         files += [f"{TABLES}/runtime_{scene}.{ext}" for ext in ("csv", "md")]
         files += [
             f"{RESULTS}/plots/error_vs_time_{scene}.{ext}" for ext in ("png", "svg")

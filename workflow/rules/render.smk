@@ -17,12 +17,13 @@ rule render_noisy:
     params:
         camera=camera_json,
         seed=noisy_seed,
+        variation=scene_variation,
         width=config["image"]["width"],
         height=config["image"]["height"],
     shell:
         "specdenoise render --role noisy --scene {wildcards.scene} --camera '{params.camera}'"
         " --width {params.width} --height {params.height} --spp {wildcards.spp}"
-        " --seed {params.seed} --threads {threads} --out {output} > {log} 2>&1"
+        " --seed {params.seed} {params.variation} --threads {threads} --out {output} > {log} 2>&1"
 
 
 # Extra independent realizations of a training view: the same render, another seed.
@@ -54,6 +55,7 @@ rule render_reference:
     params:
         camera=camera_json,
         seed=reference_seed,
+        variation=scene_variation,
         spp=reference_half_spp,
         sampler=config["render"]["reference_sampler"],
         width=config["image"]["width"],
@@ -61,7 +63,7 @@ rule render_reference:
     shell:
         "specdenoise render --role reference_{wildcards.half} --scene {wildcards.scene}"
         " --camera '{params.camera}' --width {params.width} --height {params.height}"
-        " --spp {params.spp} --sampler {params.sampler} --seed {params.seed}"
+        " --spp {params.spp} --sampler {params.sampler} --seed {params.seed} {params.variation}"
         " --threads {threads} --out {output} > {log} 2>&1"
 
 
@@ -99,10 +101,11 @@ rule render_aux:
     params:
         camera=camera_json,
         seed=aux_seed,
+        variation=scene_variation,
         spp=config["render"]["aux_spp"],
         width=config["image"]["width"],
         height=config["image"]["height"],
     shell:
         "specdenoise render --role aux --scene {wildcards.scene} --camera '{params.camera}'"
         " --width {params.width} --height {params.height} --spp {params.spp}"
-        " --seed {params.seed} --threads {threads} --out {output} > {log} 2>&1"
+        " --seed {params.seed} {params.variation} --threads {threads} --out {output} > {log} 2>&1"

@@ -95,9 +95,9 @@ properties:
           description: Render the full spp_ladder for the error-vs-run-time study; false renders only input_spp.
         usage:
           type: string
-          enum: [train_test, evaluation]
+          enum: [train_test, evaluation, training]
           default: train_test
-          description: train_test scenes are split by view into train and test; evaluation scenes are test-only (never trained on).
+          description: train_test scenes are split by view into train and test; evaluation scenes are test-only (never trained on); training scenes are train-only (e.g. the procedural random_rooms; no convergence ladder).
         exposure:
           type: number
           exclusiveMinimum: 0
@@ -141,6 +141,12 @@ properties:
           ms_ssim: {type: number, minimum: 0, description: Weight of 1 − MS-SSIM.}
           l1: {type: number, minimum: 0, description: Weight of the L1 of R,G,B.}
           chroma_l1: {type: number, minimum: 0, description: "Weight of the L1 of BT.709 U,V: the part of SRd that Final keeps."}
+      widths:
+        type: array
+        items: {type: integer, minimum: 1}
+        minItems: 5
+        maxItems: 5
+        description: "Channels of the U-Net's five encoder levels (default: the design's; the poster's are 32, 43, 57, 76, 101)."
       kernel_size: {type: integer, minimum: 1, default: 5, description: Side of the kpcn head's per-pixel kernels (odd).}
       epochs: {type: integer, minimum: 1, default: 14, description: "Training epochs (validation and a checkpoint after each). Default 14 × 110 steps: both models train side by side in about 12 minutes on 2 cores."}
       steps_per_epoch: {type: integer, minimum: 1, default: 110, description: "Optimizer steps per epoch."}

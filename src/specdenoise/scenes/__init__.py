@@ -5,6 +5,9 @@ below) plus one entry under ``scenes:`` in the config. The function gets the
 render *mode* — ``"spectral"`` for the noisy and reference renders, ``"aux"``
 for the feature render in an RGB variant — and returns shapes, materials and
 emitters; the sensor and integrator are added by :mod:`specdenoise.render`.
+A *procedural* scene's function also gets a ``variation`` seed: each view is then
+a different scene drawn from that seed (the workflow derives it from the config's
+seed and the view).
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ class Scene:
     integrator: dict = field(default_factory=lambda: {"type": "path", "max_depth": 8})
     # Default camera orbit; the config's ``views`` entry overrides any of these.
     camera: dict = field(default_factory=dict)
+    # build(mode, variation): every view draws its own scene from its variation seed.
+    procedural: bool = False
 
 
 class UnknownSceneError(SpecdenoiseError):
@@ -58,5 +63,6 @@ from specdenoise.scenes import (
     cornell_lamp,  # noqa: F401  (registers its scene)
     dispersion,  # noqa: F401
     metals,  # noqa: F401
+    random_rooms,  # noqa: F401
     thin_film,  # noqa: F401
 )
