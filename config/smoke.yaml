@@ -17,6 +17,10 @@ scenes:
     views: {count: 3}
     usage: evaluation
     exposure: 0.7
+  # Train-only procedural rooms (each view its own room): the training-scene path.
+  random_rooms:
+    views: {count: 2}
+    usage: training
 split:
   test_fraction: 0.34
 train:

@@ -28,7 +28,13 @@ import torch
 
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.exr import COLOR, read_exr, read_features, stack
-from specdenoise.features import FEATURE_SIZES, color_forward, network_input
+from specdenoise.features import (
+    COLOR_FEATURES,
+    FEATURE_SIZES,
+    color_forward,
+    network_input,
+    source_features,
+)
 from specdenoise.sanitize import sanitize
 
 
@@ -52,7 +58,7 @@ def load_view(
     view_dir, spp: int, realizations: int, features, transform: dict, oidn_quality: str = "high"
 ) -> View:
     files = view_files(view_dir, spp, realizations)
-    aux_features = tuple(f for f in features if f not in ("color", "oidn"))
+    aux_features = tuple(f for f in source_features(features) if f not in ("color", "oidn"))
     aux = read_features(files["aux"], aux_features) if aux_features else {}
     target_rgb = sanitize(
         stack(read_exr(files["reference"]), COLOR, files["reference"]), str(files["reference"])
@@ -66,7 +72,7 @@ def load_view(
                     f"{path}: size {color.shape[:2]} differs from the {name} file's {image.shape[:2]}"
                 )
         features_of_view = {"color": color, **aux}
-        if "oidn" in features:
+        if "oidn" in source_features(features):
             from specdenoise.oidn import denoise_oidn
 
             features_of_view["oidn"] = denoise_oidn(color, quality=oidn_quality, source=str(path))[
@@ -83,7 +89,7 @@ def permuted_channels(features, permutation: np.ndarray) -> np.ndarray:
     index, offset = [], 0
     for f in features:
         size = FEATURE_SIZES[f]
-        if f in ("color", "oidn", "albedo"):
+        if f in COLOR_FEATURES or f == "albedo":
             index += [offset + int(p) for p in permutation]
         else:
             index += list(range(offset, offset + size))

@@ -24,7 +24,7 @@ import numpy as np
 from specdenoise import color, exr
 from specdenoise.compose import DEFAULT_DOMAIN, DOMAINS, compose, require_same_size
 from specdenoise.errors import SpecdenoiseError
-from specdenoise.features import autoexposure
+from specdenoise.features import autoexposure, source_features
 from specdenoise.files import atomic_path, check_output_paths
 from specdenoise.oidn import QUALITIES, denoise_oidn, set_threads
 from specdenoise.sanitize import sanitize
@@ -73,7 +73,7 @@ def denoise_image(
     output of this color, if the caller has it (else it is computed when needed)."""
     seconds = {}
     finite = {f: sanitize(a, f"{source} {f}")[0] for f, a in inputs.items()}
-    guided = model is not None and "oidn" in model.features
+    guided = model is not None and "oidn" in source_features(model.features)
     if oidn is None and (method in ("oidn", "final") or guided):
         aux = {f: finite[f] for f in OIDN_AUX} if oidn_aux else {}
         oidn, seconds["oidn_seconds"] = denoise_oidn(
@@ -81,7 +81,7 @@ def denoise_image(
         )
     if method in ("srd", "final"):
         start = time.perf_counter()
-        features = {f: oidn if f == "oidn" else finite[f] for f in model.features}
+        features = {f: oidn if f == "oidn" else finite[f] for f in source_features(model.features)}
         srd = model.denoise(features, **(tiling or {}))
         seconds["srd_seconds"] = time.perf_counter() - start
     if method == "oidn":
@@ -217,7 +217,8 @@ def run(args: argparse.Namespace) -> None:
         from specdenoise.infer import load_srd
 
         model = load_srd(args.model, threads=args.threads)
-        features = tuple(dict.fromkeys(features + tuple(f for f in model.features if f != "oidn")))
+        needed = tuple(f for f in source_features(model.features) if f != "oidn")
+        features = tuple(dict.fromkeys(features + needed))
         trained_quality = (model.guide or {}).get("quality")
         if trained_quality and trained_quality != args.quality and not args.oidn:
             log.warning(

@@ -7,7 +7,12 @@ guide, the aux render) while it builds the DAG.
 from __future__ import annotations
 
 from specdenoise.errors import SpecdenoiseError
-from specdenoise.features import DEFAULT_FEATURES, POSTER_FEATURES, check_features
+from specdenoise.features import (
+    DEFAULT_FEATURES,
+    POSTER_FEATURES,
+    check_features,
+    source_features,
+)
 
 # The poster's U-Net encoder widths (Chaitanya et al. 2017: ≈ ×4/3 per level) and what
 # its four 2×2 pools need the image size to divide by (specdenoise.model pads to it;
@@ -35,6 +40,15 @@ DESIGNS = {
         # At 1e-3 it diverged at the one-cycle peak, with or without clipping.
         "lr": 3e-4,
         "widths": list(ENCODER_CHANNELS),
+    },
+    # A per-pixel choice between OIDN's output and the edge-aware chroma transfer of
+    # the noisy render (specdenoise.chroma_transfer): bounded by two estimates.
+    "gated": {
+        "features": ["color", "oidn", "chroma_transfer", "albedo", "normal", "depth"],
+        "head": "gate",
+        "loss": {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 4.0},
+        "lr": 3e-4,
+        "widths": [16, 24, 32, 48, 64],
     },
 }
 # The schema's defaults (workflow/schemas/config.schema.yaml, section ``train``);
@@ -79,15 +93,18 @@ def resolve_design(train_cfg: dict) -> dict:
         raise SpecdenoiseError(
             f"train.widths must be {len(ENCODER_CHANNELS)} positive integers, got {widths}"
         )
-    if cfg["head"] == "residual" and "oidn" not in cfg["features"]:
-        raise SpecdenoiseError("train.head 'residual' needs the 'oidn' feature (its guide)")
+    if cfg["head"] in ("residual", "gate") and "oidn" not in cfg["features"]:
+        raise SpecdenoiseError(f"train.head {cfg['head']!r} needs the 'oidn' feature (its guide)")
+    if cfg["head"] == "gate" and "chroma_transfer" not in cfg["features"]:
+        raise SpecdenoiseError("train.head 'gate' needs the 'chroma_transfer' feature")
     return cfg
 
 
 def needs_oidn_guide(train_cfg: dict) -> bool:
-    return "oidn" in resolve_design(train_cfg)["features"]
+    return "oidn" in source_features(resolve_design(train_cfg)["features"])
 
 
 def aux_features(train_cfg: dict) -> list[str]:
     """The features read from the aux render."""
-    return [f for f in resolve_design(train_cfg)["features"] if f not in ("color", "oidn")]
+    features = source_features(resolve_design(train_cfg)["features"])
+    return [f for f in features if f not in ("color", "oidn")]

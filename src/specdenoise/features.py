@@ -18,6 +18,10 @@ L1/MS-SSIM loss on linear values would be dominated by the few brightest pixels.
 * **oidn** (the guide) → OIDN's output of the same noisy color, through the color
   curve with the same ``s``: a model with the ``residual`` head predicts a
   correction to it.
+* **chroma_transfer** → :func:`specdenoise.chroma_transfer.chroma_transfer` of the
+  noisy color, OIDN's output, albedo and normal (computed here, from those inputs),
+  through the color curve with the same ``s``: the candidate that the ``gate`` head
+  blends with OIDN's output.
 * **albedo** → clamped to [0, 1] (a spectral albedo AOV is a noisy estimate and
   can leave that range).
 * **normal** → ``(n + 1) / 2`` in [0, 1]. Background pixels (n = 0) map to 0.5 in
@@ -43,12 +47,21 @@ from specdenoise.sanitize import MAX_ABS, sanitize
 LUMA_WEIGHTS = RGB_TO_YUV[0]
 
 # Channels per feature, in the order they are stacked into the network input.
-FEATURE_SIZES = {"color": 3, "oidn": 3, "albedo": 3, "normal": 3, "depth": 1}
+FEATURE_SIZES = {
+    "color": 3,
+    "oidn": 3,
+    "chroma_transfer": 3,
+    "albedo": 3,
+    "normal": 3,
+    "depth": 1,
+}
 POSTER_FEATURES = ("color", "albedo", "normal", "depth")
 DEFAULT_FEATURES = ("color", "oidn", "albedo", "normal", "depth")
 # Features that are colors: the same curve and scale, and the same R,G,B permutation
 # in training augmentation.
-COLOR_FEATURES = ("color", "oidn")
+COLOR_FEATURES = ("color", "oidn", "chroma_transfer")
+# Features computed by network_input from other inputs, and what each needs.
+DERIVED_FEATURES = {"chroma_transfer": ("color", "oidn", "albedo", "normal")}
 # Largest linear magnitude the inverse color curve returns.
 COLOR_MAX = MAX_ABS
 DEFAULT_TRANSFORM = {
@@ -74,6 +87,14 @@ def check_features(features) -> tuple[str, ...]:
     if not features or features[0] != "color":
         raise SpecdenoiseError(f"feature list {list(features)} must start with 'color'")
     return features
+
+
+def source_features(features) -> tuple[str, ...]:
+    """The inputs a caller provides for ``features``: derived ones replaced by what they need."""
+    needed = []
+    for f in features:
+        needed += DERIVED_FEATURES.get(f, (f,))
+    return tuple(dict.fromkeys(needed))
 
 
 def input_channels(features) -> int:
@@ -175,11 +196,18 @@ def network_input(
 ) -> tuple[np.ndarray, float]:
     """Sanitize, transform and stack the features into one H×W×C float32 array;
     also returns the color curve's scale, which the output's inverse needs."""
-    check_shapes(inputs, features)
+    sources = source_features(features)
+    check_shapes(inputs, sources)
     finite = {}
-    for f in features:
+    for f in sources:
         a = sanitize(inputs[f], f"SRd input {f}")[0]
         finite[f] = a[..., None] if a.ndim == 2 else a
+    if "chroma_transfer" in features:
+        from specdenoise.chroma_transfer import chroma_transfer
+
+        finite["chroma_transfer"] = chroma_transfer(
+            *(finite[f] for f in DERIVED_FEATURES["chroma_transfer"])
+        )
     scale = input_scale(finite["color"], transform)
     parts = [
         color_forward(finite[f], scale) if f in COLOR_FEATURES else FORWARD[f](finite[f])

@@ -10,6 +10,10 @@ Heads:
   ``guide_offset … +3``) plus the decoder's correction. The last convolution starts
   at zero, so an untrained model *is* OIDN and training moves away from it only
   where the loss says so.
+* ``gate``: the output is a per-pixel blend of the guide and a candidate (input
+  channels ``candidate_offset … +3``, the chroma transfer), ``g + σ(w)·(c − g)``:
+  the decoder predicts one weight per pixel and cannot leave the segment between
+  the two estimates. It starts at σ(−3) ≈ 5 % of the candidate.
 
 Five encoder levels (32, 43, 57, 76, 101 channels: ≈ ×4/3 per level), 3×3 convs with
 LeakyReLU, 2×2 max-pool, nearest ×2 upsampling and skip concatenation. Four pools
@@ -27,7 +31,8 @@ from torch import nn
 from specdenoise.design import DOWNSAMPLING, ENCODER_CHANNELS
 from specdenoise.errors import SpecdenoiseError
 
-HEADS = ("direct", "kpcn", "residual")
+HEADS = ("direct", "kpcn", "residual", "gate")
+GATE_INITIAL_LOGIT = -3.0
 
 
 class Conv(nn.Sequential):
@@ -72,6 +77,7 @@ class UNet(nn.Module):
         kernel_size: int = 5,
         guide_offset: int | None = None,
         widths: tuple[int, ...] = ENCODER_CHANNELS,
+        candidate_offset: int | None = None,
     ):
         super().__init__()
         if head not in HEADS:
@@ -82,13 +88,20 @@ class UNet(nn.Module):
             raise SpecdenoiseError(
                 f"the first 3 input channels must be color, got {in_channels} channels"
             )
-        if head == "residual" and (guide_offset is None or guide_offset + 3 > in_channels):
+        if head in ("residual", "gate") and (
+            guide_offset is None or guide_offset + 3 > in_channels
+        ):
             raise SpecdenoiseError(
-                f"the residual head needs the guide's 3 channels in the input (guide_offset={guide_offset})"
+                f"the {head} head needs the guide's 3 channels in the input (guide_offset={guide_offset})"
+            )
+        if head == "gate" and (candidate_offset is None or candidate_offset + 3 > in_channels):
+            raise SpecdenoiseError(
+                f"the gate head needs the candidate's 3 channels (candidate_offset={candidate_offset})"
             )
         if len(widths) != len(ENCODER_CHANNELS):
             raise SpecdenoiseError(f"widths must list {len(ENCODER_CHANNELS)} levels, got {widths}")
         self.head, self.kernel_size, self.guide_offset = head, kernel_size, guide_offset
+        self.candidate_offset = candidate_offset
         c0, c1, c2, c3, c4 = widths
         self.enc0 = nn.Sequential(Conv(in_channels, c0), Conv(c0, c0))
         self.enc1 = nn.Sequential(Conv(c0, c1), Conv(c1, c1))
@@ -99,11 +112,13 @@ class UNet(nn.Module):
         self.dec2 = nn.Sequential(Conv(c3 + c2, c2), Conv(c2, c2))
         self.dec1 = nn.Sequential(Conv(c2 + c1, c1), Conv(c1, c1))
         self.dec0 = nn.Sequential(Conv(c1 + c0, c0), Conv(c0, c0))
-        out_channels = kernel_size * kernel_size if head == "kpcn" else 3
+        out_channels = {"kpcn": kernel_size * kernel_size, "gate": 1}.get(head, 3)
         self.output = nn.Conv2d(c0, out_channels, 3, padding=1)
-        if head == "residual":
+        if head in ("residual", "gate"):
             nn.init.zeros_(self.output.weight)
             nn.init.zeros_(self.output.bias)
+        if head == "gate":
+            nn.init.constant_(self.output.bias, GATE_INITIAL_LOGIT)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h, w = x.shape[-2:]
@@ -123,6 +138,10 @@ class UNet(nn.Module):
             y = apply_kernels(x[:, :3], torch.softmax(y, dim=1), self.kernel_size)
         elif self.head == "residual":
             y = x[:, self.guide_offset : self.guide_offset + 3] + y
+        elif self.head == "gate":
+            guide = x[:, self.guide_offset : self.guide_offset + 3]
+            candidate = x[:, self.candidate_offset : self.candidate_offset + 3]
+            y = guide + torch.sigmoid(y) * (candidate - guide)
         return y[:, :, :h, :w]
 
 
@@ -134,4 +153,5 @@ def build_model(architecture: dict) -> UNet:
         architecture["kernel_size"],
         architecture.get("guide_offset"),
         tuple(architecture.get("widths", ENCODER_CHANNELS)),
+        architecture.get("candidate_offset"),
     )

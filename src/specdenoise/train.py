@@ -122,8 +122,10 @@ def run_config(train_cfg: dict, seed: int, spp: int, realizations: int, views: l
         "kernel_size": cfg["kernel_size"],
         "widths": [int(w) for w in cfg["widths"]],
     }
-    if cfg["head"] == "residual":
+    if cfg["head"] in ("residual", "gate"):
         architecture["guide_offset"] = channel_offset(features, "oidn")
+    if cfg["head"] == "gate":
+        architecture["candidate_offset"] = channel_offset(features, "chroma_transfer")
     return {
         "design": cfg["design"],
         "features": features,

@@ -118,6 +118,26 @@ def test_every_view_gets_two_reference_halves_and_their_mean(repo, venv_env, tmp
     assert Counter(rule for rule, _ in jobs)["denoise_srd"] == 2  # srd + srd_poster, 1 test view
 
 
+def test_a_training_scene_is_rendered_for_training_and_never_evaluated(repo, venv_env, tmp_path):
+    config = BASE | {
+        "scenes": {
+            "cornell_lamp": {"views": {"count": 3}},
+            "random_rooms": {"views": {"count": 2}, "usage": "training"},
+        }
+    }
+    jobs = dry_run_jobs(repo, venv_env, tmp_path, config)
+    rooms = per_scene(jobs, "random_rooms")
+    # Both views train: input rung only (no ladder), all realizations, aux, two halves.
+    assert rooms["render_noisy"] == 2 and rooms["render_noisy_realization"] == 4
+    assert rooms["render_reference"] == 4 and rooms["render_aux"] == 2
+    assert {w["spp"] for r, w in jobs if r == "render_noisy" and w["scene"] == "random_rooms"} == {
+        "16"
+    }
+    for rule in ("denoise_oidn", "denoise_srd", "metrics_denoised", "runtime", "figure_view"):
+        assert rooms[rule] == 0, rule
+    assert not [w for r, w in jobs if w.get("scene") == "random_rooms" and r.startswith("plot")]
+
+
 def test_paper_config_submission_count_is_the_documented_one(repo):
     """docs/cluster.md and the README state the paper config's SLURM submissions."""
     import sys

@@ -31,6 +31,7 @@ REPO = Path(__file__).resolve().parents[2]
 SNAKEFILE = REPO / "Snakefile"
 SMOKE = REPO / "config" / "smoke.yaml"
 FAILING_SNAKEFILE = Path(__file__).parent / "slurm" / "failing" / "Snakefile"
+FLAKY_SNAKEFILE = Path(__file__).parent / "slurm" / "flaky" / "Snakefile"
 RENDER_RULES = ["render_noisy", "render_noisy_realization", "render_reference", "render_aux"]
 RUN_TIMEOUT_S = 360
 # Test-only overrides of the cluster profile: one node with its CPUs, no waiting for
@@ -156,3 +157,18 @@ def test_failing_job_fails_the_run_with_slurm_status(slurm, tmp_path):
     assert (tmp_path / "run" / "ok.txt").read_text() == "ok\n"
     assert not (tmp_path / "run" / "fails.txt").exists()
     assert len(SUBMITTED.findall(log)) == 2
+
+
+def test_profile_retries_a_job_that_fails_once(slurm, tmp_path):
+    # The profile's own `retries` (1): no --retries override here.
+    args = ["-s", str(FLAKY_SNAKEFILE), "--profile", "workflow/profiles/slurm"]
+    args += ["--cores", str(slurm.cpus), "--slurm-init-seconds-before-status-checks", "2"]
+    args += ["--latency-wait", "5"]
+    process = _start(_snakemake(args, tmp_path / "run"), tmp_path / "run.log")
+    rc, log = _finish(process, tmp_path / "run.log")
+
+    assert rc == 0, log[-3000:]
+    job_ids = SUBMITTED.findall(log)
+    assert len(job_ids) == 2, log[-3000:]  # submitted, failed, resubmitted
+    assert [_job_state(j) for j in job_ids] == ["FAILED", "COMPLETED"]
+    assert (tmp_path / "run" / "flaky.txt").read_text() == "second\n"

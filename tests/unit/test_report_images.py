@@ -70,3 +70,21 @@ def test_figure_size_mismatch_is_an_error(tmp_path, capsys):
         ]
     )
     assert rc == 2 and "a.exr" in capsys.readouterr().err and not (tmp_path / "f.png").exists()
+
+
+def test_figure_has_one_column_per_method_plus_the_reference_and_shows_the_images(tmp_path):
+    from PIL import Image
+
+    rng = np.random.default_rng(1)
+    ref = rng.random((24, 32, 3)).astype(np.float32)
+    widths = {}
+    for count in (1, 3):
+        images = {f"m{i}": ref * (0.5 + 0.1 * i) for i in range(count)}
+        out = tmp_path / f"fig{count}.png"
+        report_images.view_figure(images, ref, 1.0, "s/v000", str(out))
+        figure = np.array(Image.open(out).convert("RGB"))
+        widths[count] = figure.shape[1]
+        # Not a blank canvas: the images and error maps put many colors on it.
+        assert len(np.unique(figure.reshape(-1, 3), axis=0)) > 500
+    # 2.2 inches at 120 dpi per column: methods + the reference.
+    assert widths[1] == 2 * 264 and widths[3] == 4 * 264

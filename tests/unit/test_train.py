@@ -162,6 +162,7 @@ def test_training_writes_the_model_folder(views, tmp_path):
         "head": "residual",
         "kernel_size": 5,
         "guide_offset": 3,
+        "widths": DESIGNS["guided"]["widths"],
     }
     assert cfg["guide"] == {"method": "oidn", "quality": "high"}
     assert cfg["transform"]["autoexposure"] is True
@@ -247,7 +248,12 @@ def test_the_poster_design_is_reproducible_by_name(views, tmp_path):
         views, tmp_path, cfg={**CONFIG, "epochs": 1, "steps_per_epoch": 1, "design": "poster"}
     )
     assert summary["features"] == ["color", "albedo", "normal", "depth"]
-    assert summary["architecture"] == {"in_channels": 10, "head": "direct", "kernel_size": 5}
+    assert summary["architecture"] == {
+        "in_channels": 10,
+        "head": "direct",
+        "kernel_size": 5,
+        "widths": [32, 43, 57, 76, 101],  # Chaitanya et al.'s, the poster's
+    }
     assert summary["training"]["loss"] == {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 0.0}
     assert summary["guide"] is None
 

@@ -126,13 +126,17 @@ properties:
         type: boolean
         default: true
         description: Also train the poster's design (model srd_poster) and report it in the tables next to the configured design.
+      poster_epochs:
+        type: integer
+        minimum: 1
+        description: "Epochs of the srd_poster model (default: train.epochs). Its wider U-Net costs 2.5× more per step than the guided design's, so the default run gives both the same training time (docs/decisions.md)."
       features:
         type: array
-        items: {type: string, enum: [color, oidn, albedo, normal, depth]}
+        items: {type: string, enum: [color, oidn, chroma_transfer, albedo, normal, depth]}
         minItems: 1
         uniqueItems: true
-        description: "Network input features, in order; must start with color (default: the design's). oidn is OIDN's output of the same noisy color. Recorded in the model (config.json and ONNX metadata); resuming with another set is refused."
-      head: {type: string, enum: [direct, kpcn, residual], description: "direct: the U-Net predicts the color; kpcn: per-pixel softmax kernels applied to the noisy color (Bako et al. 2017); residual: a correction added to the oidn feature, starting at zero (default: the design's)."}
+        description: "Network input features, in order; must start with color (default: the design's). oidn is OIDN's output of the same noisy color; chroma_transfer the noisy color's local chromaticity on OIDN's luminance (needs oidn, albedo, normal). Recorded in the model (config.json and ONNX metadata); resuming with another set is refused."
+      head: {type: string, enum: [direct, kpcn, residual, gate], description: "direct: the U-Net predicts the color; kpcn: per-pixel softmax kernels applied to the noisy color (Bako et al. 2017); residual: a correction added to the oidn feature, starting at zero; gate: a per-pixel blend of the oidn and chroma_transfer features (default: the design's)."}
       loss:
         type: object
         additionalProperties: false

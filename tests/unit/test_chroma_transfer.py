@@ -1,0 +1,65 @@
+"""The edge-aware chroma transfer: OIDN's luminance, the noisy image's local chromaticity."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from specdenoise.chroma_transfer import LUMA_WEIGHTS, chroma_transfer
+from specdenoise.color import rgb_to_yuv
+
+
+def flat_scene(h=24, w=32, seed=0):
+    """Left half orange, right half blue (albedo edge at w/2); noisy = truth × exponential noise
+    per channel (hue noise), OIDN = truth with a gray cast (desaturated chroma)."""
+    rng = np.random.default_rng(seed)
+    truth = np.zeros((h, w, 3), np.float32)
+    truth[:, : w // 2] = (0.8, 0.4, 0.1)
+    truth[:, w // 2 :] = (0.1, 0.3, 0.9)
+    noisy = (truth * rng.exponential(1.0, truth.shape)).astype(np.float32)
+    luma = truth @ LUMA_WEIGHTS
+    oidn = (0.5 * truth + 0.5 * luma[..., None]).astype(np.float32)
+    albedo = truth.copy()
+    normal = np.dstack([np.zeros((h, w)), np.zeros((h, w)), np.ones((h, w))]).astype(np.float32)
+    return truth, noisy, oidn, albedo, normal
+
+
+def chroma_error(image, truth):
+    return float(np.mean((rgb_to_yuv(image)[..., 1:] - rgb_to_yuv(truth)[..., 1:]) ** 2))
+
+
+def test_luminance_is_oidns_and_chroma_is_recovered_from_the_noisy_render():
+    truth, noisy, oidn, albedo, normal = flat_scene()
+    out = chroma_transfer(noisy, oidn, albedo, normal)
+    np.testing.assert_allclose(out @ LUMA_WEIGHTS, oidn @ LUMA_WEIGHTS, rtol=1e-5)
+    # Far better chroma than OIDN's (desaturated) and than the noisy pixels'.
+    assert chroma_error(out, truth) < 0.15 * chroma_error(oidn, truth)
+    assert chroma_error(out, truth) < 0.05 * chroma_error(noisy, truth)
+
+
+def test_no_chroma_bleeds_across_an_albedo_edge():
+    truth, noisy, oidn, albedo, normal = flat_scene()
+    out = chroma_transfer(noisy, oidn, albedo, normal)
+    w = truth.shape[1]
+    # The columns next to the edge keep their side's hue (blue > red on the right).
+    assert (out[:, w // 2 - 1, 0] > out[:, w // 2 - 1, 2]).all()
+    assert (out[:, w // 2, 2] > out[:, w // 2, 0]).all()
+
+
+@settings(max_examples=20, deadline=None)
+@given(k=st.floats(1e-3, 1e3))
+def test_scale_equivariant(k):
+    _, noisy, oidn, albedo, normal = flat_scene(12, 12, seed=1)
+    out = chroma_transfer(noisy, oidn, albedo, normal)
+    scaled = chroma_transfer(np.float32(k) * noisy, np.float32(k) * oidn, albedo, normal)
+    np.testing.assert_allclose(scaled, np.float32(k) * out, rtol=1e-4, atol=1e-30)
+
+
+def test_black_windows_keep_oidns_color_and_tiny_images_work():
+    black = np.zeros((5, 3, 3), np.float32)
+    oidn = np.full((5, 3, 3), 0.2, np.float32)
+    aux = np.zeros((5, 3, 3), np.float32)
+    np.testing.assert_array_equal(chroma_transfer(black, oidn, aux, aux), oidn)
+    one = chroma_transfer(np.ones((1, 1, 3), np.float32), oidn[:1, :1], aux[:1, :1], aux[:1, :1])
+    assert one.shape == (1, 1, 3) and np.isfinite(one).all()
