@@ -60,8 +60,10 @@ def main() -> None:
     model = load_srd(args.model, threads=args.threads)
     dirs = test_view_dirs(Path(args.results), config)
     lines = [
-        "| input spp | scene | views | PSNR Final / OIDN | Final vs OIDN "
-        "| PSNR GT.L+SRd.C / GT.L+OIDN.C | GT.L+SRd.C vs GT.L+OIDN.C | SRd vs OIDN chroma MSE |",
+        (
+            "| input spp | scene | views | PSNR Final / OIDN | Final vs OIDN "
+            "| PSNR GT.L+SRd.C / GT.L+OIDN.C | GT.L+SRd.C vs GT.L+OIDN.C | SRd vs OIDN chroma MSE |"
+        ),
         "|---|---|---|---|---|---|---|---|",
     ]
     for spp in args.spp:

@@ -106,6 +106,12 @@ def scope_gain(views: list[dict], a: str, b: str, metric: str = "mse") -> str:
     return paired_gain(tiles_a, tiles_b).text()
 
 
+def views_won(views: list[dict], a: str, b: str) -> str:
+    """'won / lost (worst dB)': views where A's MSE is below B's, and A's worst loss."""
+    gains = [10 * np.log10(v[b]["mse"] / v[a]["mse"]) for v in views]
+    return f"{sum(g > 0 for g in gains)} / {sum(g < 0 for g in gains)} ({min(gains):+.2f})"
+
+
 def summarize(name: str, scored: dict[str, dict], training_scenes: set[str]) -> list[str]:
     """Markdown lines: one row per scope (each scene, then all views of the scenes that
     are also tested; a training-only scene's view has its own row only)."""
@@ -135,7 +141,8 @@ def summarize(name: str, scored: dict[str, dict], training_scenes: set[str]) -> 
             f"| {psnr['gt_l+srd_c']:.2f} / {psnr['gt_l+oidn_c']:.2f} "
             f"| {scope_gain(views, 'gt_l+srd_c', 'gt_l+oidn_c')} "
             f"| {scope_gain(views, 'srd', 'oidn', 'chroma_mse')} "
-            f"| {psnr['blend']:.2f} | {scope_gain(views, 'final', 'blend')} |"
+            f"| {psnr['blend']:.2f} | {scope_gain(views, 'final', 'blend')} "
+            f"| {views_won(views, 'gt_l+srd_c', 'gt_l+oidn_c')} |"
         )
     return lines
 
@@ -145,9 +152,9 @@ HEADER = [
         "| design | scope | views | chroma MSE SRd / OIDN | dual chroma relMSE SRd / OIDN "
         "| PSNR Final / OIDN | Final vs OIDN | PSNR GT.L+SRd.C / GT.L+OIDN.C "
         "| GT.L+SRd.C vs GT.L+OIDN.C | SRd vs OIDN chroma | PSNR global blend "
-        "| Final vs blend |"
+        "| Final vs blend | GT.L+SRd.C views won / lost (worst) |"
     ),
-    "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
 ]
 
 
@@ -164,6 +171,14 @@ def main() -> None:
     p.add_argument("--out", default="results/validation", help="model folders and the table")
     p.add_argument("--threads", type=int, default=1, help="torch/onnxruntime threads")
     p.add_argument("--reuse", action="store_true", help="score existing models, do not retrain")
+    p.add_argument(
+        "--unseen",
+        nargs="*",
+        default=[],
+        metavar="VIEW_DIR",
+        help="view folders of scenes the models never train on (e.g. procedural rooms that "
+        "the config leaves out), scored as '<scene> (unseen)' and kept out of 'all'",
+    )
     args = p.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
 
@@ -188,7 +203,14 @@ def main() -> None:
         f"{Path(v).parent.name}/{Path(v).name}": load_validation_view(Path(v), spp)
         for v in val_dirs
     }
+    for v in args.unseen:
+        key = f"{Path(v).parent.name} (unseen)/{Path(v).name}"
+        views[key] = load_validation_view(Path(v), spp)
+        training_scenes.add(key.split("/")[0])
     exposures = {s: config["scenes"][s].get("exposure", 1.0) for s in train_views}
+    for v in args.unseen:
+        scene = Path(v).parent.name
+        exposures[f"{scene} (unseen)"] = config["scenes"].get(scene, {}).get("exposure", 1.0)
     domain = config.get("denoise", {}).get("compose_domain", "display")
 
     lines = list(HEADER)

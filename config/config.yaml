@@ -24,5 +24,12 @@ scenes:
   thin_film:
     views: {count: 10}
     exposure: 2.5
+  # Procedural training rooms, each view its own (docs/decisions.md: training on them
+  # too made unseen rooms' worst view −0.10 dB instead of −0.29). Training targets may
+  # be noisier than test references: halves of 256 spp (16², a power of two).
+  random_rooms:
+    views: {count: 24}
+    usage: training
+    reference_spp: 512
 split:
   test_fraction: 0.3

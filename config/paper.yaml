@@ -29,6 +29,7 @@ split:
   test_fraction: 0.3
 train:
   epochs: 500
+  poster_epochs: 500
   # 3 train_test scenes x 33 training views x 3 realizations at 1024x768 are about
   # 14,000 crops of 128 px: one pass over them per epoch at 16 crops a step.
   steps_per_epoch: 900

@@ -25,6 +25,7 @@ split:
   test_fraction: 0.34
 train:
   epochs: 2
+  poster_epochs: 2
   steps_per_epoch: 5
   batch_size: 4
   crop: 32

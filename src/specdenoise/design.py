@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
-    DEFAULT_FEATURES,
+    GATED_FEATURES,
+    GUIDED_FEATURES,
     POSTER_FEATURES,
     check_features,
     source_features,
@@ -31,20 +32,22 @@ DESIGNS = {
         "lr": 1e-3,
         "widths": list(ENCODER_CHANNELS),
     },
-    # Chosen on validation views (docs/decisions.md): OIDN's output as an extra input,
-    # a correction to it as output, and the loss on the chroma that Final keeps.
+    # OIDN's output as an extra input, an unbounded correction to it as output, and the
+    # loss on the chroma that Final keeps. It learned per-scene color shifts that hurt
+    # unseen scenes (docs/decisions.md).
     "guided": {
-        "features": list(DEFAULT_FEATURES),
+        "features": list(GUIDED_FEATURES),
         "head": "residual",
         "loss": {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 1.0},
         # At 1e-3 it diverged at the one-cycle peak, with or without clipping.
         "lr": 3e-4,
         "widths": list(ENCODER_CHANNELS),
     },
-    # A per-pixel choice between OIDN's output and the edge-aware chroma transfer of
-    # the noisy render (specdenoise.chroma_transfer): bounded by two estimates.
+    # Chosen on validation views and unseen rooms (docs/decisions.md): a per-pixel choice
+    # between OIDN's output and the edge-aware chroma transfer of the noisy render
+    # (specdenoise.chroma_transfer), bounded by the two estimates.
     "gated": {
-        "features": ["color", "oidn", "chroma_transfer", "albedo", "normal", "depth"],
+        "features": list(GATED_FEATURES),
         "head": "gate",
         "loss": {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 4.0},
         "lr": 3e-4,
@@ -54,9 +57,9 @@ DESIGNS = {
 # The schema's defaults (workflow/schemas/config.schema.yaml, section ``train``);
 # tests/unit/test_train.py checks that the two agree.
 DEFAULTS = {
-    "design": "guided",
+    "design": "gated",
     "kernel_size": 5,
-    "epochs": 14,
+    "epochs": 35,
     "steps_per_epoch": 110,
     "batch_size": 16,
     "crop": 64,

@@ -56,7 +56,8 @@ FEATURE_SIZES = {
     "depth": 1,
 }
 POSTER_FEATURES = ("color", "albedo", "normal", "depth")
-DEFAULT_FEATURES = ("color", "oidn", "albedo", "normal", "depth")
+GUIDED_FEATURES = ("color", "oidn", "albedo", "normal", "depth")
+GATED_FEATURES = ("color", "oidn", "chroma_transfer", "albedo", "normal", "depth")
 # Features that are colors: the same curve and scale, and the same R,G,B permutation
 # in training augmentation.
 COLOR_FEATURES = ("color", "oidn", "chroma_transfer")

@@ -88,6 +88,36 @@ def test_an_untrained_guided_model_returns_its_guide(tmp_path):
     np.testing.assert_allclose(model.denoise(inputs), inputs["oidn"], rtol=1e-5, atol=1e-7)
 
 
+def test_a_gated_model_stays_between_oidn_and_the_chroma_transfer(tmp_path):
+    from specdenoise.chroma_transfer import chroma_transfer
+    from specdenoise.features import color_forward, input_scale
+
+    folder = make_model_dir(tmp_path, design="gated")
+    # Random decoder weights, not the zero start: whatever the network says, the output
+    # is a per-pixel blend of the two estimates in the network's (log) domain.
+    state = torch.load(folder / "model.pt", weights_only=True)
+    state["model"]["output.weight"] = 30 * torch.randn_like(state["model"]["output.weight"])
+    torch.save(state, folder / "model.pt")
+    export(folder, folder / "srd.onnx")
+    model = load_srd(folder / "srd.onnx", threads=1)
+    assert model.features == ("color", "oidn", "chroma_transfer", "albedo", "normal", "depth")
+    inputs = scene(21, 34)
+    inputs["oidn"] = np.abs(inputs["color"] * 0.5 + 0.1).astype(np.float32)
+    scale = input_scale(inputs["color"])
+    out = color_forward(model.denoise(inputs), scale)
+    guide = color_forward(inputs["oidn"], scale)
+    candidate = color_forward(
+        chroma_transfer(inputs["color"], inputs["oidn"], inputs["albedo"], inputs["normal"]),
+        scale,
+    )
+    t = (out - guide) / np.where(candidate == guide, 1.0, candidate - guide)
+    assert (t > -1e-3).all() and (t < 1 + 1e-3).all()
+    # One weight per pixel, the same for the three channels.
+    apart = t[(np.abs(candidate - guide) > 2e-3).all(-1)]
+    assert len(apart) > 20 and (apart.max(-1) - apart.min(-1)).max() < 1e-2
+    assert t.std() > 0.01  # the random weights do move it
+
+
 @pytest.mark.parametrize("k", [1e-3, 0.37, 1.0, 25.0, 1e3])
 def test_srd_output_scales_with_the_input(onnx_path, k):
     model = load_srd(onnx_path, threads=1)

@@ -11,7 +11,7 @@ import torch
 from specdenoise.design import DEFAULTS, DESIGN_KEYS, DESIGNS
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.exr import ExrError, write_exr
-from specdenoise.features import DEFAULT_FEATURES
+from specdenoise.features import GATED_FEATURES
 from specdenoise.model import UNet
 from specdenoise.train import (
     MS_SSIM_WEIGHTS,
@@ -156,13 +156,14 @@ def test_training_writes_the_model_folder(views, tmp_path):
     for name in ("config.json", "model.pt", "loss.csv", "loss.png", "checkpoint.pt"):
         assert (tmp_path / name).is_file()
     cfg = json.loads((tmp_path / "config.json").read_text())
-    assert cfg["design"] == "guided" and cfg["features"] == list(DEFAULT_FEATURES)
+    assert cfg["design"] == "gated" and cfg["features"] == list(GATED_FEATURES)
     assert cfg["architecture"] == {
-        "in_channels": 13,
-        "head": "residual",
+        "in_channels": 16,
+        "head": "gate",
         "kernel_size": 5,
         "guide_offset": 3,
-        "widths": DESIGNS["guided"]["widths"],
+        "candidate_offset": 6,
+        "widths": [16, 24, 32, 48, 64],
     }
     assert cfg["guide"] == {"method": "oidn", "quality": "high"}
     assert cfg["transform"]["autoexposure"] is True
@@ -194,7 +195,8 @@ def test_different_seed_gives_different_weights(views, tmp_path):
 def test_resume_with_another_feature_set_is_refused(views, tmp_path):
     run(views, tmp_path, max_steps=1)
     with pytest.raises(SpecdenoiseError, match="features"):
-        run(views, tmp_path, cfg={**CONFIG, "features": ["color", "oidn", "albedo"]})
+        features = ["color", "oidn", "chroma_transfer", "albedo", "normal"]  # no depth
+        run(views, tmp_path, cfg={**CONFIG, "features": features})
     with pytest.raises(SpecdenoiseError, match="training"):
         run(views, tmp_path, cfg={**CONFIG, "lr": 1e-4})
 

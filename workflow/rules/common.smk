@@ -173,7 +173,7 @@ def srd_train_config(model):
     if model == "srd_poster":
         cfg = {k: v for k, v in cfg.items() if k not in DESIGN_KEYS}
         cfg["design"] = "poster"
-        cfg["epochs"] = cfg.get("poster_epochs", cfg["epochs"])
+        cfg["epochs"] = cfg["poster_epochs"]
     return cfg
 
 

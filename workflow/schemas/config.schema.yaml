@@ -119,9 +119,9 @@ properties:
     properties:
       design:
         type: string
-        enum: [guided, poster]
-        default: guided
-        description: "SRd's design (specdenoise.design). guided: also fed OIDN's output, predicts a correction to it, loss with a chroma term; poster: the published design (noisy color + albedo + normal + depth, full RGB out, 0.8·(1−MS-SSIM)+0.2·L1). features, head and loss override parts of it."
+        enum: [gated, guided, poster]
+        default: gated
+        description: "SRd's design (specdenoise.design). gated (chosen on validation views and unseen rooms): a per-pixel blend of OIDN's output and the noisy render's edge-aware chroma transfer, loss with a chroma term; guided: also fed OIDN's output, predicts an unbounded correction to it; poster: the published design (noisy color + albedo + normal + depth, full RGB out, 0.8·(1−MS-SSIM)+0.2·L1). features, head, loss, lr and widths override parts of it."
       poster_baseline:
         type: boolean
         default: true
@@ -129,7 +129,8 @@ properties:
       poster_epochs:
         type: integer
         minimum: 1
-        description: "Epochs of the srd_poster model (default: train.epochs). Its wider U-Net costs 2.5× more per step than the guided design's, so the default run gives both the same training time (docs/decisions.md)."
+        default: 14
+        description: "Epochs of the srd_poster model. Its wider U-Net costs 2.5× more per step than the gated design's, so 14 against 35 gives both the same training time (docs/decisions.md)."
       features:
         type: array
         items: {type: string, enum: [color, oidn, chroma_transfer, albedo, normal, depth]}
@@ -152,7 +153,7 @@ properties:
         maxItems: 5
         description: "Channels of the U-Net's five encoder levels (default: the design's; the poster's are 32, 43, 57, 76, 101)."
       kernel_size: {type: integer, minimum: 1, default: 5, description: Side of the kpcn head's per-pixel kernels (odd).}
-      epochs: {type: integer, minimum: 1, default: 14, description: "Training epochs (validation and a checkpoint after each). Default 14 × 110 steps: both models train side by side in about 12 minutes on 2 cores."}
+      epochs: {type: integer, minimum: 1, default: 35, description: "Training epochs of the configured design (validation and a checkpoint after each). Default 35 × 110 steps: with the poster's 14 (poster_epochs), both models train side by side in about 13 minutes on 2 cores."}
       steps_per_epoch: {type: integer, minimum: 1, default: 110, description: "Optimizer steps per epoch."}
       batch_size: {type: integer, minimum: 1, default: 16, description: Crops per step.}
       crop: {type: integer, minimum: 16, default: 64, description: Side of the square training and validation crops in pixels; sets the MS-SSIM window and scales (see specdenoise.train.ms_ssim_settings).}
