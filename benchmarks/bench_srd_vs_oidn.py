@@ -66,12 +66,31 @@ def untrained_onnx(folder: Path) -> Path:
     return folder / "srd.onnx"
 
 
+def nchwc_share(model: str, folder: Path) -> tuple[int, int]:
+    """(convolutions in onnxruntime's NCHWc layout, all convolutions) of the optimized graph.
+
+    On AVX2 NCHWc is onnxruntime's fast convolution path; it needs channel counts that
+    are multiples of 8, and the others fall back to im2col + GEMM with reorders."""
+    import onnx
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.optimized_model_filepath = str(folder / "optimized.onnx")
+    ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
+    nodes = onnx.load(str(folder / "optimized.onnx")).graph.node
+    convs = [n for n in nodes if n.op_type in ("Conv", "FusedConv")]
+    return sum(n.domain == "com.microsoft.nchwc" for n in convs), len(convs)
+
+
 def rss_4k(model: str, tile: int, overlap: int, threads: int) -> None:
     """Child-process mode: denoise one 3840×2160 frame, print seconds and peak RSS."""
     from specdenoise.infer import load_srd
 
     frame = synthetic_frame(2160, 3840)
     srd = load_srd(model, threads=threads)
+    if "oidn" in srd.features:  # a stand-in guide: the memory figure is SRd's own
+        frame["oidn"] = frame["color"] * np.float32(0.5)
     start = time.perf_counter()
     out = srd.denoise(frame, tile=tile, overlap=overlap)
     seconds = time.perf_counter() - start
@@ -115,11 +134,28 @@ def main() -> None:
         f"image {args.width}×{args.height} ({mp:.2f} MP), median of {args.runs} runs after one warm-up"
     )
     print(f"model {model if args.model else '(untrained export)'}")
+    nchwc, convs = nchwc_share(model, Path(tmp.name))
+    print(f"convolutions in onnxruntime's NCHWc layout: {nchwc} of {convs}")
 
     oidn = median_seconds(lambda: pyoidn.denoise(frame["color"], hdr=True), args.runs)
     print(
         f"OIDN (pyoidn, color only, hdr, quality=high, {args.oidn_threads} threads): {oidn / mp:.3f} s/MP"
     )
+    # A guided or gated model takes OIDN's output as input (computed once, as the CLI does).
+    frame["oidn"] = np.asarray(pyoidn.denoise(frame["color"], hdr=True), dtype=np.float32)
+    if "chroma_transfer" in load_srd(model, threads=1).features:
+        from specdenoise.chroma_transfer import chroma_transfer
+
+        ct = median_seconds(
+            lambda: chroma_transfer(
+                frame["color"], frame["oidn"], frame["albedo"], frame["normal"]
+            ),
+            args.runs,
+        )
+        print(
+            f"chroma transfer (numpy, 1 thread; part of every SRd time below): "
+            f"{ct / mp:.3f} s/MP  (transfer/OIDN = {ct / oidn:.2f})"
+        )
 
     rows = []
     whole = max(args.width, args.height)

@@ -16,6 +16,8 @@ transfer").
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from specdenoise.color import RGB_TO_YUV
@@ -39,12 +41,15 @@ def chroma_transfer(
     sigma_spatial: float = SIGMA_SPATIAL,
     sigma_range: float = SIGMA_RANGE,
     sigma_aux: float = SIGMA_AUX,
+    threads: int = 1,
 ) -> np.ndarray:
     """H×W×3 float32: OIDN's luminance with the noisy image's local chromaticity.
 
     Inputs are finite H×W×3 arrays (linear noisy and OIDN colors, albedo, normal).
     Scale-equivariant: k·noisy with k·oidn gives k·out (the range term compares
-    log colors, which a scale shifts alike; the offset is relative to the image)."""
+    log colors, which a scale shifts alike; the offset is relative to the image).
+    ``threads`` bands of rows run side by side (numpy releases the GIL); every pixel's
+    arithmetic is the same whatever the bands, so the result is bit-identical."""
     h, w, _ = noisy.shape
     color = np.maximum(noisy, 0.0).astype(np.float32)
     guide = np.maximum(oidn, 0.0).astype(np.float32)
@@ -55,27 +60,73 @@ def chroma_transfer(
 
     def pad(a):
         # Zeros outside the image, with zero weight (``inside``): a border pixel must
-        # not count once per padded copy of it.
-        return np.pad(a, ((radius, radius), (radius, radius), (0, 0)))
+        # not count once per padded copy of it. Channel-first planes: every step below
+        # is then an operation on contiguous rows, not a reduction over a short axis.
+        a = np.pad(a, ((radius, radius), (radius, radius), (0, 0)))
+        return np.ascontiguousarray(a.transpose(2, 0, 1))
 
-    color_p, log_p, aux_p = pad(color), pad(log_guide), pad(aux)
-    inside = pad(np.ones((h, w, 1), np.float32))[..., 0]
-    luma_p = color_p @ LUMA_WEIGHTS
-    numerator = np.zeros((h, w, 3), np.float32)
+    padded = {
+        "color": pad(color),
+        "log": pad(log_guide),
+        "aux": pad(aux),
+        "inside": pad(np.ones((h, w, 1), np.float32))[0],
+    }
+    padded["luma"] = np.pad(color @ LUMA_WEIGHTS, radius)
+    guide_luma = guide @ LUMA_WEIGHTS  # once, whole image: the bands then share its bits
+    planes = {
+        "log": np.ascontiguousarray(log_guide.transpose(2, 0, 1)),
+        "aux": np.ascontiguousarray(aux.transpose(2, 0, 1)),
+    }
+    out = guide.copy()
+    settings = (radius, sigma_spatial, sigma_range, sigma_aux)
+    bands = np.array_split(np.arange(h), max(1, min(threads, h)))
+    jobs = [(b[0], b[-1] + 1) for b in bands if b.size]
+
+    def run(rows: tuple[int, int]) -> None:
+        top, bottom = rows
+        out[top:bottom] = _transfer_rows(padded, planes, guide, guide_luma, top, bottom, settings)
+
+    if len(jobs) == 1:
+        run(jobs[0])
+    else:
+        with ThreadPoolExecutor(len(jobs)) as pool:
+            list(pool.map(run, jobs))
+    return out
+
+
+def _squared_distance(padded: np.ndarray, centre: np.ndarray, rows, cols) -> np.ndarray:
+    """Σ_c (padded[c][rows, cols] − centre[c])² over the channel planes."""
+    total = None
+    for c in range(centre.shape[0]):
+        d = padded[c, rows, cols] - centre[c]
+        d *= d
+        total = d if total is None else total + d
+    return total
+
+
+def _transfer_rows(padded, planes, guide, guide_luma, top, bottom, settings) -> np.ndarray:
+    """The transfer of image rows top … bottom−1 (the padded planes hold their halo)."""
+    radius, sigma_spatial, sigma_range, sigma_aux = settings
+    h, w = bottom - top, guide.shape[1]
+    log_rows, aux_rows = planes["log"][:, top:bottom], planes["aux"][:, top:bottom]
+    numerator = np.zeros((3, h, w), np.float32)
     denominator = np.zeros((h, w), np.float32)
     inv_range, inv_aux = 1.0 / (2.0 * sigma_range**2), 1.0 / (2.0 * sigma_aux**2)
     for dy in range(-radius, radius + 1):
         for dx in range(-radius, radius + 1):
-            rows, cols = slice(radius + dy, radius + dy + h), slice(radius + dx, radius + dx + w)
-            exponent = ((log_p[rows, cols] - log_guide) ** 2).sum(-1) * inv_range
-            exponent += ((aux_p[rows, cols] - aux) ** 2).sum(-1) * inv_aux
+            rows = slice(top + radius + dy, top + radius + dy + h)
+            cols = slice(radius + dx, radius + dx + w)
+            exponent = _squared_distance(padded["log"], log_rows, rows, cols) * inv_range
+            exponent += _squared_distance(padded["aux"], aux_rows, rows, cols) * inv_aux
             weight = np.exp(-exponent - (dy * dy + dx * dx) / (2.0 * sigma_spatial**2))
-            weight *= inside[rows, cols]
-            numerator += weight[..., None] * color_p[rows, cols]
-            denominator += weight * luma_p[rows, cols]
-    luma = guide @ LUMA_WEIGHTS
+            weight *= padded["inside"][rows, cols]
+            for c in range(3):
+                numerator[c] += weight * padded["color"][c, rows, cols]
+            denominator += weight * padded["luma"][rows, cols]
+    luma = guide_luma[top:bottom]
     # Where the window holds no light at all, keep OIDN's color.
     lit = denominator > 0
-    out = guide.copy()
-    out[lit] = numerator[lit] / denominator[lit, None] * luma[lit, None]
-    return out.astype(np.float32)
+    out = guide[top:bottom].copy()
+    ratio = numerator.transpose(1, 2, 0)
+    out[lit] = ratio[lit] / denominator[lit, None] * luma[lit, None]
+    return out

@@ -193,10 +193,14 @@ def check_shapes(inputs: dict[str, np.ndarray], features) -> tuple[int, int]:
 
 
 def network_input(
-    inputs: dict[str, np.ndarray], features, transform: dict = DEFAULT_TRANSFORM
+    inputs: dict[str, np.ndarray],
+    features,
+    transform: dict = DEFAULT_TRANSFORM,
+    threads: int = 1,
 ) -> tuple[np.ndarray, float]:
     """Sanitize, transform and stack the features into one H×W×C float32 array;
-    also returns the color curve's scale, which the output's inverse needs."""
+    also returns the color curve's scale, which the output's inverse needs.
+    ``threads``: of the derived features' numpy code (bit-identical for any count)."""
     sources = source_features(features)
     check_shapes(inputs, sources)
     finite = {}
@@ -207,7 +211,7 @@ def network_input(
         from specdenoise.chroma_transfer import chroma_transfer
 
         finite["chroma_transfer"] = chroma_transfer(
-            *(finite[f] for f in DERIVED_FEATURES["chroma_transfer"])
+            *(finite[f] for f in DERIVED_FEATURES["chroma_transfer"]), threads=threads
         )
     scale = input_scale(finite["color"], transform)
     parts = [

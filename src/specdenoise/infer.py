@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -146,8 +147,10 @@ def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> No
 class SRd:
     """A loaded SRd ONNX model (see the module docstring)."""
 
-    def __init__(self, session: ort.InferenceSession, source: str):
+    def __init__(self, session: ort.InferenceSession, source: str, threads: int = 1):
         self.session, self.source = session, source
+        # Threads of the numpy feature code (the chroma transfer); 0: all cores.
+        self.threads = threads or os.cpu_count() or 1
         meta = session.get_modelmeta().custom_metadata_map
         try:
             parsed = {
@@ -180,7 +183,7 @@ class SRd:
         tile: int = DEFAULT_TILE,
         overlap: int = DEFAULT_OVERLAP,
     ) -> np.ndarray:
-        x, scale = network_input(inputs, self.features, self.transform)
+        x, scale = network_input(inputs, self.features, self.transform, self.threads)
         y = tiled(self.run_network, x, tile, overlap)
         bad = np.count_nonzero(~np.isfinite(y))
         if bad > MAX_NONFINITE_OUTPUT * y.size:
@@ -207,4 +210,4 @@ def load_srd(onnx_path: str | Path, threads: int = 0, optimization: str = "all")
     except ORT_LOAD_ERRORS as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise SpecdenoiseError(f"{path}: not a loadable ONNX model ({reason})") from None
-    return SRd(session, str(path))
+    return SRd(session, str(path), threads)

@@ -1,11 +1,13 @@
 """The workflow on a real SLURM: a single-node cluster started for this module.
 
-What runs through SLURM: the smoke config's render stage (`--until` the four render
-rules), with the cluster profile workflow/profiles/slurm — grouping included — plus
-a few overrides that only make a tiny test fast. The same targets are rendered by a
-local run (workflow/profiles/default), side by side; the renders must be
-bit-identical (fixed seeds, box filter). A second, separate two-rule workflow checks
-that a job failing inside SLURM fails the run, with SLURM's status in the log.
+What runs through SLURM: the whole smoke workflow (renders, training, the per-view
+`view_batch` groups, tables), with the cluster profile workflow/profiles/slurm —
+grouping included — plus a few overrides that only make a tiny test fast. The renders
+are also made by a local run (workflow/profiles/default, `--until` the four render
+rules), side by side; they must be bit-identical (fixed seeds, box filter). Two
+separate tiny workflows check that a job failing inside SLURM fails the run, with
+SLURM's status in the log, and that the profile's `retries` resubmits a job that
+fails once.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ SMOKE = REPO / "config" / "smoke.yaml"
 FAILING_SNAKEFILE = Path(__file__).parent / "slurm" / "failing" / "Snakefile"
 FLAKY_SNAKEFILE = Path(__file__).parent / "slurm" / "flaky" / "Snakefile"
 RENDER_RULES = ["render_noisy", "render_noisy_realization", "render_reference", "render_aux"]
-RUN_TIMEOUT_S = 360
+RUN_TIMEOUT_S = 600
 # Test-only overrides of the cluster profile: one node with its CPUs, no waiting for
 # a network file system, no resubmission, status checks soon after submission.
 SLURM_TEST_ARGS = [
@@ -106,18 +108,19 @@ def _bits(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float32).view(np.uint32)
 
 
-def test_smoke_renders_through_slurm_equal_local_run(slurm, tmp_path):
-    smoke = ["-s", str(SNAKEFILE), "--configfile", str(SMOKE), "--until", *RENDER_RULES]
+def test_smoke_workflow_through_slurm_renders_as_a_local_run(slurm, tmp_path):
+    smoke = ["-s", str(SNAKEFILE), "--configfile", str(SMOKE)]
     slurm_args = smoke + ["--profile", "workflow/profiles/slurm", "--cores", str(slurm.cpus)]
     slurm_args += SLURM_TEST_ARGS
     dry_run_log = dry_run(smoke + ["--cores", str(slurm.cpus)], cwd=tmp_path)
     expected = count_submissions(dry_run_log)
-    assert expected["group render_batch"] >= 1, expected  # the profile's grouping is in effect
+    # The profile's grouping is in effect, and training is a job of its own.
+    assert expected["group render_batch"] >= 1, expected
+    assert expected["group view_batch"] >= 1, expected
+    assert expected["train_srd"] == 2, expected
 
-    local = _start(
-        _snakemake(smoke + ["--profile", "workflow/profiles/default"], tmp_path / "local"),
-        tmp_path / "local.log",
-    )
+    local_args = smoke + ["--until", *RENDER_RULES, "--profile", "workflow/profiles/default"]
+    local = _start(_snakemake(local_args, tmp_path / "local"), tmp_path / "local.log")
     on_slurm = _start(_snakemake(slurm_args, tmp_path / "slurm"), tmp_path / "slurm.log")
     slurm_rc, slurm_log = _finish(on_slurm, tmp_path / "slurm.log")
     local_rc, local_log = _finish(local, tmp_path / "local.log")
@@ -130,7 +133,11 @@ def test_smoke_renders_through_slurm_equal_local_run(slurm, tmp_path):
     assert {_job_state(j) for j in job_ids} == {"COMPLETED"}
     assert "SLURM jobid" not in local_log  # the comparison run really is local
 
+    assert (tmp_path / "slurm" / "results" / "tables" / "table2.md").is_file()
+    assert (tmp_path / "slurm" / "results" / "models" / "srd" / "srd.onnx").is_file()
     on_cluster, on_machine = _renders(tmp_path / "slurm"), _renders(tmp_path / "local")
+    # The local run stops before the references' means; the cluster made them too.
+    on_cluster = {k: v for k, v in on_cluster.items() if not k.endswith("/reference.exr")}
     assert on_cluster.keys() == on_machine.keys()
     assert len(on_cluster) == sum(count_jobs(dry_run_log)[r] for r in RENDER_RULES)
     for name, path in on_cluster.items():

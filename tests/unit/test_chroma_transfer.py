@@ -63,3 +63,12 @@ def test_black_windows_keep_oidns_color_and_tiny_images_work():
     np.testing.assert_array_equal(chroma_transfer(black, oidn, aux, aux), oidn)
     one = chroma_transfer(np.ones((1, 1, 3), np.float32), oidn[:1, :1], aux[:1, :1], aux[:1, :1])
     assert one.shape == (1, 1, 3) and np.isfinite(one).all()
+
+
+def test_bands_of_rows_in_threads_give_the_same_bits():
+    _, noisy, oidn, albedo, normal = flat_scene(23, 17, seed=2)
+    one = chroma_transfer(noisy, oidn, albedo, normal)
+    for threads in (2, 3, 40):
+        np.testing.assert_array_equal(
+            chroma_transfer(noisy, oidn, albedo, normal, threads=threads), one
+        )

@@ -201,8 +201,9 @@ AccountingStorageType=accounting_storage/none
 JobAcctGatherType=jobacct_gather/none
 JobCompType=jobcomp/none
 # Finished jobs stay visible to squeue this long: the executor's squeue status
-# check needs MinJobAge >= 3 x its initial status delay.
-MinJobAge=300
+# check needs MinJobAge >= 3 x its initial status delay; the tests also ask scontrol
+# about every job of a whole smoke run at its end, so keep them for 30 minutes.
+MinJobAge=1800
 ReturnToService=2
 MpiDefault=none
 NodeName={self.host} CPUs={self.cpus} RealMemory={self.memory_mb} State=UNKNOWN
