@@ -91,7 +91,7 @@ def test_two_scenes_with_different_needs_get_different_jobs(repo, venv_env, tmp_
 def test_aux_render_left_out_when_nothing_reads_it(repo, venv_env, tmp_path):
     config = BASE | {
         "scenes": {"cornell_lamp": {"views": {"count": 3}}},
-        "train": {"features": ["color", "oidn"], "poster_baseline": False},
+        "train": {"design": "guided", "features": ["color", "oidn"], "poster_baseline": False},
         "denoise": {"oidn_aux": False},
     }
     rules = Counter(rule for rule, _ in dry_run_jobs(repo, venv_env, tmp_path, config))

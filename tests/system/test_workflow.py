@@ -253,9 +253,11 @@ def test_evaluation_outputs_and_report(smoke_run, repo, venv_env):
     for name in ("table1", "table2", "comparisons"):
         assert (results / "tables" / f"{name}.csv").stat().st_size > 0
         assert (results / "tables" / f"{name}.md").read_text().count("|") > 10
-    for scene in smoke_config(repo)["scenes"]:
-        assert (results / "tables" / f"runtime_{scene}.csv").is_file()
-        assert (results / "plots" / f"error_vs_time_{scene}.png").is_file()
+    for scene, scene_cfg in smoke_config(repo)["scenes"].items():
+        # Training-only scenes have no test views: nothing of theirs is evaluated.
+        evaluated = scene_cfg.get("usage") != "training"
+        assert (results / "tables" / f"runtime_{scene}.csv").is_file() == evaluated
+        assert (results / "plots" / f"error_vs_time_{scene}.png").is_file() == evaluated
     assert (results / "summary.md").is_file()
     snakemake(repo, smoke_run, venv_env, "--report", str(results / "report.html"))
     assert (results / "report.html").stat().st_size > 10_000

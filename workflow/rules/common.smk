@@ -99,7 +99,10 @@ def camera_json(wildcards):
 
 def spp_ladder_of(scene):
     """Convergence scenes get the full ladder; the others only the denoisers' input."""
-    if scene_config(scene)["convergence"] and scene_config(scene)["usage"] != "training":
+    if (
+        scene_config(scene)["convergence"]
+        and scene_config(scene)["usage"] != "training"
+    ):
         return sorted(config["render"]["spp_ladder"])
     return [config["render"]["input_spp"]]
 
@@ -121,7 +124,9 @@ def scene_variation(wildcards):
     """--variation of a procedural scene's view (each view its own scene), else nothing."""
     if not get_scene(wildcards.scene).procedural:
         return ""
-    seed = seed_for(config["seed"], "variation", wildcards.scene, view_index(wildcards.view))
+    seed = seed_for(
+        config["seed"], "variation", wildcards.scene, view_index(wildcards.view)
+    )
     return f"--variation {seed}"
 
 
