@@ -210,3 +210,59 @@ def test_thin_film_rejects_unphysical_parameters():
 def test_hero_path_rejects_bad_depth():
     with pytest.raises(Exception, match="max_depth"):
         mi.load_dict({"type": "hero_path", "max_depth": 0})
+
+
+def _trace_through_prism(wavelength_nm: float, theta1: float, cauchy: dict) -> np.ndarray:
+    """Exit direction of a ray through the 60° prism of the dispersion scene, traced by
+    Mitsuba with the plugin choosing transmission at both faces (hero = wavelength_nm)."""
+    from specdenoise.scenes.materials import triangular_prism
+
+    prism = triangular_prism(1.0, 2.0, {"type": "dispersive_dielectric", **cauchy})
+    scene = mi.load_dict({"type": "scene", "prism": prism})
+    r = 1.0 / np.sqrt(3.0)
+    # The left face runs from (−0.866 r, 0) to the apex (0, 1.5 r): outward normal n,
+    # tangent u toward the apex; the ray meets the face's midpoint at incidence theta1.
+    n, u = np.array([-np.sqrt(3) / 2, 0.5, 0.0]), np.array([0.5, np.sqrt(3) / 2, 0.0])
+    d = np.cos(theta1) * -n + np.sin(theta1) * u
+    hit = np.array([-np.sqrt(3) / 4 * r, 0.75 * r, 0.0])
+    lanes = mi.Spectrum(wavelength_nm, 500.0, 550.0, 650.0)
+    origin = [float(c) for c in hit - 2.0 * d]
+    ray = mi.Ray3f(mi.Point3f(*origin), mi.Vector3f(*[float(c) for c in d]), 0.0, lanes)
+    for _ in range(2):  # enter, then leave
+        si = scene.ray_intersect(ray)
+        assert bool(np.array(si.is_valid())[0])
+        bs, _ = si.bsdf().sample(mi.BSDFContext(), si, mi.Float(0.99), mi.Point2f(0.5, 0.5))
+        assert mi.has_flag(int(np1(bs.sampled_type)), mi.BSDFFlags.DeltaTransmission)
+        ray = si.spawn_ray(si.to_world(bs.wo))
+        ray.wavelengths = lanes
+    return np.array(ray.d).ravel()
+
+
+@pytest.mark.parametrize("wavelength", [450.0, 520.0, 600.0, 680.0])
+def test_each_wavelength_leaves_the_prism_where_snell_and_cauchy_say(wavelength):
+    flint = {"cauchy_a": 1.728, "cauchy_b": 13420.0}  # the dispersion scene's prism
+    theta1, apex = np.radians(60.0), np.radians(60.0)
+    n = flint["cauchy_a"] + flint["cauchy_b"] / wavelength**2
+    theta4 = np.arcsin(n * np.sin(apex - np.arcsin(np.sin(theta1) / n)))
+    expected = theta1 + theta4 - apex  # the prism's deviation angle
+    d_in = np.cos(theta1) * np.array([np.sqrt(3) / 2, -0.5, 0]) + np.sin(theta1) * np.array(
+        [0.5, np.sqrt(3) / 2, 0]
+    )
+    d_out = _trace_through_prism(wavelength, theta1, flint)
+    deviation = np.arccos(np.clip(np.dot(d_in, d_out), -1, 1))
+    assert deviation == pytest.approx(expected, abs=1e-4)
+    assert abs(d_out[2]) < 1e-6  # stays in the prism's cross-section plane
+
+
+def test_blue_is_bent_more_than_red_by_the_dispersion_of_the_glass():
+    flint = {"cauchy_a": 1.728, "cauchy_b": 13420.0}
+    blue, red = (_trace_through_prism(w, np.radians(60.0), flint) for w in (450.0, 680.0))
+    spread = np.degrees(np.arccos(np.clip(np.dot(blue, red), -1, 1)))
+    # The flint prism fans 450–680 nm over ≈ 5.1° at 60° incidence (deviations of
+    # 68.1° and 63.0° from Snell's law with n = 1.794 and 1.757); blue bends more.
+    assert 4.9 < spread < 5.3
+    assert blue[1] < red[1]  # the ray rises toward the apex; blue turns back down further
+    # Without dispersion (B = 0) every wavelength leaves the same way.
+    plain = {"cauchy_a": 1.728, "cauchy_b": 0.0}
+    a, b = (_trace_through_prism(w, np.radians(60.0), plain) for w in (450.0, 680.0))
+    np.testing.assert_allclose(a, b, atol=1e-6)
