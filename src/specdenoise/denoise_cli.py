@@ -23,6 +23,7 @@ import numpy as np
 
 from specdenoise import color, exr
 from specdenoise.compose import DEFAULT_DOMAIN, DOMAINS, compose, require_same_size
+from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import autoexposure, source_features
 from specdenoise.files import atomic_path, check_output_paths
@@ -181,9 +182,17 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--threads", type=int, default=0, help="CPU threads for OIDN and onnxruntime (0: all cores)"
     )
-    p.add_argument("--tile", type=int, default=512, help="SRd tile size in pixels (default 512)")
     p.add_argument(
-        "--overlap", type=int, default=32, help="overlap of SRd tiles in pixels (default 32)"
+        "--tile",
+        type=int,
+        default=DEFAULT_TILE,
+        help=f"SRd tile size in pixels (default {DEFAULT_TILE})",
+    )
+    p.add_argument(
+        "--overlap",
+        type=int,
+        default=DEFAULT_OVERLAP,
+        help=f"overlap of SRd tiles in pixels (default {DEFAULT_OVERLAP})",
     )
     p.set_defaults(func=run)
 

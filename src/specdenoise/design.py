@@ -20,6 +20,10 @@ from specdenoise.features import (
 # inference tiles align to it). A design may choose other widths, never other levels.
 ENCODER_CHANNELS = (32, 43, 57, 76, 101)
 DOWNSAMPLING = 2 ** (len(ENCODER_CHANNELS) - 1)
+# Inference tiles (pixels): a tile and its overlap with its neighbours (specdenoise.infer);
+# here, torch- and onnxruntime-free, so that the CLI can show them without importing either.
+DEFAULT_TILE = 512
+DEFAULT_OVERLAP = 32
 
 # A design fixes what the network sees, how it predicts and what it is trained for;
 # the config's ``features``, ``head``, ``loss`` and ``lr`` keys override single parts.

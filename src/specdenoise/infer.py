@@ -29,13 +29,11 @@ import numpy as np
 import onnxruntime as ort
 from onnxruntime.capi import onnxruntime_pybind11_state as ort_state
 
-from specdenoise.design import DOWNSAMPLING
+from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE, DOWNSAMPLING
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import color_inverse, input_channels, network_input
 from specdenoise.sanitize import sanitize
 
-DEFAULT_TILE = 512
-DEFAULT_OVERLAP = 32
 OPTIMIZATION_LEVELS = {
     "disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
     "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,

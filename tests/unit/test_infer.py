@@ -1,6 +1,7 @@
 """SRd export and onnxruntime inference: parity, metadata, tiling, robustness."""
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import onnx
@@ -166,6 +167,20 @@ def test_tiles_cover_the_axis_and_overlap_enough(length, tile, overlap):
         covered[s : s + size] = True
     assert covered.all() and starts[0] == 0 and starts[-1] + size == length
     assert all(b - a <= size - overlap for a, b in itertools.pairwise(starts))
+
+
+def test_the_schemas_tile_defaults_are_the_codes():
+    import yaml
+
+    from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE
+
+    repo = Path(__file__).resolve().parents[2]
+    schema = yaml.safe_load((repo / "workflow" / "schemas" / "config.schema.yaml").read_text())
+    train = schema["properties"]["train"]["properties"]
+    assert (train["tile"]["default"], train["tile_overlap"]["default"]) == (
+        DEFAULT_TILE,
+        DEFAULT_OVERLAP,
+    )
 
 
 def test_tile_layout_wastes_little():
