@@ -81,8 +81,8 @@ def test_renders_have_the_interchange_channels(smoke_run, repo):
             base = smoke_run / "results" / "renders" / scene / view
             assert sorted(exr.read_exr(base / "reference.exr")) == ["B", "G", "R"]
             assert (base / f"noisy_{input_spp}spp.exr").is_file()
-            if (base / "aux.exr").exists():
-                assert sorted(exr.read_exr(base / "aux.exr")) == sorted(exr.AUX)
+            # Both smoke models read albedo, normals and depth: every view has its aux.
+            assert sorted(exr.read_exr(base / "aux.exr")) == sorted(exr.AUX)
             for path in base.glob("noisy_*.exr"):
                 assert sorted(exr.read_exr(path)) == ["B", "G", "R"]
                 assert np.isfinite(exr.read_rgb(path)).all()
