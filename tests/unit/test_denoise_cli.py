@@ -67,14 +67,20 @@ def test_oidn_aux_from_a_second_file(tmp_path):
     argv = ["denoise", "--color", str(tmp_path / "color.exr"), "--aux", str(tmp_path / "aux.exr")]
     assert main([*argv, "--method", "oidn", "--oidn-aux", "--out", str(out)]) == 0
     noisy = np.dstack([color["R"], color["G"], color["B"]])
-    assert np.mean((exr.read_rgb(out) - clean) ** 2) < np.mean((noisy - clean) ** 2) / 4
+    with_aux = exr.read_rgb(out)
+    assert np.mean((with_aux - clean) ** 2) < np.mean((noisy - clean) ** 2) / 4
+    # The aux is used: OIDN without it gives another image (an ignored --aux would not).
+    assert main([*argv, "--method", "oidn", "--out", str(tmp_path / "plain.exr")]) == 0
+    plain = exr.read_rgb(tmp_path / "plain.exr")
+    # Measured: the albedo and normal edges halve OIDN's error here (0.0025 vs 0.0056).
+    assert np.mean((with_aux - clean) ** 2) < 0.7 * np.mean((plain - clean) ** 2)
 
 
 @pytest.fixture(scope="module")
 def onnx_path(tmp_path_factory):
-    """An untrained SRd model of the default (guided) design, exported through the SRd
-    stage's own API. Its residual head gets random weights: at zero it would return
-    OIDN's output exactly, and SRd, OIDN and Final could not be told apart."""
+    """An untrained SRd model of the default (gated) design, exported through the SRd
+    stage's own API. Its gate gets random weights: at zero it would return an almost
+    constant blend, and SRd, OIDN and Final could hardly be told apart."""
     import torch
 
     from specdenoise.export import export
