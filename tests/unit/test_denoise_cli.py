@@ -59,21 +59,36 @@ def test_hand_written_exr_is_denoised_through_the_cli_subprocess(tmp_path, venv_
     assert preview.shape[:2] == (H, W)
 
 
-def test_oidn_aux_from_a_second_file(tmp_path):
+def oidn_aux_error_ratio(tmp_path) -> float:
+    """OIDN's error with ``--oidn-aux`` (aux from a second file) over its error without."""
     clean, color, aux = scene_channels()
     write_by_hand(tmp_path / "color.exr", color)
     write_by_hand(tmp_path / "aux.exr", aux)
-    out = tmp_path / "out.exr"
     argv = ["denoise", "--color", str(tmp_path / "color.exr"), "--aux", str(tmp_path / "aux.exr")]
-    assert main([*argv, "--method", "oidn", "--oidn-aux", "--out", str(out)]) == 0
-    noisy = np.dstack([color["R"], color["G"], color["B"]])
-    with_aux = exr.read_rgb(out)
-    assert np.mean((with_aux - clean) ** 2) < np.mean((noisy - clean) ** 2) / 4
-    # The aux is used: OIDN without it gives another image (an ignored --aux would not).
+    assert main([*argv, "--method", "oidn", "--oidn-aux", "--out", str(tmp_path / "a.exr")]) == 0
     assert main([*argv, "--method", "oidn", "--out", str(tmp_path / "plain.exr")]) == 0
-    plain = exr.read_rgb(tmp_path / "plain.exr")
+    noisy = np.dstack([color["R"], color["G"], color["B"]])
+    with_aux, plain = exr.read_rgb(tmp_path / "a.exr"), exr.read_rgb(tmp_path / "plain.exr")
+    assert np.mean((with_aux - clean) ** 2) < np.mean((noisy - clean) ** 2) / 4
+    return float(np.mean((with_aux - clean) ** 2) / np.mean((plain - clean) ** 2))
+
+
+def test_oidn_aux_from_a_second_file(tmp_path):
     # Measured: the albedo and normal edges halve OIDN's error here (0.0025 vs 0.0056).
-    assert np.mean((with_aux - clean) ** 2) < 0.7 * np.mean((plain - clean) ** 2)
+    assert oidn_aux_error_ratio(tmp_path) < 0.7
+
+
+def test_an_ignored_aux_fails_the_aux_check(tmp_path, monkeypatch):
+    """Mutation control: OIDN that drops its aux must not pass the test above."""
+    from specdenoise import denoise_cli
+
+    real = denoise_cli.denoise_oidn
+
+    def without_aux(color, albedo=None, normal=None, **kw):
+        return real(color, **kw)
+
+    monkeypatch.setattr(denoise_cli, "denoise_oidn", without_aux)
+    assert oidn_aux_error_ratio(tmp_path) > 0.9
 
 
 @pytest.fixture(scope="module")
