@@ -28,9 +28,8 @@ from specdenoise.scenes.materials import (
     line_spectrum,
     metameric_pair,
     rectangle,
-    reflectance_srgb,
-    regular_spectrum,
     room,
+    spectral_paint,
     transform,
 )
 
@@ -44,12 +43,6 @@ PAINT_BASE = 0.35 + 0.15 * np.sin((GRID_NM - 360.0) / 470.0 * np.pi)
 def paints() -> tuple[np.ndarray, np.ndarray]:
     """The two panels' reflectance spectra on GRID_NM (a D65 metameric pair for this lamp)."""
     return metameric_pair(PAINT_BASE, line_spectrum(LAMP_LINES_NM, LAMP_POWERS))
-
-
-def paint(reflectance, mode: str) -> dict:
-    if mode == "aux":
-        return diffuse(np.clip(reflectance_srgb(reflectance), 0.0, 1.0))
-    return {"type": "diffuse", "reflectance": regular_spectrum(reflectance)}
 
 
 @register(
@@ -87,6 +80,7 @@ def build(mode: str) -> dict:
     }
     for name, reflectance, x in zip(("paint_a", "paint_b"), paints(), (-0.28, 0.28)):
         scene[name] = rectangle(
-            transform().translate([x, 0.62, -0.99]).scale([0.2, 0.2, 1]), paint(reflectance, mode)
+            transform().translate([x, 0.62, -0.99]).scale([0.2, 0.2, 1]),
+            spectral_paint(reflectance, mode),
         )
     return scene

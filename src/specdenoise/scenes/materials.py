@@ -179,6 +179,13 @@ def reflectance_srgb(values, illuminant: np.ndarray | None = None) -> np.ndarray
     return np.array(mi.xyz_to_srgb(mi.ScalarColor3f(*xyz)), dtype=np.float64).reshape(3)
 
 
+def spectral_paint(reflectance, mode: str) -> dict:
+    """A diffuse paint of a grid reflectance spectrum; in ``aux`` mode its D65 sRGB color."""
+    if mode == "aux":
+        return diffuse(np.clip(reflectance_srgb(reflectance), 0.0, 1.0))
+    return {"type": "diffuse", "reflectance": regular_spectrum(reflectance)}
+
+
 def metameric_pair(
     base, lamp: dict, lo: float = 0.03, hi: float = 0.95
 ) -> tuple[np.ndarray, np.ndarray]:

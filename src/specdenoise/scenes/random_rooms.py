@@ -36,9 +36,8 @@ from specdenoise.scenes.materials import (
     line_spectrum,
     metameric_pair,
     rectangle,
-    reflectance_srgb,
-    regular_spectrum,
     room,
+    spectral_paint,
     transform,
 )
 
@@ -76,12 +75,6 @@ def random_paint_spectrum(rng: np.random.Generator) -> np.ndarray:
         centre, width = rng.uniform(400.0, 700.0), rng.uniform(20.0, 80.0)
         spectrum += rng.uniform(-0.3, 0.6) * np.exp(-0.5 * ((GRID_NM - centre) / width) ** 2)
     return np.clip(spectrum, 0.03, 0.9)
-
-
-def spectral_paint(reflectance: np.ndarray, mode: str) -> dict:
-    if mode == "aux":
-        return diffuse(np.clip(reflectance_srgb(reflectance), 0.0, 1.0))
-    return {"type": "diffuse", "reflectance": regular_spectrum(reflectance)}
 
 
 def random_object(kind: str, rng: np.random.Generator, mode: str) -> dict:
