@@ -17,7 +17,6 @@ STAGES = {
     "reference-mean": "specdenoise.render",
     "split": "specdenoise.split",
     "preview": "specdenoise.preview",
-    "denoise-oidn": "specdenoise.oidn",
     "compose": "specdenoise.compose",
     "denoise": "specdenoise.denoise_cli",
     "metrics": "specdenoise.metrics",

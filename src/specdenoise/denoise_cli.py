@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
+import resource
 import time
 from pathlib import Path
 
@@ -28,12 +30,37 @@ from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import autoexposure, source_features
 from specdenoise.files import atomic_path, check_output_paths
 from specdenoise.oidn import QUALITIES, denoise_oidn, set_threads
-from specdenoise.sanitize import sanitize
+from specdenoise.sanitize import clamp_fireflies, sanitize
 
 log = logging.getLogger(__name__)
 
 METHODS = ("final", "srd", "oidn")
 OIDN_AUX = ("albedo", "normal")
+DEFAULT_MAX_MEMORY_MB = 2048
+# OIDN's scratch never gets less than this (below it, OIDN's tiles get tiny and slow:
+# 256 MB took 2× the time of 512 MB on a 1500×1500 frame).
+MIN_OIDN_MEMORY_MB = 256
+
+
+def resident_mb() -> float:
+    """This process's resident memory now (Linux /proc; 0 where it is not available)."""
+    try:
+        pages = int(Path("/proc/self/statm").read_text().split()[1])
+    except (OSError, IndexError, ValueError):
+        return 0.0
+    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def peak_resident_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: kB
+
+
+def oidn_memory_share(max_memory_mb: int, color: np.ndarray) -> int:
+    """OIDN's maxMemoryMB: the budget less what this process holds and OIDN's output."""
+    if max_memory_mb <= 0:
+        return 0
+    held = resident_mb() + color.nbytes / 2**20
+    return max(MIN_OIDN_MEMORY_MB, int(max_memory_mb - held))
 
 
 def read_inputs(
@@ -69,16 +96,26 @@ def denoise_image(
     source: str = "input",
     tiling: dict | None = None,
     oidn: np.ndarray | None = None,
+    keep_fireflies: bool = False,
+    max_memory_mb: int = DEFAULT_MAX_MEMORY_MB,
 ) -> tuple[np.ndarray, dict[str, float]]:
     """The denoised H×W×3 image and the seconds each step took. ``oidn``: OIDN's
-    output of this color, if the caller has it (else it is computed when needed)."""
+    output of this color, if the caller has it (else it is computed when needed).
+    ``max_memory_mb``: the process's memory budget (0: none); OIDN gets what the
+    process does not hold yet when it starts."""
     seconds = {}
     finite = {f: sanitize(a, f"{source} {f}")[0] for f, a in inputs.items()}
+    if not keep_fireflies:
+        finite["color"], _ = clamp_fireflies(finite["color"], f"{source} color")
     guided = model is not None and "oidn" in source_features(model.features)
     if oidn is None and (method in ("oidn", "final") or guided):
         aux = {f: finite[f] for f in OIDN_AUX} if oidn_aux else {}
         oidn, seconds["oidn_seconds"] = denoise_oidn(
-            finite["color"], **aux, quality=quality, source=source
+            finite["color"],
+            **aux,
+            quality=quality,
+            source=source,
+            max_memory_mb=oidn_memory_share(max_memory_mb, finite["color"]),
         )
     if method in ("srd", "final"):
         start = time.perf_counter()
@@ -183,6 +220,21 @@ def add_parser(sub) -> None:
         "--threads", type=int, default=0, help="CPU threads for OIDN and onnxruntime (0: all cores)"
     )
     p.add_argument(
+        "--max-memory-mb",
+        type=memory_option,
+        default=DEFAULT_MAX_MEMORY_MB,
+        metavar="MB",
+        help=f"memory budget of the process (default {DEFAULT_MAX_MEMORY_MB}; 0: none): OIDN "
+        f"denoises in tiles within what is left of it (at least {MIN_OIDN_MEMORY_MB} MB), "
+        "SRd works in tiles of --tile; a warning says if the peak went above it",
+    )
+    p.add_argument(
+        "--keep-fireflies",
+        action="store_true",
+        help="do not scale down pixels far brighter than their neighbourhood "
+        "(default: each pixel above 100x its level is clamped to it, with a warning)",
+    )
+    p.add_argument(
         "--tile",
         type=int,
         default=DEFAULT_TILE,
@@ -195,6 +247,16 @@ def add_parser(sub) -> None:
         help=f"overlap of SRd tiles in pixels (default {DEFAULT_OVERLAP})",
     )
     p.set_defaults(func=run)
+
+
+def memory_option(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of MB, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be ≥ 0 (0: no budget), got {value}")
+    return value
 
 
 def exposure_option(text: str) -> str | float:
@@ -256,6 +318,8 @@ def run(args: argparse.Namespace) -> None:
         source=args.color,
         tiling={"tile": args.tile, "overlap": args.overlap},
         oidn=oidn,
+        keep_fireflies=args.keep_fireflies,
+        max_memory_mb=args.max_memory_mb,
     )
     meta = {
         "method": args.method,
@@ -263,7 +327,17 @@ def run(args: argparse.Namespace) -> None:
         "denoise_seconds": sum(seconds.values()),
         **seconds,
     }
+    if "oidn_seconds" in seconds:
+        meta["oidn_quality"] = args.quality
     if args.method == "final":
         meta["compose_domain"] = args.domain
     write_outputs(args.out, out, meta, args.preview, exposure)
+    peak = peak_resident_mb()
+    if args.max_memory_mb and peak > args.max_memory_mb:
+        log.warning(
+            "%s: peak memory %.0f MB went above --max-memory-mb %d",
+            args.color,
+            peak,
+            args.max_memory_mb,
+        )
     log.info("%s: %s in %.3f s -> %s", args.color, args.method, meta["denoise_seconds"], args.out)

@@ -20,7 +20,6 @@ OptiX: Mitsuba's ``mi.OptixDenoiser`` exists only in ``cuda_*`` variants;
 
 from __future__ import annotations
 
-import argparse
 import logging
 import os
 import subprocess
@@ -32,6 +31,7 @@ import numpy as np
 
 from specdenoise import color, exr
 from specdenoise.compose import require_same_size
+from specdenoise.errors import SpecdenoiseError
 from specdenoise.sanitize import sanitize
 
 log = logging.getLogger(__name__)
@@ -43,16 +43,22 @@ def into_nonnegative_gamut(rgb: np.ndarray) -> np.ndarray:
     """Move each pixel toward (Y, Y, Y) until no channel is negative; Y is unchanged.
 
     Pixels with Y <= 0 (no non-negative color has their luminance) become black.
+    Only pixels with a negative channel are touched (in float64), so a 4K frame
+    needs no full-frame float64 temporaries.
     """
-    rgb = np.asarray(rgb, dtype=np.float64)
-    y = color.luminance(rgb)[..., None]
+    out = np.array(rgb, dtype=np.float32)
+    outside = np.any(out < 0.0, axis=-1)
+    if not outside.any():
+        return out
+    sub = out[outside].astype(np.float64)
+    y = color.luminance(sub)[..., None]
     # Largest t in [0, 1] with y + t·(c − y) >= 0 for every channel c.
     with np.errstate(divide="ignore", invalid="ignore"):
-        limit = np.where(rgb < 0.0, y / (y - rgb), 1.0)
+        limit = np.where(sub < 0.0, y / (y - sub), 1.0)
     t = np.clip(np.min(limit, axis=-1, keepdims=True), 0.0, 1.0)
-    mapped = np.where(y > 0.0, np.maximum(y + t * (rgb - y), 0.0), 0.0)  # max: -1e-17 roundoff
-    inside = np.all(rgb >= 0.0, axis=-1, keepdims=True)
-    return np.where(inside, rgb, mapped).astype(np.float32)
+    mapped = np.where(y > 0.0, np.maximum(y + t * (sub - y), 0.0), 0.0)  # max: -1e-17 roundoff
+    out[outside] = mapped
+    return out
 
 
 def denoise_oidn(
@@ -61,13 +67,16 @@ def denoise_oidn(
     normal: np.ndarray | None = None,
     quality: str = "high",
     source: str = "color",
+    max_memory_mb: int = 0,
 ) -> tuple[np.ndarray, float]:
     """OIDN-denoised H×W×3 float32 image of the linear HDR ``noisy`` color, and its seconds.
 
     ``albedo`` and ``normal`` (H×W×3, optional, normal only with albedo, as in
-    OIDN) are the aux features; ``source`` names the input in warnings. The
-    seconds are the wall time of input preparation and OIDN, including OIDN's
-    one-time device setup but not the Python import.
+    OIDN) are the aux features; ``source`` names the input in warnings;
+    ``max_memory_mb`` > 0 bounds OIDN's own scratch memory (it then denoises in
+    tiles; measured bit-identical to one pass). The seconds are the wall time of
+    input preparation and OIDN, including OIDN's one-time device setup but not
+    the Python import.
     """
     pyoidn = import_pyoidn()
 
@@ -83,11 +92,43 @@ def denoise_oidn(
         aux["albedo"] = np.clip(sanitize(albedo, f"{source} albedo")[0], 0.0, 1.0)
     if normal is not None:
         aux["normal"] = np.clip(sanitize(normal, f"{source} normal")[0], -1.0, 1.0)
-    # clean_aux=False: our aux is a 32-spp anti-aliased render, not noise-free; OIDN prefilters it.
-    out = pyoidn.denoise(
-        into_nonnegative_gamut(finite), **aux, hdr=True, clean_aux=False, quality=quality
-    )
+    out = run_filter(pyoidn, into_nonnegative_gamut(finite), aux, quality, max_memory_mb)
     return out, time.perf_counter() - start
+
+
+_devices: dict = {}  # one committed CPU device per process, as pyoidn.denoise keeps
+
+
+def run_filter(pyoidn, color: np.ndarray, aux: dict, quality: str, max_memory_mb: int):
+    """OIDN's RT filter in HDR mode on contiguous float32 images; the filter (and its
+    scratch memory) is released before returning. pyoidn's one-call ``denoise`` keeps
+    its filter for the process's life and takes no ``maxMemoryMB``."""
+    if "cpu" not in _devices:
+        device = pyoidn.Device()
+        device.commit()
+        _devices["cpu"] = device
+    device = _devices["cpu"]
+    images = {"color": color, **aux}
+    images = {name: np.ascontiguousarray(a, dtype=np.float32) for name, a in images.items()}
+    output = np.empty_like(images["color"])
+    flt = pyoidn.Filter(device, pyoidn.OIDN_FILTER_TYPE_RT)
+    try:
+        for name, image in {**images, "output": output}.items():
+            flt.set_image(name, image, pyoidn.OIDN_FORMAT_FLOAT3)
+        flt.set_bool("hdr", True)
+        # cleanAux off: our aux is a 32-spp anti-aliased render, not noise-free; OIDN prefilters it.
+        flt.set_bool("cleanAux", False)
+        flt.set_int("quality", getattr(pyoidn, f"OIDN_QUALITY_{quality.upper()}"))
+        if max_memory_mb > 0:
+            flt.set_int("maxMemoryMB", int(max_memory_mb))
+        flt.commit()
+        flt.execute()
+        error = device.get_error()
+    finally:
+        flt.release()
+    if error:
+        raise SpecdenoiseError(f"OIDN failed: {error}")
+    return output
 
 
 def import_pyoidn():
@@ -153,56 +194,7 @@ def optix_available(timeout: float = 120.0) -> Availability:
     return Availability(False, f"not available on this machine (Mitsuba cuda_ad_rgb: {why})")
 
 
-def add_parser(sub) -> None:
-    p = sub.add_parser(
-        "denoise-oidn",
-        help="denoise a noisy EXR with Intel OIDN (HDR, CPU); the pipeline keeps its luminance",
-        description="Denoise R,G,B of --noisy with OIDN in HDR mode and write R,G,B to --out; "
-        "the wall time of the OIDN call goes into the header as specdenoise:denoise_seconds.",
-    )
-    p.add_argument("--noisy", required=True, help="input EXR with channels R,G,B (linear HDR)")
-    p.add_argument(
-        "--aux", help="EXR with albedo.R/G/B and N.X/Y/Z: pass them to OIDN (default: color only)"
-    )
-    p.add_argument(
-        "--quality", choices=QUALITIES, default="high", help="OIDN filter quality (default: high)"
-    )
-    p.add_argument("--threads", type=int, default=0, help="OIDN worker threads (0: all cores)")
-    p.add_argument("--out", required=True, help="output EXR path (R,G,B)")
-    p.set_defaults(func=run)
-
-
 def set_threads(threads: int) -> None:
     """OIDN reads OIDN_NUM_THREADS when pyoidn creates its device, on the first call."""
     if threads > 0:
         os.environ["OIDN_NUM_THREADS"] = str(threads)
-
-
-def run(args: argparse.Namespace) -> None:
-    set_threads(args.threads)
-    noisy = exr.read_rgb(args.noisy)
-    aux = {}
-    if args.aux:
-        aux = exr.read_features(args.aux, ("albedo", "normal"))
-        require_same_size({args.noisy: noisy, args.aux: aux["albedo"]})
-    out, seconds = denoise_oidn(noisy, **aux, quality=args.quality, source=args.noisy)
-    inherited = {k: v for k, v in exr.read_metadata(args.noisy).items() if k in ("scene", "spp")}
-    meta = {
-        **inherited,
-        "method": "oidn",
-        "denoise_seconds": seconds,
-        "oidn_quality": args.quality,
-        "oidn_aux": int(bool(args.aux)),
-        "threads": args.threads,
-    }
-    exr.write_exr(args.out, exr.unstack(out, exr.COLOR), meta)
-    h, w = noisy.shape[:2]
-    log.info(
-        "OIDN %s (%d×%d) in %.3f s (%.3f s/MP) -> %s",
-        args.noisy,
-        w,
-        h,
-        seconds,
-        seconds / (w * h / 1e6),
-        args.out,
-    )

@@ -16,6 +16,15 @@ Rule, the same for every denoiser input:
   physical radiance, far below OIDN's overflow.
 
 Every replacement is counted; a nonzero count is one warning naming the source.
+
+Fireflies (:func:`clamp_fireflies`, color only): a finite pixel far brighter than
+its neighbourhood is a path with a tiny pdf, and OIDN spreads it over its whole
+receptive field (one 1e10 pixel in a 64×48 image of mean ≈ 1 raised OIDN's output
+mean to 21.7). A pixel whose largest absolute channel exceeds ``FIREFLY_RATIO``
+times its level (the larger of its 5×5 median and the image's 99th percentile of
+non-zero pixels) is scaled down to that bound, hue kept. The bound sits 4.6× above
+the largest ratio in the 195 noisy renders of the default run (21.6), so real
+renders pass unchanged; ``docs/decisions.md`` has the measurement.
 """
 
 from __future__ import annotations
@@ -29,6 +38,8 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 MAX_ABS = 1e30
+FIREFLY_RATIO = 100.0
+FIREFLY_WINDOW = 5
 
 
 @dataclass(frozen=True)
@@ -52,13 +63,17 @@ class Replaced:
 
 
 def sanitize(image: np.ndarray, source: str) -> tuple[np.ndarray, Replaced]:
-    """A finite float32 copy of an H×W or H×W×C ``image`` and the counts of what changed.
+    """A finite float32 version of an H×W or H×W×C ``image`` and the counts of what changed.
 
-    ``source`` names the image (file and feature) in the warning.
+    ``source`` names the image (file and feature) in the warning. A float32 image
+    that needs no change is returned as it is, not copied (a 4K frame's features are
+    hundreds of MB); callers never write into the result.
     """
     image = np.asarray(image, dtype=np.float32)
     if image.ndim not in (2, 3):
         raise ValueError(f"{source}: expected an H×W or H×W×C image, got shape {image.shape}")
+    if image.size and np.isfinite(image).all() and np.abs(image).max() <= MAX_ABS:
+        return image, Replaced()
     planes = image[..., None] if image.ndim == 2 else image
     bad = ~np.isfinite(planes)
     replaced = Replaced(
@@ -84,3 +99,41 @@ def _neighbourhood_median(planes: np.ndarray, bad: np.ndarray) -> np.ndarray:
         warnings.simplefilter("ignore", RuntimeWarning)
         median = np.nanmedian(windows, axis=1)
     return np.nan_to_num(median, nan=0.0)
+
+
+def clamp_fireflies(
+    rgb: np.ndarray, source: str, ratio: float = FIREFLY_RATIO
+) -> tuple[np.ndarray, int]:
+    """``rgb`` (finite H×W×3) with each firefly scaled down to ``ratio`` × its level, and
+    how many pixels were. Scale-free: clamp(k·x) = k·clamp(x). An image without
+    fireflies is returned as it is (the same array)."""
+    magnitude = np.abs(rgb).max(axis=-1)
+    lit = magnitude[magnitude > 0]
+    if lit.size == 0:
+        return rgb, 0
+    image_level = np.float32(np.percentile(lit, 99))
+    # A firefly exceeds ratio × the image level, so only those pixels need their median.
+    ys, xs = np.nonzero(magnitude > ratio * image_level)
+    if ys.size == 0:
+        return rgb, 0
+    r = FIREFLY_WINDOW // 2
+    padded = np.pad(magnitude, r, mode="edge")
+    windows = np.stack(
+        [padded[ys + dy, xs + dx] for dy in range(2 * r + 1) for dx in range(2 * r + 1)], axis=1
+    )
+    level = np.maximum(np.median(windows, axis=1), image_level)
+    bound = ratio * level
+    fireflies = magnitude[ys, xs] > bound
+    if not fireflies.any():
+        return rgb, 0
+    ys, xs = ys[fireflies], xs[fireflies]
+    out = rgb.copy()
+    out[ys, xs] *= (bound[fireflies] / magnitude[ys, xs])[:, None].astype(np.float32)
+    log.warning(
+        "%s: %d firefly pixel(s) above %g× their neighbourhood's level scaled down to it "
+        "(--keep-fireflies: leave them)",
+        source,
+        ys.size,
+        ratio,
+    )
+    return out, int(ys.size)

@@ -133,34 +133,21 @@ def test_oidn_argument_errors():
         denoise_oidn(x, normal=x)
 
 
-def test_denoise_oidn_cli_writes_exr_with_time_and_inherited_metadata(tmp_path):
+def test_denoise_cli_oidn_writes_exr_with_its_time_and_quality(tmp_path):
     _, noisy = noisy_constant(shape=(12, 20))
     src = tmp_path / "noisy.exr"
-    exr.write_exr(
-        src, exr.unstack(noisy, exr.COLOR), {"scene": "box", "spp": 64, "render_seconds": 9.0}
-    )
+    exr.write_exr(src, exr.unstack(noisy, exr.COLOR), {"scene": "box", "spp": 64})
     aux = tmp_path / "aux.exr"
     albedo = exr.unstack(np.full_like(noisy, 0.5), exr.ALBEDO)
     normal = exr.unstack(np.dstack([np.zeros((12, 20, 2)), np.ones((12, 20, 1))]), exr.NORMAL)
     exr.write_exr(aux, {**albedo, **normal, "Z": np.ones((12, 20))})
     out = tmp_path / "oidn.exr"
-    argv = ["denoise-oidn", "--noisy", str(src), "--aux", str(aux), "--threads", "1"]
-    assert main([*argv, "--quality", "fast", "--out", str(out)]) == 0
+    argv = ["denoise", "--method", "oidn", "--color", str(src), "--aux", str(aux), "--oidn-aux"]
+    assert main([*argv, "--threads", "1", "--quality", "fast", "--out", str(out)]) == 0
     meta = exr.read_metadata(out)
-    assert meta["denoise_seconds"] > 0 and meta["method"] == "oidn" and meta["oidn_aux"] == 1
-    assert (meta["scene"], meta["spp"], meta["oidn_quality"]) == ("box", 64, "fast")
-    assert "render_seconds" not in meta
+    assert meta["method"] == "oidn" and meta["oidn_quality"] == "fast"
+    assert meta["oidn_seconds"] > 0 and meta["denoise_seconds"] == meta["oidn_seconds"]
     assert exr.read_rgb(out).shape == (12, 20, 3)
-
-
-def test_denoise_oidn_cli_bad_input_exits_2_without_output(tmp_path, capsys):
-    src = tmp_path / "gray.exr"
-    exr.write_exr(src, {"Y": np.zeros((4, 4))})
-    out = tmp_path / "oidn.exr"
-    assert main(["denoise-oidn", "--noisy", str(src), "--out", str(out)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "gray.exr" in err and "R, G, B" in err
-    assert not out.exists()
 
 
 def test_optix_probe_answers_truthfully():

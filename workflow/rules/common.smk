@@ -324,7 +324,7 @@ def get_oidn_inputs(wildcards):
 
 
 def oidn_aux_option(wildcards, input):
-    return f"--aux {input.aux}" if config["denoise"]["oidn_aux"] else ""
+    return f"--aux {input.aux} --oidn-aux" if config["denoise"]["oidn_aux"] else ""
 
 
 def scene_exposure(wildcards):

@@ -22,8 +22,8 @@ rule denoise_oidn:
         aux=oidn_aux_option,
         quality=config["denoise"]["oidn_quality"],
     shell:
-        "specdenoise denoise-oidn --noisy {input.noisy} {params.aux} --quality {params.quality}"
-        " --threads {threads} --out {output} > {log} 2>&1"
+        "specdenoise denoise --method oidn --color {input.noisy} {params.aux}"
+        " --quality {params.quality} --threads {threads} --out {output} > {log} 2>&1"
 
 
 rule compose:
