@@ -29,8 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from specdenoise import color, exr
-from specdenoise.compose import require_same_size
+from specdenoise import color
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.sanitize import sanitize
 
