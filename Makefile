@@ -3,6 +3,10 @@
 SHELL := /bin/bash
 VENV := .venv/bin
 CORES ?= 2
+# The folder that gets results/ (and Snakemake's .snakemake/); default: here.
+WORKDIR ?= .
+SNAKEMAKE = PATH=$(CURDIR)/$(VENV):$$PATH $(VENV)/snakemake -s Snakefile --directory $(WORKDIR) \
+	--profile workflow/profiles/default --cores $(CORES)
 
 .PHONY: setup run smoke test unit lint report clean
 
@@ -10,24 +14,24 @@ setup:
 	@bash scripts/setup.sh
 
 run: setup
-	@bash scripts/unlock_stale.sh
-	PATH=$(PWD)/$(VENV):$$PATH $(VENV)/snakemake --profile workflow/profiles/default --cores $(CORES)
-	PATH=$(PWD)/$(VENV):$$PATH $(VENV)/snakemake --profile workflow/profiles/default --cores $(CORES) --report results/report.html
+	@WORKDIR=$(WORKDIR) bash scripts/unlock_stale.sh
+	$(SNAKEMAKE)
+	$(SNAKEMAKE) --report results/report.html
 
 smoke: setup
-	@bash scripts/unlock_stale.sh --configfile config/smoke.yaml
-	PATH=$(PWD)/$(VENV):$$PATH $(VENV)/snakemake --profile workflow/profiles/default --configfile config/smoke.yaml --cores $(CORES)
+	@WORKDIR=$(WORKDIR) bash scripts/unlock_stale.sh --configfile $(CURDIR)/config/smoke.yaml
+	$(SNAKEMAKE) --configfile $(CURDIR)/config/smoke.yaml
 
 test: setup
-	PATH=$(PWD)/$(VENV):$$PATH $(VENV)/python -m pytest tests
+	PATH=$(CURDIR)/$(VENV):$$PATH $(VENV)/python -m pytest tests
 
 # The fast unit tests only (no workflow runs, no SLURM).
 unit: setup
-	PATH=$(PWD)/$(VENV):$$PATH $(VENV)/python -m pytest tests/unit
+	PATH=$(CURDIR)/$(VENV):$$PATH $(VENV)/python -m pytest tests/unit
 
 lint: setup
 	$(VENV)/snakefmt --check Snakefile workflow
-	PATH=$(PWD)/$(VENV):$$PATH $(VENV)/snakemake --lint --cores 1
+	PATH=$(CURDIR)/$(VENV):$$PATH $(VENV)/snakemake --lint --cores 1
 	$(VENV)/ruff check src tests benchmarks
 
 clean:

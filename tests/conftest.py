@@ -43,3 +43,24 @@ def cli_loads_torch(venv_env):
         return int(words[-1]), words[-2] == "TORCH"
 
     return run
+
+
+@pytest.fixture(scope="session")
+def untrained_srd(tmp_path_factory):
+    """An untrained SRd model of the default (gated) design, exported through the SRd
+    stage's own API. Its gate gets random weights: at zero it would return an almost
+    constant blend, and SRd, OIDN and Final could hardly be told apart."""
+    import torch
+
+    from specdenoise.export import export
+    from specdenoise.model import build_model
+    from specdenoise.train import run_config, save_model
+
+    folder = tmp_path_factory.mktemp("model")
+    cfg = run_config({}, seed=0, spp=1, realizations=1, views=[])
+    torch.manual_seed(0)
+    model = build_model(cfg["architecture"])
+    torch.nn.init.normal_(model.output.weight, std=0.05)
+    save_model(folder, model, cfg)
+    export(folder, folder / "srd.onnx")
+    return folder / "srd.onnx"

@@ -28,8 +28,15 @@ STAGES = {
 }
 
 
+class OneLineErrors(argparse.ArgumentParser):
+    """A bad option is one line (argparse prints the whole usage first by default)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser(stages: dict[str, str] = STAGES) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="specdenoise", description=__doc__)
+    parser = OneLineErrors(prog="specdenoise", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="stage", required=True, metavar="STAGE")
     for module in dict.fromkeys(stages.values()):
@@ -37,8 +44,12 @@ def build_parser(stages: dict[str, str] = STAGES) -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that everything unwinds as for Ctrl-C."""
+
+
 def terminated(signum, frame) -> None:
-    raise SystemExit(128 + signum)
+    raise Terminated(signum)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,6 +70,19 @@ def main(argv: list[str] | None = None) -> int:
     except SpecdenoiseError as exc:
         print(f"specdenoise {args.stage}: error: {exc}", file=sys.stderr)
         return 2
+    # Ctrl-C or a scheduler's cancel: the atomic writers have removed their temporaries.
+    except KeyboardInterrupt:
+        print(
+            f"specdenoise {args.stage}: interrupted (SIGINT); unfinished outputs removed",
+            file=sys.stderr,
+        )
+        return 128 + signal.SIGINT
+    except Terminated:
+        print(
+            f"specdenoise {args.stage}: terminated (SIGTERM); unfinished outputs removed",
+            file=sys.stderr,
+        )
+        return 128 + signal.SIGTERM
     return 0
 
 

@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
-import resource
 import time
 from pathlib import Path
 
@@ -42,17 +40,22 @@ DEFAULT_MAX_MEMORY_MB = 2048
 MIN_OIDN_MEMORY_MB = 256
 
 
-def resident_mb() -> float:
-    """This process's resident memory now (Linux /proc; 0 where it is not available)."""
+def resident_mb(field: str = "VmRSS") -> float:
+    """This process's resident memory now (``VmRSS``) or its peak (``VmHWM``), from
+    Linux's /proc; 0 where that is not available."""
     try:
-        pages = int(Path("/proc/self/statm").read_text().split()[1])
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(f"{field}:"):
+                return int(line.split()[1]) / 1024  # kB
     except (OSError, IndexError, ValueError):
-        return 0.0
-    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+        pass
+    return 0.0
 
 
 def peak_resident_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: kB
+    """Peak since exec. Not ru_maxrss: that keeps the parent's size at fork (a 600 MB
+    pytest or Snakemake), which this process never used."""
+    return resident_mb("VmHWM")
 
 
 def oidn_memory_share(max_memory_mb: int, color: np.ndarray) -> int:
@@ -60,7 +63,9 @@ def oidn_memory_share(max_memory_mb: int, color: np.ndarray) -> int:
     if max_memory_mb <= 0:
         return 0
     held = resident_mb() + color.nbytes / 2**20
-    return max(MIN_OIDN_MEMORY_MB, int(max_memory_mb - held))
+    share = max(MIN_OIDN_MEMORY_MB, int(max_memory_mb - held))
+    log.debug("OIDN gets %d MB of the %d MB budget (%.0f MB held)", share, max_memory_mb, held)
+    return share
 
 
 def read_inputs(
@@ -135,22 +140,28 @@ def denoise_image(
 
 
 def write_outputs(
-    out_path: str, rgb: np.ndarray, meta: dict, preview_path: str | None, exposure: float
+    out_path: str,
+    rgb: np.ndarray,
+    meta: dict,
+    preview_path: str | None,
+    exposure: float,
+    attributes: dict | None = None,
 ) -> None:
-    """The EXR and, if asked, a tonemapped 8-bit sRGB PNG (the evaluation's tonemap).
+    """The EXR (with the input's carried header ``attributes``) and, if asked, a
+    tonemapped 8-bit sRGB PNG (the evaluation's tonemap).
 
     The PNG is renamed into place only after the EXR is written, so a failure leaves neither.
     """
     channels = exr.unstack(rgb, exr.COLOR)
     if not preview_path:
-        exr.write_exr(out_path, channels, meta)
+        exr.write_exr(out_path, channels, meta, attributes)
         return
     from matplotlib.image import imsave
 
     try:
         with atomic_path(preview_path, suffix=".png") as tmp:
             imsave(tmp, color.to_uint8(color.tonemap(rgb, exposure)), format="png")
-            exr.write_exr(out_path, channels, meta)
+            exr.write_exr(out_path, channels, meta, attributes)
     except OSError as exc:
         reason = exr.write_error_reason(exc)
         raise SpecdenoiseError(f"{preview_path}: cannot write ({reason})") from None
@@ -217,11 +228,14 @@ def add_parser(sub) -> None:
         help="give OIDN albedo and normal too (default: noisy color only)",
     )
     p.add_argument(
-        "--threads", type=int, default=0, help="CPU threads for OIDN and onnxruntime (0: all cores)"
+        "--threads",
+        type=nonnegative_int,
+        default=0,
+        help="CPU threads for OIDN and onnxruntime (0: all cores)",
     )
     p.add_argument(
         "--max-memory-mb",
-        type=memory_option,
+        type=nonnegative_int,
         default=DEFAULT_MAX_MEMORY_MB,
         metavar="MB",
         help=f"memory budget of the process (default {DEFAULT_MAX_MEMORY_MB}; 0: none): OIDN "
@@ -236,26 +250,33 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--tile",
-        type=int,
+        type=positive_int,
         default=DEFAULT_TILE,
         help=f"SRd tile size in pixels (default {DEFAULT_TILE})",
     )
     p.add_argument(
         "--overlap",
-        type=int,
+        type=nonnegative_int,
         default=DEFAULT_OVERLAP,
         help=f"overlap of SRd tiles in pixels (default {DEFAULT_OVERLAP})",
     )
     p.set_defaults(func=run)
 
 
-def memory_option(text: str) -> int:
+def nonnegative_int(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number of MB, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
     if value < 0:
-        raise argparse.ArgumentTypeError(f"must be ≥ 0 (0: no budget), got {value}")
+        raise argparse.ArgumentTypeError(f"must be ≥ 0, got {value}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    value = nonnegative_int(text)
+    if value == 0:
+        raise argparse.ArgumentTypeError("must be ≥ 1, got 0")
     return value
 
 
@@ -272,6 +293,10 @@ def exposure_option(text: str) -> str | float:
 
 
 def run(args: argparse.Namespace) -> None:
+    if 2 * args.overlap > args.tile:
+        raise SpecdenoiseError(
+            f"--overlap {args.overlap}: must be at most half of --tile {args.tile}"
+        )
     check_output_paths(
         {"--out": args.out, "--preview": args.preview},
         {"--color": args.color, "--aux": args.aux, "--oidn": args.oidn, "--model": args.model},
@@ -331,7 +356,8 @@ def run(args: argparse.Namespace) -> None:
         meta["oidn_quality"] = args.quality
     if args.method == "final":
         meta["compose_domain"] = args.domain
-    write_outputs(args.out, out, meta, args.preview, exposure)
+    attributes = exr.read_carried_attributes(args.color)
+    write_outputs(args.out, out, meta, args.preview, exposure, attributes)
     peak = peak_resident_mb()
     if args.max_memory_mb and peak > args.max_memory_mb:
         log.warning(

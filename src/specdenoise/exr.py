@@ -14,7 +14,9 @@ that a killed job never leaves a half-written EXR for Snakemake to trust.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -35,17 +37,54 @@ FEATURE_CHANNELS = {"color": COLOR, "albedo": ALBEDO, "normal": NORMAL, "depth":
 
 META_PREFIX = "specdenoise:"
 
+# Standard OpenEXR attributes that describe where the image sits (windows), the camera
+# and the colorimetry: they hold for a denoised version of the image too, so
+# ``specdenoise denoise`` keeps them. Structure (channels, compression, tiles) does not.
+CARRIED_ATTRIBUTES = (
+    "dataWindow",
+    "displayWindow",
+    "pixelAspectRatio",
+    "screenWindowCenter",
+    "screenWindowWidth",
+    "chromaticities",
+    "whiteLuminance",
+    "adoptedNeutral",
+    "worldToCamera",
+    "worldToNDC",
+    "owner",
+    "comments",
+    "capDate",
+    "utcOffset",
+    "longitude",
+    "latitude",
+    "altitude",
+    "focus",
+    "expTime",
+    "aperture",
+    "isoSpeed",
+    "framesPerSecond",
+    "timeCode",
+    "keyCode",
+    "envmap",
+    "wrapmodes",
+    "multiView",
+)
+
 
 class ExrError(SpecdenoiseError):
     """A file is unreadable or lacks what the caller needs; the message names the file."""
 
 
 def write_exr(
-    path: str | os.PathLike, channels: dict[str, np.ndarray], metadata: dict | None = None
+    path: str | os.PathLike,
+    channels: dict[str, np.ndarray],
+    metadata: dict | None = None,
+    attributes: dict | None = None,
 ) -> None:
     """Write named H×W float32 channels to ``path`` atomically (ZIP compression).
 
-    ``metadata`` (str/int/float values) goes into the header under ``specdenoise:<key>``.
+    ``metadata`` (str/int/float values) goes into the header under ``specdenoise:<key>``;
+    ``attributes`` are standard header attributes (:func:`read_carried_attributes`).
     """
     path = Path(path)
     if not channels:
@@ -60,6 +99,7 @@ def write_exr(
         name: np.ascontiguousarray(a, dtype=np.float32).copy() for name, a in channels.items()
     }
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    header.update(attributes or {})
     header.update({META_PREFIX + k: v for k, v in (metadata or {}).items()})
     try:
         with atomic_path(path, suffix=".exr") as tmp:
@@ -80,15 +120,63 @@ def read_exr(path: str | os.PathLike) -> dict[str, np.ndarray]:
     path = Path(path)
     if not path.is_file():
         raise ExrError(f"{path}: no such file")
-    try:
-        with OpenEXR.File(str(path), separate_channels=True) as f:
-            return {
-                name: np.array(ch.pixels, dtype=np.float32) for name, ch in f.channels().items()
-            }
-    except ExrError:
-        raise
-    except Exception as exc:  # OpenEXR raises bare RuntimeErrors on corrupt files
-        raise ExrError(f"{path}: not a readable EXR file ({exc})") from exc
+    with library_stderr() as complaints:
+        try:
+            with OpenEXR.File(str(path), separate_channels=True) as f:
+                parts = [
+                    {n: np.asarray(ch.pixels, dtype=np.float32) for n, ch in part.channels.items()}
+                    for part in f.parts
+                ]
+        except Exception as exc:  # OpenEXR raises bare RuntimeErrors on corrupt files
+            raise ExrError(f"{path}: not a readable EXR file ({exc})") from exc
+    # A damaged chunk is only printed by OpenEXR's C core, which then returns no channels.
+    if complaints.text:
+        reason = complaints.text.splitlines()[0].removeprefix(f"{path}: ")
+        raise ExrError(f"{path}: not a readable EXR file ({reason})")
+    return merge_parts(parts, path)
+
+
+class _Captured:
+    text = ""
+
+
+@contextlib.contextmanager
+def library_stderr():
+    """Capture what C libraries write to file descriptor 2 meanwhile (``.text``), so a
+    problem becomes one error line instead of a stray message plus an error."""
+    captured = _Captured()
+    with tempfile.TemporaryFile(mode="w+b") as sink:
+        saved = os.dup(2)
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield captured
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            captured.text = sink.read().decode(errors="replace").strip()
+
+
+def merge_parts(parts: list[dict[str, np.ndarray]], path) -> dict[str, np.ndarray]:
+    """One channel dict from a multi-part file (e.g. beauty and aux in separate parts);
+    a channel name in two parts, or channels of different sizes, is an error."""
+    merged: dict[str, np.ndarray] = {}
+    for channels in parts:
+        for name, pixels in channels.items():
+            if name in merged:
+                raise ExrError(
+                    f"{path}: channel {name} is in more than one of its {len(parts)} parts; "
+                    "write one part per file"
+                )
+            first_name, first = next(iter(merged.items()), (name, pixels))
+            if pixels.shape != first.shape:
+                raise ExrError(
+                    f"{path}: channel {name} is {pixels.shape[1]}×{pixels.shape[0]} but "
+                    f"{first_name} is {first.shape[1]}×{first.shape[0]} (subsampled channels "
+                    "or parts of different sizes are not supported)"
+                )
+            merged[name] = pixels
+    return merged
 
 
 def read_metadata(path: str | os.PathLike) -> dict:
@@ -101,6 +189,20 @@ def read_metadata(path: str | os.PathLike) -> dict:
             }
     except Exception as exc:
         raise ExrError(f"{path}: not a readable EXR file ({exc})") from exc
+
+
+def read_carried_attributes(path: str | os.PathLike) -> dict:
+    """The :data:`CARRIED_ATTRIBUTES` in ``path``'s header, ready for :func:`write_exr`."""
+    try:
+        with OpenEXR.File(str(path), header_only=True) as f:
+            header = dict(f.header())
+    except Exception as exc:
+        raise ExrError(f"{path}: not a readable EXR file ({exc})") from exc
+    carried = {k: header[k] for k in CARRIED_ATTRIBUTES if k in header}
+    for window in ("dataWindow", "displayWindow"):  # read as arrays, written as tuples
+        if window in carried:
+            carried[window] = tuple(tuple(int(v) for v in corner) for corner in carried[window])
+    return carried
 
 
 def stack(

@@ -5,22 +5,67 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import glob
 import io
 import json
 import os
+import re
+import socket
 import tempfile
+import time
 from pathlib import Path
+
+# A temporary file older than this is left over from a killed run, whoever wrote it.
+STALE_SECONDS = 24 * 3600
+
+
+def temporary_prefix(path: Path, pid: int | None = None) -> str:
+    """``.NAME.tmp-HOST-PID-``: names the writer, so a later write can tell a dead one's."""
+    return f".{path.name}.tmp-{socket.gethostname()}-{pid or os.getpid()}-"
+
+
+def remove_stale_temporaries(path: Path, suffix: str) -> list[Path]:
+    """Remove the temporaries of ``path`` left by a killed writer (SIGKILL, power loss):
+    those of a process of this host that no longer runs, and any older than a day."""
+    pattern = re.compile(
+        rf"\.{re.escape(path.name)}\.tmp-(?P<host>.+)-(?P<pid>\d+)-[^-]+{re.escape(suffix)}"
+    )
+    removed = []
+    for candidate in path.parent.glob(f".{glob.escape(path.name)}.tmp-*"):
+        match = pattern.fullmatch(candidate.name)
+        if not match:
+            continue
+        try:
+            age = time.time() - candidate.stat().st_mtime
+        except FileNotFoundError:
+            continue
+        mine = match["host"] == socket.gethostname()
+        if age > STALE_SECONDS or (mine and not process_alive(int(match["pid"]))):
+            candidate.unlink(missing_ok=True)
+            removed.append(candidate)
+    return removed
+
+
+def process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, another user's
+        return True
+    return True
 
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, suffix: str = ""):
     """Yield a temporary path beside ``path``; on success it is renamed to ``path``,
-    on any exception it is removed. ``suffix`` keeps an extension a writer may need."""
+    on any exception it is removed. ``suffix`` keeps an extension a writer may need.
+    Temporaries a killed writer left for ``path`` are removed first."""
     path = Path(path)
+    suffix = suffix or path.suffix
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{path.name}.", suffix=suffix or path.suffix, dir=path.parent
-    )
+    remove_stale_temporaries(path, suffix)
+    fd, tmp = tempfile.mkstemp(prefix=temporary_prefix(path), suffix=suffix, dir=path.parent)
     os.close(fd)
     try:
         yield Path(tmp)

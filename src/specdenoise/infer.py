@@ -32,6 +32,7 @@ from onnxruntime.capi import onnxruntime_pybind11_state as ort_state
 from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE, DOWNSAMPLING
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import color_inverse, input_channels, network_input
+from specdenoise.oidn import QUALITIES
 from specdenoise.sanitize import sanitize
 
 OPTIMIZATION_LEVELS = {
@@ -140,6 +141,13 @@ def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> No
         value = transform.get(key)
         if not isinstance(value, int | float) or not (0 < value < float("inf")):
             fail(f"transform {key}={value!r}; expected a finite number > 0")
+    guide = meta["guide"]
+    if guide is not None and (
+        not isinstance(guide, dict)
+        or guide.get("method") != "oidn"
+        or guide.get("quality") not in QUALITIES
+    ):
+        fail(f"guide {guide!r}; expected null or an OIDN guide with a quality in {QUALITIES}")
 
 
 class SRd:
@@ -155,12 +163,13 @@ class SRd:
                 key: json.loads(meta[f"specdenoise:{key}"])
                 for key in ("features", "transform", "architecture")
             }
-            self.guide = json.loads(meta.get("specdenoise:guide", "null"))
+            parsed["guide"] = json.loads(meta.get("specdenoise:guide", "null"))
         except (KeyError, json.JSONDecodeError) as exc:
             raise SpecdenoiseError(
                 f"{source}: not an SRd model (metadata {exc} missing or broken)"
             ) from None
         check_contract(session, parsed, source)
+        self.guide = parsed["guide"]
         self.features = tuple(parsed["features"])
         self.transform, self.architecture = parsed["transform"], parsed["architecture"]
         self.input_name = session.get_inputs()[0].name

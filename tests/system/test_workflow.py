@@ -1,7 +1,10 @@
 """End to end: the smoke config through Snakemake, as a user runs it."""
 
 import json
+import os
+import signal
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -325,3 +328,64 @@ def test_denoise_final_imports_no_torch(smoke_run, tmp_path, cli_loads_torch):
     argv = ["denoise", "--color", str(base / "noisy_16spp.exr"), "--aux", str(base / "aux.exr")]
     argv += ["--model", str(model), "--method", "final", "--out", str(tmp_path / "f.exr")]
     assert cli_loads_torch(argv) == (0, False)
+
+
+QUALITY_TABLES = ("table1", "table2", "comparisons")  # the runtime tables hold timings
+
+
+def kill_when_started(cmd, env, workdir, log_folder: str, delay: float) -> None:
+    """Start ``cmd`` in its own process group; SIGKILL the whole group (make, Snakemake,
+    its jobs) ``delay`` s after the first log of ``log_folder`` appears."""
+    output = workdir.parent / f"killed_in_{log_folder}.txt"  # a file: a full pipe would block
+    with output.open("w") as sink:
+        proc = subprocess.Popen(
+            cmd, env=env, start_new_session=True, stdout=sink, stderr=subprocess.STDOUT
+        )
+    logs = workdir / "results" / "logs" / log_folder
+    deadline = time.monotonic() + 600
+    try:
+        while not (logs.is_dir() and any(logs.rglob("*.log"))):
+            if proc.poll() is not None:
+                tail = output.read_text()[-3000:]
+                raise AssertionError(f"the run ended before {log_folder} began:\n{tail}")
+            assert time.monotonic() < deadline, f"{log_folder} never began"
+            time.sleep(0.05)
+        time.sleep(delay)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert any((workdir / ".snakemake" / "locks").iterdir()), "the kill left no lock to test"
+
+
+def test_killed_runs_resume_to_identical_outputs(smoke_run, repo, venv_env, tmp_path):
+    """SIGKILL of the README's `make smoke` while rendering, while training and while
+    denoising, each time followed by the same command: it resumes, and ends with the
+    renders, denoised pixels and quality tables of the uninterrupted run, and no
+    temporary file of any killed write."""
+    workdir = tmp_path / "killed"
+    workdir.mkdir()
+    cmd = ["make", "-s", "-C", str(repo), "smoke", f"WORKDIR={workdir}"]
+    kill_when_started(cmd, venv_env, workdir, "render_reference", 1.0)
+    kill_when_started(cmd, venv_env, workdir, "train_srd", 1.5)
+    kill_when_started(cmd, venv_env, workdir, "denoise_srd", 0.2)
+    done = subprocess.run(
+        cmd, env=venv_env, capture_output=True, text=True, timeout=900, check=False
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "removing the lock of a run that was killed" in done.stdout
+    ours, theirs = workdir / "results", smoke_run / "results"
+    leftovers = [p for p in ours.rglob(".*") if ".tmp-" in p.name]
+    assert leftovers == []
+    renders = sorted(p.relative_to(theirs) for p in (theirs / "renders").rglob("*.exr"))
+    assert renders == sorted(p.relative_to(ours) for p in (ours / "renders").rglob("*.exr"))
+    for path in renders:
+        assert (ours / path).read_bytes() == (theirs / path).read_bytes(), path
+    denoised = sorted(p.relative_to(theirs) for p in (theirs / "denoised").rglob("*.exr"))
+    assert denoised
+    for path in denoised:  # headers hold each job's timing
+        a, b = exr.read_exr(ours / path), exr.read_exr(theirs / path)
+        assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a), path
+    for name in QUALITY_TABLES:
+        for ext in ("md", "csv"):
+            table = f"tables/{name}.{ext}"
+            assert (ours / table).read_bytes() == (theirs / table).read_bytes(), table

@@ -91,34 +91,13 @@ def test_an_ignored_aux_fails_the_aux_check(tmp_path, monkeypatch):
     assert oidn_aux_error_ratio(tmp_path) > 0.9
 
 
-@pytest.fixture(scope="module")
-def onnx_path(tmp_path_factory):
-    """An untrained SRd model of the default (gated) design, exported through the SRd
-    stage's own API. Its gate gets random weights: at zero it would return an almost
-    constant blend, and SRd, OIDN and Final could hardly be told apart."""
-    import torch
-
-    from specdenoise.export import export
-    from specdenoise.model import build_model
-    from specdenoise.train import run_config, save_model
-
-    folder = tmp_path_factory.mktemp("model")
-    cfg = run_config({}, seed=0, spp=1, realizations=1, views=[])
-    torch.manual_seed(0)
-    model = build_model(cfg["architecture"])
-    torch.nn.init.normal_(model.output.weight, std=0.05)
-    save_model(folder, model, cfg)
-    export(folder, folder / "srd.onnx")
-    return folder / "srd.onnx"
-
-
-def test_final_takes_luminance_from_oidn_and_chroma_from_srd(tmp_path, onnx_path):
+def test_final_takes_luminance_from_oidn_and_chroma_from_srd(tmp_path, untrained_srd):
     _, color, aux = scene_channels()
     src = tmp_path / "c.exr"
     write_by_hand(src, {**color, **aux})
     outs = {m: tmp_path / f"{m}.exr" for m in ("final", "srd", "oidn")}
     for method, out in outs.items():
-        argv = ["denoise", "--color", str(src), "--model", str(onnx_path), "--method", method]
+        argv = ["denoise", "--color", str(src), "--model", str(untrained_srd), "--method", method]
         assert main([*argv, "--domain", "linear", "--threads", "1", "--out", str(out)]) == 0
     final, srd, oidn = (colour.rgb_to_yuv(exr.read_rgb(outs[m])) for m in ("final", "srd", "oidn"))
     np.testing.assert_allclose(final[..., 0], oidn[..., 0], atol=1e-5)
@@ -129,7 +108,7 @@ def test_final_takes_luminance_from_oidn_and_chroma_from_srd(tmp_path, onnx_path
     assert meta["denoise_seconds"] == pytest.approx(parts)
 
 
-def test_srd_method_matches_the_model_and_reads_aux_from_a_second_file(tmp_path, onnx_path):
+def test_srd_method_matches_the_model_and_reads_aux_from_a_second_file(tmp_path, untrained_srd):
     from specdenoise.infer import load_srd
 
     _, color, aux = scene_channels()
@@ -137,8 +116,8 @@ def test_srd_method_matches_the_model_and_reads_aux_from_a_second_file(tmp_path,
     write_by_hand(tmp_path / "a.exr", aux)
     out = tmp_path / "srd.exr"
     argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--aux", str(tmp_path / "a.exr")]
-    assert main([*argv, "--model", str(onnx_path), "--method", "srd", "--out", str(out)]) == 0
-    model = load_srd(onnx_path, threads=1)
+    assert main([*argv, "--model", str(untrained_srd), "--method", "srd", "--out", str(out)]) == 0
+    model = load_srd(untrained_srd, threads=1)
     inputs = exr.read_features(tmp_path / "a.exr", ("albedo", "normal", "depth"))
     inputs["color"] = exr.read_rgb(tmp_path / "c.exr")
     inputs["oidn"] = denoise_oidn(inputs["color"])[0]
@@ -149,15 +128,15 @@ def test_srd_method_matches_the_model_and_reads_aux_from_a_second_file(tmp_path,
     exr.write_exr(tmp_path / "o.exr", exr.unstack(inputs["oidn"], exr.COLOR))
     again = tmp_path / "srd_again.exr"
     argv += ["--oidn", str(tmp_path / "o.exr")]
-    assert main([*argv, "--model", str(onnx_path), "--method", "srd", "--out", str(again)]) == 0
+    assert main([*argv, "--model", str(untrained_srd), "--method", "srd", "--out", str(again)]) == 0
     np.testing.assert_allclose(exr.read_rgb(again), expected, rtol=1e-6, atol=1e-7)
 
 
-def test_feature_the_model_needs_is_missing(tmp_path, capsys, onnx_path):
+def test_feature_the_model_needs_is_missing(tmp_path, capsys, untrained_srd):
     _, color, aux = scene_channels()
     write_by_hand(tmp_path / "c.exr", color)
     out = tmp_path / "out.exr"
-    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--model", str(onnx_path)]
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--model", str(untrained_srd)]
     line = run_failing([*argv, "--out", str(out)], capsys)
     assert "c.exr: missing channel(s) albedo.R, albedo.G, albedo.B" in line
     assert "'albedo' feature" in line and "pass --aux" in line and not out.exists()
@@ -340,7 +319,7 @@ def test_unwritable_output_is_one_line_and_leaves_nothing(tmp_path, capsys):
     assert snapshot(tmp_path) == before
 
 
-def test_broken_model_files_are_one_line(tmp_path, capsys, onnx_path):
+def test_broken_model_files_are_one_line(tmp_path, capsys, untrained_srd):
     import onnx
 
     _, color, aux = scene_channels()
@@ -350,7 +329,7 @@ def test_broken_model_files_are_one_line(tmp_path, capsys, onnx_path):
     line = run_failing([*argv, "--model", str(tmp_path / "empty.onnx")], capsys)
     assert "empty.onnx: not a loadable ONNX model" in line
     # metadata that disagrees with the graph: one feature fewer than the input has channels
-    proto = onnx.load(str(onnx_path))
+    proto = onnx.load(str(untrained_srd))
     for entry in proto.metadata_props:
         if entry.key == "specdenoise:features":
             entry.value = '["color", "oidn", "albedo", "normal"]'
@@ -366,7 +345,7 @@ def test_broken_model_files_are_one_line(tmp_path, capsys, onnx_path):
     assert not (tmp_path / "o.exr").exists()
 
 
-def test_a_model_that_emits_nan_is_an_error_not_a_nan_image(tmp_path, capsys, onnx_path):
+def test_a_model_that_emits_nan_is_an_error_not_a_nan_image(tmp_path, capsys, untrained_srd):
     from specdenoise.infer import SRd
 
     _, color, aux = scene_channels()
@@ -377,7 +356,7 @@ def test_a_model_that_emits_nan_is_an_error_not_a_nan_image(tmp_path, capsys, on
     def nan_network(self, x):
         return broken(self, x) * np.float32(np.nan)
 
-    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--model", str(onnx_path)]
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--model", str(untrained_srd)]
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(SRd, "run_network", nan_network)
         for method in ("srd", "final"):
@@ -396,3 +375,70 @@ def test_exposure_must_be_finite_and_positive(tmp_path, capsys):
         assert exit_info.value.code == 2
         assert "--exposure" in capsys.readouterr().err
     assert not (tmp_path / "o.exr").exists()
+
+
+def test_output_keeps_the_windows_and_standard_attributes_of_the_input(tmp_path):
+    """A crop rendered inside a larger frame keeps its placement; camera and colorimetry too."""
+    _, color, _ = scene_channels(h=48, w=64)
+    header = {
+        "compression": OpenEXR.PIZ_COMPRESSION,
+        "type": OpenEXR.scanlineimage,
+        "dataWindow": ((10, 10), (73, 57)),
+        "displayWindow": ((0, 0), (99, 99)),
+        "pixelAspectRatio": 1.5,
+        "chromaticities": (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290),
+        "owner": "a renderer",
+        "worldToCamera": np.diag([1.0, 2.0, 3.0, 1.0]).astype(np.float32),
+    }
+    src, out = tmp_path / "crop.exr", tmp_path / "out.exr"
+    OpenEXR.File(header, {n: np.ascontiguousarray(a) for n, a in color.items()}).write(str(src))
+    assert main(["denoise", "--color", str(src), "--method", "oidn", "--out", str(out)]) == 0
+    with OpenEXR.File(str(out), header_only=True) as f:
+        written = dict(f.header())
+    for key in ("dataWindow", "displayWindow"):
+        assert [list(c) for c in written[key]] == [list(c) for c in header[key]]
+    assert written["pixelAspectRatio"] == 1.5 and written["owner"] == "a renderer"
+    assert np.allclose(written["chromaticities"], header["chromaticities"])
+    assert np.array_equal(written["worldToCamera"], header["worldToCamera"])
+    assert written["compression"] == OpenEXR.ZIP_COMPRESSION  # structure is ours
+    assert exr.read_rgb(out).shape == (48, 64, 3)
+
+
+PEAK_RSS = """
+import sys
+from specdenoise.__main__ import main
+from specdenoise.denoise_cli import peak_resident_mb
+rc = main(sys.argv[1:])
+print("PEAK_MB", peak_resident_mb(), rc)
+"""
+
+
+def peak_memory_mb(argv, env) -> float:
+    """Peak resident memory of `specdenoise ARGV` in a fresh process."""
+    done = subprocess.run(
+        [sys.executable, "-c", PEAK_RSS, *argv],
+        check=False,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    words = done.stdout.split()
+    assert words[-1] == "0", done.stderr[-2000:]
+    return float(words[-2])
+
+
+def test_memory_budget_bounds_a_large_frame(tmp_path, venv_env):
+    """1600×1200 through OIDN: measured 1166 MB peak with no budget, 457 MB with 500."""
+    rgb = np.random.default_rng(0).gamma(2.0, 0.5, (1200, 1600, 3)).astype(np.float32)
+    src = tmp_path / "large.exr"
+    exr.write_exr(src, exr.unstack(rgb, exr.COLOR))
+    argv = ["denoise", "--method", "oidn", "--threads", "1", "--color", str(src)]
+    bounded = peak_memory_mb(
+        [*argv, "--out", str(tmp_path / "a.exr"), "--max-memory-mb", "500"], venv_env
+    )
+    unbounded = peak_memory_mb(
+        [*argv, "--out", str(tmp_path / "b.exr"), "--max-memory-mb", "0"], venv_env
+    )
+    assert bounded <= 500 < unbounded, (bounded, unbounded)
+    assert np.array_equal(exr.read_rgb(tmp_path / "a.exr"), exr.read_rgb(tmp_path / "b.exr"))

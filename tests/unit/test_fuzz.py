@@ -79,3 +79,43 @@ def test_denoise_cli_exits_cleanly_and_writes_all_or_nothing(
     else:
         assert rc == 2 and not out.exists()
         assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def header_length(data: bytes) -> int:
+    """Bytes of the EXR header: magic, version, attributes up to the empty name."""
+    position = 8
+    while data[position] != 0:
+        name_end = data.index(0, position)
+        type_end = data.index(0, name_end + 1)
+        size = int.from_bytes(data[type_end + 1 : type_end + 5], "little")
+        position = type_end + 5 + size
+    return position + 1
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    flips=st.lists(
+        st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), min_size=1, max_size=4
+    )
+)
+def test_header_mutations_never_give_a_traceback(tmp_path, valid_bytes, flips, capfd):
+    """Bytes changed inside the header only (attribute names, types, sizes, windows)."""
+    length = header_length(valid_bytes)
+    data = bytearray(valid_bytes)
+    for where, value in flips:
+        data[int(where * length)] = value
+    src, out = tmp_path / "in.exr", tmp_path / "out.exr"
+    src.write_bytes(bytes(data))
+    out.unlink(missing_ok=True)
+    argv = ["denoise", "--color", str(src), "--method", "oidn", "--threads", "1", "--out"]
+    rc = main([*argv, str(out)])
+    err = capfd.readouterr().err  # file descriptor 2 too: what OpenEXR's C core prints
+    assert "Traceback" not in err
+    if rc == 0:
+        assert np.all(np.isfinite(exr.read_rgb(out)))
+    else:
+        assert rc == 2 and not out.exists()
+        assert len(err.strip().splitlines()) == 1 and "in.exr" in err
+        assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
