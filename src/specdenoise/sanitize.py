@@ -22,8 +22,8 @@ its neighbourhood is a path with a tiny pdf, and OIDN spreads it over its whole
 receptive field (one 1e10 pixel in a 64×48 image of mean ≈ 1 raised OIDN's output
 mean to 21.7). A pixel whose largest absolute channel exceeds ``FIREFLY_RATIO``
 times its level (the larger of its 5×5 median and the image's 99th percentile of
-non-zero pixels) is scaled down to that bound, hue kept. The bound sits 4.6× above
-the largest ratio in the 195 noisy renders of the default run (21.6), so real
+non-zero pixels) is scaled down to that bound, hue kept. The bound sits 4.8× above
+the largest ratio in the 195 noisy renders of the default run (21.0), so real
 renders pass unchanged; ``docs/decisions.md`` has the measurement.
 """
 
