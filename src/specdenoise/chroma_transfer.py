@@ -37,61 +37,95 @@ def chroma_transfer(
     oidn: np.ndarray,
     albedo: np.ndarray,
     normal: np.ndarray,
-    radius: int = RADIUS,
-    sigma_spatial: float = SIGMA_SPATIAL,
-    sigma_range: float = SIGMA_RANGE,
-    sigma_aux: float = SIGMA_AUX,
     threads: int = 1,
+    **settings,
 ) -> np.ndarray:
     """H×W×3 float32: OIDN's luminance with the noisy image's local chromaticity.
 
-    Inputs are finite H×W×3 arrays (linear noisy and OIDN colors, albedo, normal).
+    Inputs are finite H×W×3 arrays (linear noisy and OIDN colors, albedo, normal);
+    ``settings``: ``radius``, ``sigma_spatial``, ``sigma_range``, ``sigma_aux``.
     Scale-equivariant: k·noisy with k·oidn gives k·out (the range term compares
-    log colors, which a scale shifts alike; the offset is relative to the image).
-    ``threads`` bands of rows run side by side (numpy releases the GIL); every pixel's
-    arithmetic is the same whatever the bands, so the result is bit-identical."""
-    h, w, _ = noisy.shape
-    color = np.maximum(noisy, 0.0).astype(np.float32)
-    guide = np.maximum(oidn, 0.0).astype(np.float32)
-    # The log offset follows the image's brightness, so the weights are scale-free.
-    offset = np.float32(LOG_OFFSET * max(float(guide.mean()), 1e-30))
-    log_guide = np.log(guide + offset)
-    aux = np.concatenate([albedo, normal], axis=-1).astype(np.float32)
+    log colors, which a scale shifts alike; the offset is relative to the image)."""
+    return ChromaTransfer(noisy, oidn, albedo, normal, **settings).rows(0, noisy.shape[0], threads)
 
-    def pad(a):
-        # Zeros outside the image, with zero weight (``inside``): a border pixel must
-        # not count once per padded copy of it. Channel-first planes: every step below
-        # is then an operation on contiguous rows, not a reduction over a short axis.
-        a = np.pad(a, ((radius, radius), (radius, radius), (0, 0)))
-        return np.ascontiguousarray(a.transpose(2, 0, 1))
 
-    padded = {
-        "color": pad(color),
-        "log": pad(log_guide),
-        "aux": pad(aux),
-        "inside": pad(np.ones((h, w, 1), np.float32))[0],
-    }
-    padded["luma"] = np.pad(color @ LUMA_WEIGHTS, radius)
-    guide_luma = guide @ LUMA_WEIGHTS  # once, whole image: the bands then share its bits
-    planes = {
-        "log": np.ascontiguousarray(log_guide.transpose(2, 0, 1)),
-        "aux": np.ascontiguousarray(aux.transpose(2, 0, 1)),
-    }
-    out = guide.copy()
-    settings = (radius, sigma_spatial, sigma_range, sigma_aux)
-    bands = np.array_split(np.arange(h), max(1, min(threads, h)))
-    jobs = [(b[0], b[-1] + 1) for b in bands if b.size]
+class ChromaTransfer:
+    """The transfer of one frame, computed for any band of rows (:meth:`rows`), so a
+    4K frame needs the whole-frame arrays of only a few planes. Every pixel's
+    arithmetic is the same whatever the bands: the result is bit-identical to one
+    whole-frame pass. The planes whose values come from reductions or matrix products
+    (log offset, luminances, log guide) are computed once here, on the whole frame."""
 
-    def run(rows: tuple[int, int]) -> None:
-        top, bottom = rows
-        out[top:bottom] = _transfer_rows(padded, planes, guide, guide_luma, top, bottom, settings)
+    def __init__(
+        self,
+        noisy: np.ndarray,
+        oidn: np.ndarray,
+        albedo: np.ndarray,
+        normal: np.ndarray,
+        radius: int = RADIUS,
+        sigma_spatial: float = SIGMA_SPATIAL,
+        sigma_range: float = SIGMA_RANGE,
+        sigma_aux: float = SIGMA_AUX,
+    ):
+        self.noisy, self.oidn, self.albedo, self.normal = noisy, oidn, albedo, normal
+        self.settings = (radius, sigma_spatial, sigma_range, sigma_aux)
+        guide = np.maximum(oidn, 0.0).astype(np.float32)
+        # The log offset follows the image's brightness, so the weights are scale-free.
+        offset = np.float32(LOG_OFFSET * max(float(guide.mean()), 1e-30))
+        self.log_guide = np.log(guide + offset)
+        self.guide_luma = guide @ LUMA_WEIGHTS
+        del guide
+        self.luma = np.maximum(noisy, 0.0).astype(np.float32) @ LUMA_WEIGHTS
 
-    if len(jobs) == 1:
-        run(jobs[0])
-    else:
-        with ThreadPoolExecutor(len(jobs)) as pool:
-            list(pool.map(run, jobs))
-    return out
+    def rows(self, top: int, bottom: int, threads: int = 1) -> np.ndarray:
+        """Rows top … bottom−1 of the transfer, (bottom−top)×W×3 float32. ``threads``
+        bands of these rows run side by side (numpy releases the GIL)."""
+        radius = self.settings[0]
+        h, w = self.noisy.shape[:2]
+        lo, hi = max(0, top - radius), min(h, bottom + radius)
+        # Zero rows and columns beyond the image, with zero weight (``inside``): a border
+        # pixel must not count once per padded copy of it.
+        margins = ((radius - (top - lo), radius - (hi - bottom)), (radius, radius))
+
+        def pad(a):
+            # Channel-first planes: every step of the window loop is then an operation
+            # on contiguous rows, not a reduction over a short axis.
+            a = np.pad(a, (*margins, (0, 0)))
+            return np.ascontiguousarray(a.transpose(2, 0, 1))
+
+        aux = np.concatenate([self.albedo[lo:hi], self.normal[lo:hi]], axis=-1)
+        aux = aux.astype(np.float32, copy=False)
+        padded = {
+            "color": pad(np.maximum(self.noisy[lo:hi], 0.0).astype(np.float32, copy=False)),
+            "log": pad(self.log_guide[lo:hi]),
+            "aux": pad(aux),
+            "inside": pad(np.ones((hi - lo, w, 1), np.float32))[0],
+            "luma": np.pad(self.luma[lo:hi], margins),
+        }
+        centre = slice(top - lo, bottom - lo)
+        planes = {
+            "log": np.ascontiguousarray(self.log_guide[top:bottom].transpose(2, 0, 1)),
+            "aux": np.ascontiguousarray(aux[centre].transpose(2, 0, 1)),
+        }
+        del aux
+        guide = np.maximum(self.oidn[top:bottom], 0.0).astype(np.float32)
+        guide_luma = self.guide_luma[top:bottom]
+        out = np.empty_like(guide)
+        bands = np.array_split(np.arange(bottom - top), max(1, min(threads, bottom - top)))
+        jobs = [(b[0], b[-1] + 1) for b in bands if b.size]
+
+        def run(band: tuple[int, int]) -> None:
+            first, last = band
+            out[first:last] = _transfer_rows(
+                padded, planes, guide, guide_luma, first, last, self.settings
+            )
+
+        if len(jobs) == 1:
+            run(jobs[0])
+        else:
+            with ThreadPoolExecutor(len(jobs)) as pool:
+                list(pool.map(run, jobs))
+        return out
 
 
 def _squared_distance(padded: np.ndarray, centre: np.ndarray, rows, cols) -> np.ndarray:

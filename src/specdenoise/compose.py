@@ -97,6 +97,19 @@ def compose(
     require_same_size(dict(zip(sources, (srd, oidn), strict=True)))
     srd, _ = sanitize(srd, sources[0])
     oidn, _ = sanitize(oidn, sources[1])
+    out = np.empty(srd.shape, np.float32)
+    # Bands of rows: the float64 steps of a 4K frame whole took 1.9 GB of temporaries.
+    for top in range(0, srd.shape[0], BAND_ROWS):
+        rows = slice(top, top + BAND_ROWS)
+        out[rows] = compose_pixels(srd[rows], oidn[rows], domain, exposure)
+    return out
+
+
+BAND_ROWS = 256
+
+
+def compose_pixels(srd: np.ndarray, oidn: np.ndarray, domain: str, exposure: float):
+    """:func:`compose` of finite arrays, pixel by pixel (so bands give the same bits)."""
     if domain == "display":
         srd, oidn = display_encode(srd, exposure), display_encode(oidn, exposure)
     yuv = np.concatenate([color.rgb_to_yuv(oidn)[..., :1], color.rgb_to_yuv(srd)[..., 1:]], axis=-1)

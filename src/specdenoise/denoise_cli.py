@@ -59,10 +59,11 @@ def peak_resident_mb() -> float:
 
 
 def oidn_memory_share(max_memory_mb: int, color: np.ndarray) -> int:
-    """OIDN's maxMemoryMB: the budget less what this process holds and OIDN's output."""
+    """OIDN's maxMemoryMB: the budget less what this process holds, OIDN's input copy
+    and output, and as much again for OIDN's own overshoot of its bound."""
     if max_memory_mb <= 0:
         return 0
-    held = resident_mb() + color.nbytes / 2**20
+    held = resident_mb() + 3 * color.nbytes / 2**20
     share = max(MIN_OIDN_MEMORY_MB, int(max_memory_mb - held))
     log.debug("OIDN gets %d MB of the %d MB budget (%.0f MB held)", share, max_memory_mb, held)
     return share

@@ -182,7 +182,7 @@ def merge_parts(parts: list[dict[str, np.ndarray]], path) -> dict[str, np.ndarra
 def read_metadata(path: str | os.PathLike) -> dict:
     """The ``specdenoise:*`` header attributes of ``path``, without the prefix."""
     try:
-        with OpenEXR.File(str(path), header_only=True) as f:
+        with library_stderr(), OpenEXR.File(str(path), header_only=True) as f:
             # Copy inside the block: the header dict is emptied when the file closes.
             return {
                 k[len(META_PREFIX) :]: v for k, v in f.header().items() if k.startswith(META_PREFIX)
@@ -194,7 +194,7 @@ def read_metadata(path: str | os.PathLike) -> dict:
 def read_carried_attributes(path: str | os.PathLike) -> dict:
     """The :data:`CARRIED_ATTRIBUTES` in ``path``'s header, ready for :func:`write_exr`."""
     try:
-        with OpenEXR.File(str(path), header_only=True) as f:
+        with library_stderr(), OpenEXR.File(str(path), header_only=True) as f:
             header = dict(f.header())
     except Exception as exc:
         raise ExrError(f"{path}: not a readable EXR file ({exc})") from exc

@@ -158,13 +158,11 @@ def normal_forward(normal: np.ndarray) -> np.ndarray:
     return ((np.clip(normal, -1.0, 1.0) + 1.0) * 0.5).astype(np.float32)
 
 
-def depth_forward(depth: np.ndarray) -> np.ndarray:
+def depth_forward(depth: np.ndarray, top: float | None = None) -> np.ndarray:
+    """``top``: the image's largest depth, when ``depth`` holds only some of its rows."""
     z = np.maximum(np.asarray(depth, dtype=np.float64), 0.0)
-    top = z.max(initial=0.0)
+    top = z.max(initial=0.0) if top is None else top
     return (z / top if top > 0 else z).astype(np.float32)
-
-
-FORWARD = {"albedo": albedo_forward, "normal": normal_forward, "depth": depth_forward}
 
 
 def check_shapes(inputs: dict[str, np.ndarray], features) -> tuple[int, int]:
@@ -201,21 +199,50 @@ def network_input(
     """Sanitize, transform and stack the features into one H×W×C float32 array;
     also returns the color curve's scale, which the output's inverse needs.
     ``threads``: of the derived features' numpy code (bit-identical for any count)."""
-    sources = source_features(features)
-    check_shapes(inputs, sources)
-    finite = {}
-    for f in sources:
-        a = sanitize(inputs[f], f"SRd input {f}")[0]
-        finite[f] = a[..., None] if a.ndim == 2 else a
-    if "chroma_transfer" in features:
-        from specdenoise.chroma_transfer import chroma_transfer
+    frame = NetworkInput(inputs, features, transform, threads)
+    return frame.rows(0, frame.height), frame.scale
 
-        finite["chroma_transfer"] = chroma_transfer(
-            *(finite[f] for f in DERIVED_FEATURES["chroma_transfer"]), threads=threads
-        )
-    scale = input_scale(finite["color"], transform)
-    parts = [
-        color_forward(finite[f], scale) if f in COLOR_FEATURES else FORWARD[f](finite[f])
-        for f in features
-    ]
-    return np.concatenate(parts, axis=-1), scale
+
+class NetworkInput:
+    """One frame's network input, made for any band of rows (:meth:`rows`): a 4K
+    frame then never holds its whole C-channel input. The image-wide quantities (the
+    color curve's scale, the largest depth, the chroma transfer's planes) come from
+    the whole frame first, and every pixel's arithmetic is the same whatever the
+    bands, so the rows are bit-identical to one whole-frame pass."""
+
+    def __init__(self, inputs, features, transform: dict = DEFAULT_TRANSFORM, threads: int = 1):
+        sources = source_features(features)
+        self.height, self.width = check_shapes(inputs, sources)
+        self.features, self.threads = tuple(features), threads
+        self.finite = {}
+        for f in sources:
+            a = sanitize(inputs[f], f"SRd input {f}")[0]
+            self.finite[f] = a[..., None] if a.ndim == 2 else a
+        self.scale = input_scale(self.finite["color"], transform)
+        self.depth_top = None
+        if "depth" in self.features:
+            self.depth_top = float(np.maximum(self.finite["depth"], 0.0).max(initial=0.0))
+        self.transfer = None
+        if "chroma_transfer" in self.features:
+            from specdenoise.chroma_transfer import ChromaTransfer
+
+            sources = DERIVED_FEATURES["chroma_transfer"]
+            self.transfer = ChromaTransfer(*(self.finite[f] for f in sources))
+
+    def rows(self, top: int, bottom: int) -> np.ndarray:
+        """Rows top … bottom−1, (bottom−top)×W×C float32."""
+        parts = []
+        for f in self.features:
+            if f == "chroma_transfer":
+                a = self.transfer.rows(top, bottom, self.threads)
+            else:
+                a = self.finite[f][top:bottom]
+            if f in COLOR_FEATURES:
+                parts.append(color_forward(a, self.scale))
+            elif f == "depth":
+                parts.append(depth_forward(a, self.depth_top))
+            elif f == "albedo":
+                parts.append(albedo_forward(a))
+            else:
+                parts.append(normal_forward(a))
+        return np.concatenate(parts, axis=-1)

@@ -31,7 +31,7 @@ from onnxruntime.capi import onnxruntime_pybind11_state as ort_state
 
 from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE, DOWNSAMPLING
 from specdenoise.errors import SpecdenoiseError
-from specdenoise.features import color_inverse, input_channels, network_input
+from specdenoise.features import NetworkInput, color_inverse, input_channels
 from specdenoise.oidn import QUALITIES
 from specdenoise.sanitize import sanitize
 
@@ -72,18 +72,31 @@ def blend_weights(length: int, overlap: int, first: bool, last: bool) -> np.ndar
     return w
 
 
-def tiled(fn, image: np.ndarray, tile: int, overlap: int) -> np.ndarray:
-    """Apply ``fn`` (h×w×C → h×w×K) to overlapping tiles of ``image`` and blend the results."""
+def tiled(fn, image, tile: int, overlap: int) -> np.ndarray:
+    """Apply ``fn`` (h×w×C → h×w×K) to overlapping tiles of ``image`` and blend the results.
+
+    ``image``: an H×W×C array, or a :class:`specdenoise.features.NetworkInput` (anything
+    with ``height``, ``width`` and ``rows(top, bottom)``), whose rows are then made one
+    band of tiles at a time.
+    """
     if tile < 1 or overlap < 0 or 2 * overlap > tile:
         raise SpecdenoiseError(
             f"tile={tile}, overlap={overlap}: need tile ≥ 1 and 0 ≤ 2·overlap ≤ tile"
         )
-    h, w = image.shape[:2]
+    if isinstance(image, np.ndarray):
+        h, w = image.shape[:2]
+
+        def rows(top, bottom):
+            return image[top:bottom]
+
+    else:
+        h, w, rows = image.height, image.width, image.rows
     (tile_h, ys), (tile_w, xs) = tile_layout(h, tile, overlap), tile_layout(w, tile, overlap)
     total, weight = None, np.zeros((h, w, 1), dtype=np.float32)
     for i, y0 in enumerate(ys):
+        band = rows(y0, y0 + tile_h)
         for j, x0 in enumerate(xs):
-            patch = image[y0 : y0 + tile_h, x0 : x0 + tile_w]
+            patch = band[:, x0 : x0 + tile_w]
             out = fn(patch)
             th, tw = patch.shape[:2]
             wy = blend_weights(th, overlap, i == 0, i == len(ys) - 1)
@@ -93,6 +106,7 @@ def tiled(fn, image: np.ndarray, tile: int, overlap: int) -> np.ndarray:
                 total = np.zeros((h, w, out.shape[-1]), dtype=np.float32)
             total[y0 : y0 + th, x0 : x0 + tw] += wt * out
             weight[y0 : y0 + th, x0 : x0 + tw] += wt
+        del band
     return total / weight
 
 
@@ -190,8 +204,10 @@ class SRd:
         tile: int = DEFAULT_TILE,
         overlap: int = DEFAULT_OVERLAP,
     ) -> np.ndarray:
-        x, scale = network_input(inputs, self.features, self.transform, self.threads)
-        y = tiled(self.run_network, x, tile, overlap)
+        frame = NetworkInput(inputs, self.features, self.transform, self.threads)
+        y = tiled(self.run_network, frame, tile, overlap)
+        scale = frame.scale
+        del frame
         bad = np.count_nonzero(~np.isfinite(y))
         if bad > MAX_NONFINITE_OUTPUT * y.size:
             raise SpecdenoiseError(

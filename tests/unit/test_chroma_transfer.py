@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -72,3 +74,16 @@ def test_bands_of_rows_in_threads_give_the_same_bits():
         np.testing.assert_array_equal(
             chroma_transfer(noisy, oidn, albedo, normal, threads=threads), one
         )
+
+
+def test_any_bands_of_rows_give_the_whole_frames_bits():
+    """SRd makes its input one band of tiles at a time (a 4K frame's memory bound)."""
+    from specdenoise.chroma_transfer import ChromaTransfer
+
+    _, noisy, oidn, albedo, normal = flat_scene(53, 31, seed=2)
+    noisy[::7, ::5] *= -0.5  # negative channels, as spectral renders have
+    whole = chroma_transfer(noisy, oidn, albedo, normal)
+    transfer = ChromaTransfer(noisy, oidn, albedo, normal)
+    for cuts in ([0, 1, 53], [0, 8, 9, 30, 53], [0, 26, 53]):
+        bands = [transfer.rows(a, b, threads=2) for a, b in itertools.pairwise(cuts)]
+        assert np.array_equal(np.concatenate(bands), whole), cuts

@@ -182,3 +182,17 @@ def test_compose_cli_size_mismatch_exits_2_without_output(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "srd.exr is 4×4" in err and "oidn.exr is 5×4" in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("domain", DOMAINS)
+def test_bands_of_rows_give_the_whole_frames_bits(domain):
+    """compose works in bands (a 4K frame's float64 temporaries); the bits are the same."""
+    from specdenoise.compose import BAND_ROWS, compose_pixels
+
+    rng = np.random.default_rng(3)
+    shape = (2 * BAND_ROWS + 7, 5, 3)
+    srd = (rng.gamma(1.0, 1.0, shape) * rng.choice([1e-3, 1.0, 1e3], shape[:2] + (1,))).astype(
+        np.float32
+    )
+    oidn = (srd * rng.uniform(0.5, 1.5, shape)).astype(np.float32)
+    assert np.array_equal(compose(srd, oidn, domain, 0.7), compose_pixels(srd, oidn, domain, 0.7))

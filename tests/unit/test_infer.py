@@ -260,3 +260,24 @@ def test_not_a_model_file(tmp_path):
     (tmp_path / "junk.onnx").write_bytes(b"not onnx")
     with pytest.raises(SpecdenoiseError, match="junk.onnx"):
         load_srd(tmp_path / "junk.onnx")
+
+
+def test_tiles_fed_band_by_band_are_the_whole_frames_input():
+    """SRd makes its gated-design input one band of tiles at a time; the network sees
+    exactly the patches of the whole-frame input."""
+    from specdenoise.features import GATED_FEATURES, NetworkInput, network_input
+
+    inputs = scene(45, 70, seed=2)
+    inputs["oidn"] = np.abs(inputs["color"] * 0.5 + 0.1).astype(np.float32)
+    whole, scale = network_input(inputs, GATED_FEATURES, threads=2)
+    frame = NetworkInput(inputs, GATED_FEATURES, threads=2)
+    assert frame.scale == scale
+    seen = []
+
+    def network(patch):
+        seen.append(patch.copy())
+        return patch[..., :3]
+
+    banded = tiled(network, frame, tile=16, overlap=4)
+    assert np.array_equal(banded, tiled(lambda t: t[..., :3], whole, tile=16, overlap=4))
+    assert len(seen) == 4 * 6 and all(p.shape[-1] == whole.shape[-1] for p in seen)
