@@ -14,7 +14,6 @@ exported to a temporary folder: the run time does not depend on the weights.
 from __future__ import annotations
 
 import argparse
-import resource
 import statistics
 import subprocess
 import sys
@@ -85,6 +84,7 @@ def nchwc_share(model: str, folder: Path) -> tuple[int, int]:
 
 def rss_4k(model: str, tile: int, overlap: int, threads: int) -> None:
     """Child-process mode: denoise one 3840×2160 frame, print seconds and peak RSS."""
+    from specdenoise.denoise_cli import peak_resident_mb
     from specdenoise.infer import load_srd
 
     frame = synthetic_frame(2160, 3840)
@@ -94,7 +94,7 @@ def rss_4k(model: str, tile: int, overlap: int, threads: int) -> None:
     start = time.perf_counter()
     out = srd.denoise(frame, tile=tile, overlap=overlap)
     seconds = time.perf_counter() - start
-    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    peak_mib = peak_resident_mb()  # not ru_maxrss: that keeps this parent's size at fork
     print(f"{seconds:.2f} {peak_mib:.0f} {int(np.isfinite(out).all())}")
 
 
