@@ -84,7 +84,7 @@ def nchwc_share(model: str, folder: Path) -> tuple[int, int]:
 
 def rss_4k(model: str, tile: int, overlap: int, threads: int) -> None:
     """Child-process mode: denoise one 3840×2160 frame, print seconds and peak RSS."""
-    from specdenoise.denoise_cli import peak_resident_mb
+    from specdenoise.denoise import peak_resident_mb
     from specdenoise.infer import load_srd
 
     frame = synthetic_frame(2160, 3840)

@@ -34,7 +34,7 @@ import yaml
 
 from specdenoise import color, exr
 from specdenoise.compose import compose, display_decode, display_encode
-from specdenoise.denoise_cli import denoise_image
+from specdenoise.denoise import denoise_image
 from specdenoise.export import export
 from specdenoise.infer import load_srd
 from specdenoise.metrics import image_metrics, psnr_from_mse

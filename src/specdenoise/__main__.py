@@ -18,11 +18,11 @@ STAGES = {
     "split": "specdenoise.split",
     "preview": "specdenoise.preview",
     "compose": "specdenoise.compose",
-    "denoise": "specdenoise.denoise_cli",
+    "denoise": "specdenoise.denoise",
     "metrics": "specdenoise.metrics",
     "tables": "specdenoise.tables",
     "runtime": "specdenoise.runtime",
-    "figures": "specdenoise.report_images",
+    "figures": "specdenoise.figures",
     "train": "specdenoise.train",
     "export": "specdenoise.export",
 }

@@ -15,7 +15,7 @@ the image border), so a 4K frame needs only one tile's activations at a time.
 The transforms (incl. depth's per-image normalization) run on the whole frame
 first, so tiling changes nothing but the network's view of its context.
 
-Files in, files out: ``specdenoise denoise --method srd`` (:mod:`specdenoise.denoise_cli`).
+Files in, files out: ``specdenoise denoise --method srd`` (:mod:`specdenoise.denoise`).
 """
 
 from __future__ import annotations

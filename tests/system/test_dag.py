@@ -133,7 +133,7 @@ def test_a_training_scene_is_rendered_for_training_and_never_evaluated(repo, ven
     assert {w["spp"] for r, w in jobs if r == "render_noisy" and w["scene"] == "random_rooms"} == {
         "16"
     }
-    for rule in ("denoise_oidn", "denoise_srd", "metrics_denoised", "runtime", "figure_view"):
+    for rule in ("denoise_oidn", "denoise_srd", "metrics_denoised", "runtime", "figures"):
         assert rooms[rule] == 0, rule
     assert not [w for r, w in jobs if w.get("scene") == "random_rooms" and r.startswith("plot")]
 

@@ -839,7 +839,7 @@ OTHER_TESTS = {
     "signal-int": "tests/unit/test_robustness.py::test_sigint_mid_run_leaves_nothing",
     "fs-read-only": "tests/unit/test_robustness.py::test_read_only_file_system",
     "fs-full": "tests/unit/test_robustness.py::test_full_file_system",
-    "model-nan-output": "tests/unit/test_denoise_cli.py::test_a_model_that_emits_nan_is_an_error_not_a_nan_image",
+    "model-nan-output": "tests/unit/test_denoise.py::test_a_model_that_emits_nan_is_an_error_not_a_nan_image",
     "stale-temporary": "tests/unit/test_files.py::test_a_write_removes_what_a_killed_writer_left_and_nothing_else",
     "fuzz-exr": "tests/unit/test_fuzz.py::test_denoise_cli_exits_cleanly_and_writes_all_or_nothing",
     "fuzz-header": "tests/unit/test_fuzz.py::test_header_mutations_never_give_a_traceback",

@@ -1,6 +1,6 @@
 # Stage rules: see workflow/rules/common.smk for input functions.
-# OIDN on the noisy color of each test view (luminance), then the YUV
-# composition with SRd's output (chroma): Y from oidn.exr, U,V from srd.exr.
+# OIDN (luminance) and SRd (chroma) on the noisy color of each test view, both through
+# `specdenoise denoise`, then the YUV composition: Y from oidn.exr, U,V from srd.exr.
 
 
 rule denoise_oidn:
@@ -24,6 +24,31 @@ rule denoise_oidn:
     shell:
         "specdenoise denoise --method oidn --color {input.noisy} {params.aux}"
         " --quality {params.quality} --threads {threads} --out {output} > {log} 2>&1"
+
+
+rule denoise_srd:
+    input:
+        unpack(get_srd_denoise_inputs),
+    output:
+        SRD_DENOISED,
+    log:
+        f"{LOGS}/denoise_srd/{{scene}}/{{view}}/{{model}}.log",
+    benchmark:
+        f"{BENCHMARKS}/denoise_srd/{{scene}}/{{view}}/{{model}}.tsv"
+    conda:
+        "../../envs/train.yaml"
+    threads: config["train"]["infer_threads"]
+    resources:
+        mem_mb=4000,
+        runtime=10,
+    params:
+        tile=config["train"]["tile"],
+        overlap=config["train"]["tile_overlap"],
+        inputs=srd_input_options,
+    shell:
+        "specdenoise denoise --method srd --model {input.model} --color {input.noisy} {params.inputs}"
+        " --out {output} --threads {threads} --tile {params.tile} --overlap {params.overlap}"
+        " > {log} 2>&1"
 
 
 rule compose:

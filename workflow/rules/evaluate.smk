@@ -165,7 +165,7 @@ rule tables:
         " --summary {output.summary} > {log} 2>&1"
 
 
-rule figure_view:
+rule figures:
     input:
         unpack(get_denoised),
         reference=f"{RENDERS}/reference.exr",
@@ -173,13 +173,13 @@ rule figure_view:
     output:
         report(
             f"{RESULTS}/figures/{{scene}}/{{view}}.png",
-            caption="../report/figure_view.rst",
+            caption="../report/figures.rst",
             category="Images",
             subcategory="{scene}",
             labels={"scene": "{scene}", "view": "{view}"},
         ),
     log:
-        f"{LOGS}/figure_view/{{scene}}/{{view}}.log",
+        f"{LOGS}/figures/{{scene}}/{{view}}.log",
     conda:
         "../../envs/evaluate.yaml"
     threads: 1

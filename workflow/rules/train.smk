@@ -1,5 +1,5 @@
 # Stage rules: see workflow/rules/common.smk for input functions.
-# SRd: train the U-Net on the training views, export it to ONNX, denoise each test view.
+# SRd: train the U-Net on the training views and export it to ONNX (denoise.smk runs it).
 # {model} is "srd" (the configured train.design) or "srd_poster" (the poster's design).
 
 
@@ -49,28 +49,3 @@ rule export_srd:
         model_dir=srd_model_dir,
     shell:
         "specdenoise export --model-dir {params.model_dir} --out {output} > {log} 2>&1"
-
-
-rule denoise_srd:
-    input:
-        unpack(get_srd_denoise_inputs),
-    output:
-        SRD_DENOISED,
-    log:
-        f"{LOGS}/denoise_srd/{{scene}}/{{view}}/{{model}}.log",
-    benchmark:
-        f"{BENCHMARKS}/denoise_srd/{{scene}}/{{view}}/{{model}}.tsv"
-    conda:
-        "../../envs/train.yaml"
-    threads: config["train"]["infer_threads"]
-    resources:
-        mem_mb=4000,
-        runtime=10,
-    params:
-        tile=config["train"]["tile"],
-        overlap=config["train"]["tile_overlap"],
-        inputs=srd_input_options,
-    shell:
-        "specdenoise denoise --method srd --model {input.model} --color {input.noisy} {params.inputs}"
-        " --out {output} --threads {threads} --tile {params.tile} --overlap {params.overlap}"
-        " > {log} 2>&1"

@@ -86,7 +86,7 @@ groups:
   metrics_noisy: view_batch
   metrics_denoised: view_batch
   metrics_noise_floor: view_batch
-  figure_view: view_batch
+  figures: view_batch
 
 # How many independent pieces (connected components of the job graph: one render,
 # or one view's denoise-to-figure chain) one group submission takes.

@@ -1,32 +1,32 @@
 import numpy as np
 import pytest
 
-from specdenoise import exr, report_images
+from specdenoise import exr, figures
 from specdenoise.__main__ import main
 
 
 def test_most_chromatic_crop_finds_the_coloured_patch():
     ref = np.full((30, 40, 3), 0.5, np.float32)
     ref[18:28, 25:35] = (0.9, 0.1, 0.1)
-    ys, xs = report_images.most_chromatic_crop(ref, 1.0)
+    ys, xs = figures.most_chromatic_crop(ref, 1.0)
     assert ys.stop - ys.start == 10 and xs.stop - xs.start == 10
     assert (ys.start, xs.start) == (18, 25)
 
 
 def test_crop_of_a_one_pixel_image():
-    ys, xs = report_images.most_chromatic_crop(np.ones((1, 1, 3), np.float32), 1.0)
+    ys, xs = figures.most_chromatic_crop(np.ones((1, 1, 3), np.float32), 1.0)
     assert (ys, xs) == (slice(0, 1), slice(0, 1))
 
 
 def test_error_maps_split_luma_and_chroma():
     ref = np.full((4, 4, 3), 0.5, np.float32)
     brighter = ref * 1.5  # grey stays grey: luma error only
-    luma, chroma = report_images.error_maps(brighter, ref, 1.0)
+    luma, chroma = figures.error_maps(brighter, ref, 1.0)
     assert luma.min() > 0.05 and chroma.max() < 1e-9
     tinted = ref.copy()
     tinted[..., 0] += 0.1
     tinted[..., 1] -= 0.1 * 0.2126 / 0.7152  # same luminance, shifted hue
-    assert report_images.error_maps(tinted, ref, 1.0)[1].min() > 0.01
+    assert figures.error_maps(tinted, ref, 1.0)[1].min() > 0.01
 
 
 @pytest.mark.parametrize("shape", [(32, 48), (1, 1), (5, 3)])
@@ -81,7 +81,7 @@ def test_figure_has_one_column_per_method_plus_the_reference_and_shows_the_image
     for count in (1, 3):
         images = {f"m{i}": ref * (0.5 + 0.1 * i) for i in range(count)}
         out = tmp_path / f"fig{count}.png"
-        report_images.view_figure(images, ref, 1.0, "s/v000", str(out))
+        figures.view_figure(images, ref, 1.0, "s/v000", str(out))
         figure = np.array(Image.open(out).convert("RGB"))
         widths[count] = figure.shape[1]
         # Not a blank canvas: the images and error maps put many colors on it.

@@ -80,14 +80,14 @@ def test_oidn_aux_from_a_second_file(tmp_path):
 
 def test_an_ignored_aux_fails_the_aux_check(tmp_path, monkeypatch):
     """Mutation control: OIDN that drops its aux must not pass the test above."""
-    from specdenoise import denoise_cli
+    from specdenoise import denoise as denoise_module
 
-    real = denoise_cli.denoise_oidn
+    real = denoise_module.denoise_oidn
 
     def without_aux(color, albedo=None, normal=None, **kw):
         return real(color, **kw)
 
-    monkeypatch.setattr(denoise_cli, "denoise_oidn", without_aux)
+    monkeypatch.setattr(denoise_module, "denoise_oidn", without_aux)
     assert oidn_aux_error_ratio(tmp_path) > 0.9
 
 
@@ -407,7 +407,7 @@ def test_output_keeps_the_windows_and_standard_attributes_of_the_input(tmp_path)
 PEAK_RSS = """
 import sys
 from specdenoise.__main__ import main
-from specdenoise.denoise_cli import peak_resident_mb
+from specdenoise.denoise import peak_resident_mb
 rc = main(sys.argv[1:])
 print("PEAK_MB", peak_resident_mb(), rc)
 """
