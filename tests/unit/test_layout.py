@@ -26,8 +26,8 @@ def names(cell: str) -> list[str]:
 
 def defined_rules(smk: Path) -> set[str]:
     text = smk.read_text()
-    return set(re.findall(r"^rule (\w+):", text, re.M)) | set(
-        re.findall(r"^use rule \w+ as (\w+)", text, re.M)
+    return set(re.findall(r"^rule (\w+):", text, re.MULTILINE)) | set(
+        re.findall(r"^use rule \w+ as (\w+)", text, re.MULTILINE)
     )
 
 

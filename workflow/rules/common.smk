@@ -22,10 +22,33 @@ shell.prefix(
 )
 
 RESULTS = "results"
-RENDERS = f"{RESULTS}/renders/{{scene}}/{{view}}"
-DENOISED = f"{RESULTS}/denoised/{{scene}}/{{view}}"
 LOGS = f"{RESULTS}/logs"
 BENCHMARKS = f"{RESULTS}/benchmarks"
+
+
+# The interchange files, each path named once. Called with values (or **wildcards) they
+# give a file; with the defaults, the wildcard pattern that a rule's output declares.
+def render_dir(scene="{scene}", view="{view}"):
+    return f"{RESULTS}/renders/{scene}/{view}"
+
+
+def noisy(scene="{scene}", view="{view}", spp="{spp}", realization=0, **_):
+    """Realization 0 is noisy_{spp}spp.exr; k ≥ 1 (or "{k}") adds _r{k}."""
+    suffix = "" if realization in (0, "0") else f"_r{realization}"
+    return f"{render_dir(scene, view)}/noisy_{spp}spp{suffix}.exr"
+
+
+def reference(scene="{scene}", view="{view}", half="", **_):
+    """The reference (half=""), or one of its independent halves ("a", "b", "{half}")."""
+    return f"{render_dir(scene, view)}/reference{'_' + half if half else ''}.exr"
+
+
+def aux(scene="{scene}", view="{view}", **_):
+    return f"{render_dir(scene, view)}/aux.exr"
+
+
+def denoised(scene="{scene}", view="{view}", method="{method}", **_):
+    return f"{RESULTS}/denoised/{scene}/{view}/{method}.exr"
 
 
 wildcard_constraints:
@@ -189,18 +212,16 @@ def aux_needed():
 
 
 def view_renders(scene, view, ladder):
-    base = RENDERS.format(scene=scene, view=view)
-    files = [f"{base}/noisy_{spp}spp.exr" for spp in ladder]
-    files += [f"{base}/reference{h}.exr" for h in ("", "_a", "_b")]
-    return files + ([f"{base}/aux.exr"] if aux_needed() else [])
+    files = [noisy(scene, view, spp) for spp in ladder]
+    files += [reference(scene, view, half) for half in ("", "a", "b")]
+    return files + ([aux(scene, view)] if aux_needed() else [])
 
 
 def train_view_renders(scene, view):
     """What SRd trains on per view: input-spp noisy renders (all realizations), aux, reference."""
     spp = config["render"]["input_spp"]
-    base = RENDERS.format(scene=scene, view=view)
     extra = [
-        f"{base}/noisy_{spp}spp_r{k}.exr"
+        noisy(scene, view, spp, k)
         for k in range(1, config["render"]["train_realizations"])
     ]
     return view_renders(scene, view, [spp]) + extra
@@ -256,13 +277,12 @@ SRD_MODEL_FILES = [
     for name in ("config.json", "model.pt", "loss.csv", "loss.png")
 ]
 SRD_ONNX = f"{SRD_MODEL}/srd.onnx"
-SRD_NOISY = f"{RENDERS}/noisy_{config['render']['input_spp']}spp.exr"
-SRD_DENOISED = f"{RESULTS}/denoised/{{scene}}/{{view}}/{{model}}.exr"
+INPUT_SPP = config["render"]["input_spp"]
 
 
 def srd_train_view_dirs():
     """Render folders of every training view of the train_test scenes (never a test view)."""
-    return [RENDERS.format(scene=s, view=v) for s in SCENES for v in train_views(s)]
+    return [render_dir(s, v) for s in SCENES for v in train_views(s)]
 
 
 def get_srd_training_inputs(wildcards):
@@ -273,13 +293,13 @@ def get_srd_training_inputs(wildcards):
 def get_srd_denoise_inputs(wildcards):
     files = {
         "model": SRD_ONNX.format(model=wildcards.model),
-        "noisy": SRD_NOISY.format(**wildcards),
+        "noisy": noisy(wildcards.scene, wildcards.view, INPUT_SPP),
     }
     cfg = srd_train_config(wildcards.model)
     if aux_features(cfg):
-        files["aux"] = f"{RENDERS.format(**wildcards)}/aux.exr"
+        files["aux"] = aux(**wildcards)
     if needs_oidn_guide(cfg):
-        files["oidn"] = f"{DENOISED.format(**wildcards)}/oidn.exr"
+        files["oidn"] = denoised(wildcards.scene, wildcards.view, "oidn")
     return files
 
 
@@ -303,11 +323,7 @@ def srd_outputs():
     files = []
     for model in srd_models():
         files += [f.format(model=model) for f in SRD_MODEL_FILES + [SRD_ONNX]]
-        files += [
-            SRD_DENOISED.format(scene=s, view=v, model=model)
-            for s in SCENES
-            for v in test_views(s)
-        ]
+        files += [denoised(s, v, model) for s in SCENES for v in test_views(s)]
     return files
 
 
@@ -316,10 +332,9 @@ def srd_outputs():
 
 def get_oidn_inputs(wildcards):
     """The input-spp noisy render, and the aux render when OIDN also gets albedo + normal."""
-    base = RENDERS.format(scene=wildcards.scene, view=wildcards.view)
-    files = {"noisy": f"{base}/noisy_{config['render']['input_spp']}spp.exr"}
+    files = {"noisy": noisy(wildcards.scene, wildcards.view, INPUT_SPP)}
     if config["denoise"]["oidn_aux"]:
-        files["aux"] = f"{base}/aux.exr"
+        files["aux"] = aux(**wildcards)
     return files
 
 
@@ -338,7 +353,7 @@ def final_methods():
 
 def denoise_outputs():
     return [
-        f"{DENOISED.format(scene=s, view=v)}/{method}.exr"
+        denoised(s, v, method)
         for s in SCENES
         for v in test_views(s)
         for method in ("oidn", *final_methods())
@@ -357,7 +372,7 @@ def denoised_methods():
 
 def get_ladder_renders(wildcards):
     return [
-        f"{RENDERS.format(**wildcards)}/noisy_{spp}spp.exr"
+        noisy(wildcards.scene, wildcards.view, spp)
         for spp in spp_ladder_of(wildcards.scene)
     ]
 
@@ -371,7 +386,7 @@ def ladder_images(wildcards, input):
 
 
 def get_denoised(wildcards):
-    return {m: f"{DENOISED.format(**wildcards)}/{m}.exr" for m in denoised_methods()}
+    return {m: denoised(wildcards.scene, wildcards.view, m) for m in denoised_methods()}
 
 
 def denoised_images(wildcards, input):
@@ -424,19 +439,19 @@ def runtime_plan(scene):
             v: [bench(rules.render_noisy, v, spp=spp)] for v in test_views(scene)
         }
     for v in test_views(scene):
-        noisy = bench(rules.render_noisy, v, spp=spp_in)
-        aux = [bench(rules.render_aux, v)] if aux_needed() else []
+        noisy_time = bench(rules.render_noisy, v, spp=spp_in)
+        aux_times = [bench(rules.render_aux, v)] if aux_needed() else []
         srd = bench(rules.denoise_srd, v, model="srd")
         oidn = bench(rules.denoise_oidn, v)
         # OIDN reads the aux render only when denoise.oidn_aux is set.
-        oidn_aux = aux if config["denoise"]["oidn_aux"] else []
+        oidn_aux = aux_times if config["denoise"]["oidn_aux"] else []
         # A guided SRd reads OIDN's output, so its time includes OIDN's.
         guide = [oidn] if needs_oidn_guide(srd_train_config("srd")) else []
-        times.setdefault("srd", {})[v] = [noisy, *aux, *guide, srd]
-        times.setdefault("oidn", {})[v] = [noisy, *oidn_aux, oidn]
+        times.setdefault("srd", {})[v] = [noisy_time, *aux_times, *guide, srd]
+        times.setdefault("oidn", {})[v] = [noisy_time, *oidn_aux, oidn]
         times.setdefault("final", {})[v] = [
-            noisy,
-            *aux,
+            noisy_time,
+            *aux_times,
             srd,
             oidn,
             bench(rules.compose, v),
@@ -487,10 +502,10 @@ def evaluate_outputs():
 
 def get_preview_inputs(wildcards):
     """The first view's noisy render at the scene's lowest spp, and its reference."""
-    base = RENDERS.format(scene=wildcards.scene, view=views_of(wildcards.scene)[0])
+    scene, view = wildcards.scene, views_of(wildcards.scene)[0]
     return {
-        "noisy": f"{base}/noisy_{spp_ladder_of(wildcards.scene)[0]}spp.exr",
-        "reference": f"{base}/reference.exr",
+        "noisy": noisy(scene, view, spp_ladder_of(scene)[0]),
+        "reference": reference(scene, view),
     }
 
 

@@ -7,7 +7,7 @@ rule denoise_oidn:
     input:
         unpack(get_oidn_inputs),
     output:
-        f"{DENOISED}/oidn.exr",
+        denoised(method="oidn"),
     log:
         f"{LOGS}/denoise_oidn/{{scene}}/{{view}}.log",
     benchmark:
@@ -30,7 +30,7 @@ rule denoise_srd:
     input:
         unpack(get_srd_denoise_inputs),
     output:
-        SRD_DENOISED,
+        denoised(method="{model}"),
     log:
         f"{LOGS}/denoise_srd/{{scene}}/{{view}}/{{model}}.log",
     benchmark:
@@ -53,10 +53,10 @@ rule denoise_srd:
 
 rule compose:
     input:
-        srd=f"{DENOISED}/srd.exr",
-        oidn=f"{DENOISED}/oidn.exr",
+        srd=denoised(method="srd"),
+        oidn=denoised(method="oidn"),
     output:
-        f"{DENOISED}/final.exr",
+        denoised(method="final"),
     log:
         f"{LOGS}/compose/{{scene}}/{{view}}.log",
     benchmark:
@@ -78,10 +78,10 @@ rule compose:
 # Final of the poster's SRd design, for the tables.
 use rule compose as compose_poster with:
     input:
-        srd=f"{DENOISED}/srd_poster.exr",
-        oidn=f"{DENOISED}/oidn.exr",
+        srd=denoised(method="srd_poster"),
+        oidn=denoised(method="oidn"),
     output:
-        f"{DENOISED}/final_poster.exr",
+        denoised(method="final_poster"),
     log:
         f"{LOGS}/compose_poster/{{scene}}/{{view}}.log",
     benchmark:

@@ -5,8 +5,8 @@
 
 rule metrics_noisy:
     input:
-        reference=f"{RENDERS}/reference.exr",
-        halves=[f"{RENDERS}/reference_a.exr", f"{RENDERS}/reference_b.exr"],
+        reference=reference(),
+        halves=[reference(half="a"), reference(half="b")],
         noisy=get_ladder_renders,
     output:
         f"{EVAL_METRICS}/noisy.json",
@@ -30,8 +30,8 @@ rule metrics_noisy:
 rule metrics_denoised:
     input:
         unpack(get_denoised),
-        reference=f"{RENDERS}/reference.exr",
-        halves=[f"{RENDERS}/reference_a.exr", f"{RENDERS}/reference_b.exr"],
+        reference=reference(),
+        halves=[reference(half="a"), reference(half="b")],
     output:
         f"{EVAL_METRICS}/denoised.json",
     log:
@@ -57,8 +57,8 @@ rule metrics_denoised:
 # The reference's own noise: one half against the other.
 rule metrics_noise_floor:
     input:
-        reference_a=f"{RENDERS}/reference_a.exr",
-        reference_b=f"{RENDERS}/reference_b.exr",
+        reference_a=reference(half="a"),
+        reference_b=reference(half="b"),
     output:
         f"{EVAL_METRICS}/noise_floor.json",
     log:
@@ -168,8 +168,8 @@ rule tables:
 rule figures:
     input:
         unpack(get_denoised),
-        reference=f"{RENDERS}/reference.exr",
-        noisy=f"{RENDERS}/noisy_{config['render']['input_spp']}spp.exr",
+        reference=reference(),
+        noisy=noisy(spp=INPUT_SPP),
     output:
         report(
             f"{RESULTS}/figures/{{scene}}/{{view}}.png",

@@ -3,7 +3,7 @@
 
 rule render_noisy:
     output:
-        f"{RENDERS}/noisy_{{spp}}spp.exr",
+        noisy(),
     log:
         f"{LOGS}/render_noisy/{{scene}}/{{view}}/{{spp}}.log",
     benchmark:
@@ -29,7 +29,7 @@ rule render_noisy:
 # Extra independent realizations of a training view: the same render, another seed.
 use rule render_noisy as render_noisy_realization with:
     output:
-        f"{RENDERS}/noisy_{{spp}}spp_r{{k}}.exr",
+        noisy(realization="{k}"),
     log:
         f"{LOGS}/render_noisy_realization/{{scene}}/{{view}}/{{spp}}_r{{k}}.log",
     benchmark:
@@ -41,7 +41,7 @@ use rule render_noisy as render_noisy_realization with:
 # remove it (dual-reference estimates, specdenoise.metrics).
 rule render_reference:
     output:
-        f"{RENDERS}/reference_{{half}}.exr",
+        reference(half="{half}"),
     log:
         f"{LOGS}/render_reference/{{scene}}/{{view}}/{{half}}.log",
     benchmark:
@@ -69,10 +69,10 @@ rule render_reference:
 
 rule reference_mean:
     input:
-        a=f"{RENDERS}/reference_a.exr",
-        b=f"{RENDERS}/reference_b.exr",
+        a=reference(half="a"),
+        b=reference(half="b"),
     output:
-        f"{RENDERS}/reference.exr",
+        reference(),
     log:
         f"{LOGS}/reference_mean/{{scene}}/{{view}}.log",
     conda:
@@ -87,7 +87,7 @@ rule reference_mean:
 
 rule render_aux:
     output:
-        f"{RENDERS}/aux.exr",
+        aux(),
     log:
         f"{LOGS}/render_aux/{{scene}}/{{view}}.log",
     benchmark:
