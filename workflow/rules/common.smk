@@ -40,7 +40,8 @@ def noisy(scene="{scene}", view="{view}", spp="{spp}", realization=0, **_):
 
 def reference(scene="{scene}", view="{view}", half="", **_):
     """The reference (half=""), or one of its independent halves ("a", "b", "{half}")."""
-    return f"{render_dir(scene, view)}/reference{'_' + half if half else ''}.exr"
+    suffix = f"_{half}" if half else ""
+    return f"{render_dir(scene, view)}/reference{suffix}.exr"
 
 
 def aux(scene="{scene}", view="{view}", **_):
