@@ -44,6 +44,7 @@ through the tonemap (NaN→black, +Inf→white), linear metrics as black (0).
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import math
 
@@ -60,6 +61,7 @@ from specdenoise.stats import tile_means
 log = logging.getLogger(__name__)
 
 RELMSE_EPSILON = 1e-2
+NOISE_FLOOR = "reference_halves"  # reference_a against reference_b, in a noise-floor file
 PEAK = 255.0
 METRICS = (
     "nonfinite",
@@ -312,6 +314,43 @@ def add_parser(sub) -> None:
     p.add_argument("--view", required=True)
     p.add_argument("--out", required=True, help="JSON path")
     p.set_defaults(func=run)
+
+
+# The reader of what run() writes, for tables and runtime.
+def load_metrics(paths: list[str]) -> list[dict]:
+    """Per-view metrics files as written by ``specdenoise metrics``."""
+    views = []
+    for path in paths:
+        try:
+            with open(path) as f:
+                data = json.load(f)
+            views.append(
+                {
+                    "scene": data["scene"],
+                    "view": data["view"],
+                    "methods": data["methods"],
+                    "path": path,
+                }
+            )
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise SpecdenoiseError(f"{path}: not a metrics file ({exc})") from exc
+    return views
+
+
+def merge_views(views: list[dict]) -> list[dict]:
+    """Several metrics files of one view (noisy ladder, denoised) become one entry."""
+    merged: dict[tuple[str, str], dict] = {}
+    for v in views:
+        entry = merged.setdefault(
+            (v["scene"], v["view"]), {"scene": v["scene"], "view": v["view"], "methods": {}}
+        )
+        clash = set(entry["methods"]) & set(v["methods"])
+        if clash:
+            raise SpecdenoiseError(
+                f"{v['path']}: methods {sorted(clash)} of {v['scene']}/{v['view']} already given"
+            )
+        entry["methods"].update(v["methods"])
+    return list(merged.values())
 
 
 def run(args: argparse.Namespace) -> None:

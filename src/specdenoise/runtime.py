@@ -30,7 +30,7 @@ import numpy as np
 
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.files import atomic_path, write_csv_atomic, write_text_atomic
-from specdenoise.tables import NOISE_FLOOR, load_metrics, merge_views
+from specdenoise.metrics import NOISE_FLOOR, load_metrics, merge_views
 
 DENOISED = ("srd", "oidn", "final")
 LABELS = {"srd": "SRd", "oidn": "Intel (OIDN)", "final": "Final", "reference": "Reference"}

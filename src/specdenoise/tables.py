@@ -18,17 +18,23 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.files import write_csv_atomic, write_text_atomic
-from specdenoise.metrics import DUAL_METRICS, METRICS, psnr_from_mse, swap_names
+from specdenoise.metrics import (
+    DUAL_METRICS,
+    METRICS,
+    NOISE_FLOOR,
+    load_metrics,
+    merge_views,
+    psnr_from_mse,
+    swap_names,
+)
 from specdenoise.stats import paired_gain
 
 ALL = "all"
 OPTIX_MISSING = "not available on this machine (no CUDA OptiX output)"
-NOISE_FLOOR = "reference_halves"  # reference_a against reference_b, in a noise-floor file
 
 TABLE1 = [
     ("GT.L + Intel.C", swap_names("oidn")[0]),
@@ -70,26 +76,6 @@ COMPARISONS = [
 COMPARISON_COLUMNS = ("scope", "comparison", "n_views", "gain_db", "low_db", "high_db", "verdict")
 
 COLUMNS = ("scope", "method", "n_views", *METRICS, *DUAL_METRICS, "note")
-
-
-def load_metrics(paths: list[str]) -> list[dict]:
-    """Per-view metrics files as written by ``specdenoise metrics``."""
-    views = []
-    for path in paths:
-        try:
-            with open(path) as f:
-                data = json.load(f)
-            views.append(
-                {
-                    "scene": data["scene"],
-                    "view": data["view"],
-                    "methods": data["methods"],
-                    "path": path,
-                }
-            )
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise SpecdenoiseError(f"{path}: not a metrics file ({exc})") from exc
-    return views
 
 
 def aggregate(per_view: list[dict[str, float]]) -> dict[str, float]:
@@ -390,19 +376,3 @@ def run(args: argparse.Namespace) -> None:
     for row in table2:
         if row["scope"] == ALL and row.get("n_views"):
             print(f"{row['method']}: PSNR {row['psnr']:.3f} dB, relMSE {row['relmse']:.3e}")
-
-
-def merge_views(views: list[dict]) -> list[dict]:
-    """Several metrics files of one view (noisy ladder, denoised) become one entry."""
-    merged: dict[tuple[str, str], dict] = {}
-    for v in views:
-        entry = merged.setdefault(
-            (v["scene"], v["view"]), {"scene": v["scene"], "view": v["view"], "methods": {}}
-        )
-        clash = set(entry["methods"]) & set(v["methods"])
-        if clash:
-            raise SpecdenoiseError(
-                f"{v['path']}: methods {sorted(clash)} of {v['scene']}/{v['view']} already given"
-            )
-        entry["methods"].update(v["methods"])
-    return list(merged.values())

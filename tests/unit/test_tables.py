@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from specdenoise import tables
+from specdenoise import metrics, tables
 from specdenoise.__main__ import main
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.metrics import METRICS, psnr_sum3
@@ -51,7 +51,7 @@ def metric_files(tmp_path):
             files.append(
                 write_view(tmp_path / f"{scene}_{view}_denoised.json", scene, view, denoised)
             )
-    floor = [write_view(tmp_path / "a_floor.json", "a", "v000", {tables.NOISE_FLOOR: entry(0.5)})]
+    floor = [write_view(tmp_path / "a_floor.json", "a", "v000", {metrics.NOISE_FLOOR: entry(0.5)})]
     return files, floor
 
 
@@ -137,11 +137,11 @@ def test_bad_metrics_file_names_it(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text("{}")
     with pytest.raises(SpecdenoiseError, match="bad.json"):
-        tables.load_metrics([str(bad)])
+        metrics.load_metrics([str(bad)])
 
 
 def test_duplicate_method_of_a_view_is_an_error(tmp_path):
     a = write_view(tmp_path / "a.json", "s", "v000", {"srd": entry(1.0)})
     b = write_view(tmp_path / "b.json", "s", "v000", {"srd": entry(2.0)})
     with pytest.raises(SpecdenoiseError, match="b.json"):
-        tables.merge_views(tables.load_metrics([a, b]))
+        metrics.merge_views(metrics.load_metrics([a, b]))
