@@ -21,6 +21,46 @@ def venv_env() -> dict:
     return env
 
 
+def snakemake_command(workdir, *args, configfile=None) -> list[str]:
+    """The one Snakemake command line of the tests: this repository's Snakefile (unless
+    ``args`` name another with -s), run in ``workdir`` (its results/ and .snakemake/),
+    with the venv's Python."""
+    cmd = [sys.executable, "-m", "snakemake", "--directory", str(workdir)]
+    if "-s" not in args:  # a test's own Snakefile comes with its -s
+        cmd += ["-s", str(REPO / "Snakefile")]
+    if configfile:
+        cmd += ["--configfile", str(configfile)]
+    return [*cmd, *args]
+
+
+@pytest.fixture(scope="session")
+def snakemake_cmd():
+    """:func:`snakemake_command`, for tests that start Snakemake themselves."""
+    return snakemake_command
+
+
+@pytest.fixture(scope="session")
+def run_snakemake(venv_env):
+    """Run Snakemake to completion: ``run_snakemake(workdir, *args, configfile=…, check=…)``
+    returns the CompletedProcess; with ``check`` a failure shows the end of its output."""
+
+    def run(workdir, *args, configfile=None, check=True, timeout=900):
+        proc = subprocess.run(
+            snakemake_command(workdir, *args, configfile=configfile),
+            capture_output=True,
+            text=True,
+            env=venv_env,
+            stdin=subprocess.DEVNULL,
+            timeout=timeout,
+            check=False,
+        )
+        if check and proc.returncode != 0:
+            raise AssertionError(f"snakemake failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
+        return proc
+
+    return run
+
+
 @pytest.fixture(scope="session")
 def cli_loads_torch(venv_env):
     """Run `specdenoise ARGV...` in a fresh Python; return (exit code, whether torch got loaded)."""
@@ -64,3 +104,23 @@ def untrained_srd(tmp_path_factory):
     save_model(folder, model, cfg)
     export(folder, folder / "srd.onnx")
     return folder / "srd.onnx"
+
+
+@pytest.fixture
+def planted_bug_dielectric():
+    """Registers, in the current Mitsuba variant, ``planted_bug_dielectric``: the dispersive
+    glass with the classic bug planted (the hero scaled by the lane count at every
+    refraction, no collapse asked of the integrator). Returns the plugin's type name."""
+    import mitsuba as mi
+
+    from specdenoise.plugins.dispersive import DispersiveDielectric
+
+    class PlantedBug(DispersiveDielectric):
+        def refraction_gain(self, lanes):
+            return float(lanes)
+
+        def collapses_to_hero(self):
+            return False
+
+    mi.register_bsdf("planted_bug_dielectric", lambda props: PlantedBug(props))
+    return "planted_bug_dielectric"

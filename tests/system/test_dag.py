@@ -1,7 +1,6 @@
 """The DAG leaves out what a scene does not need (dry runs only: seconds)."""
 
 import re
-import subprocess
 from collections import Counter
 
 import yaml
@@ -20,30 +19,11 @@ BASE = {
 }
 
 
-def dry_run_jobs(repo, env, tmp_path, config) -> list[tuple[str, dict]]:
+def dry_run_jobs(run_snakemake, tmp_path, config) -> list[tuple[str, dict]]:
     """(rule, wildcards) of every job a dry run plans."""
     path = tmp_path / "config.yaml"
     path.write_text(yaml.safe_dump(config))
-    proc = subprocess.run(
-        [
-            "snakemake",
-            "-s",
-            str(repo / "Snakefile"),
-            "--directory",
-            str(tmp_path),
-            "--configfile",
-            str(path),
-            "-n",
-            "--cores",
-            "2",
-        ],
-        capture_output=True,
-        text=True,
-        env=env,
-        stdin=subprocess.DEVNULL,
-        check=False,
-        timeout=300,
-    )
+    proc = run_snakemake(tmp_path, "-n", "--cores", "2", configfile=path, check=False, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     jobs, rule = [], None
     for line in proc.stdout.splitlines():
@@ -59,14 +39,14 @@ def per_scene(jobs, scene) -> Counter:
     return Counter(rule for rule, w in jobs if w.get("scene") == scene)
 
 
-def test_two_scenes_with_different_needs_get_different_jobs(repo, venv_env, tmp_path):
+def test_two_scenes_with_different_needs_get_different_jobs(run_snakemake, tmp_path):
     config = BASE | {
         "scenes": {
             "cornell_lamp": {"views": {"count": 3}},  # train/test, full convergence ladder
             "metals": {"views": {"count": 3}, "usage": "evaluation", "convergence": False},
         }
     }
-    jobs = dry_run_jobs(repo, venv_env, tmp_path, config)
+    jobs = dry_run_jobs(run_snakemake, tmp_path, config)
     lamp, metals = per_scene(jobs, "cornell_lamp"), per_scene(jobs, "metals")
 
     # metals: evaluation only, so no extra training realizations, and only the input rung
@@ -88,29 +68,29 @@ def test_two_scenes_with_different_needs_get_different_jobs(repo, venv_env, tmp_
     assert lamp != metals
 
 
-def test_aux_render_left_out_when_nothing_reads_it(repo, venv_env, tmp_path):
+def test_aux_render_left_out_when_nothing_reads_it(run_snakemake, tmp_path):
     config = BASE | {
         "scenes": {"cornell_lamp": {"views": {"count": 3}}},
         "train": {"design": "guided", "features": ["color", "oidn"], "poster_baseline": False},
         "denoise": {"oidn_aux": False},
     }
-    rules = Counter(rule for rule, _ in dry_run_jobs(repo, venv_env, tmp_path, config))
+    rules = Counter(rule for rule, _ in dry_run_jobs(run_snakemake, tmp_path, config))
     assert rules["render_aux"] == 0
     assert rules["train_srd"] == 1
 
     config["denoise"]["oidn_aux"] = True
-    rules = Counter(rule for rule, _ in dry_run_jobs(repo, venv_env, tmp_path, config))
+    rules = Counter(rule for rule, _ in dry_run_jobs(run_snakemake, tmp_path, config))
     assert rules["render_aux"] == 3
     # the poster's design reads albedo, normals and depth: its baseline brings aux back too
     config["denoise"]["oidn_aux"] = False
     config["train"]["poster_baseline"] = True
-    rules = Counter(rule for rule, _ in dry_run_jobs(repo, venv_env, tmp_path, config))
+    rules = Counter(rule for rule, _ in dry_run_jobs(run_snakemake, tmp_path, config))
     assert rules["render_aux"] == 3 and rules["train_srd"] == 2
 
 
-def test_every_view_gets_two_reference_halves_and_their_mean(repo, venv_env, tmp_path):
+def test_every_view_gets_two_reference_halves_and_their_mean(run_snakemake, tmp_path):
     config = BASE | {"scenes": {"cornell_lamp": {"views": {"count": 3}}}}
-    jobs = dry_run_jobs(repo, venv_env, tmp_path, config)
+    jobs = dry_run_jobs(run_snakemake, tmp_path, config)
     halves = Counter((w["view"], w["half"]) for rule, w in jobs if rule == "render_reference")
     assert halves == {(f"v{i:03d}", h): 1 for i in range(3) for h in "ab"}
     assert sum(rule == "reference_mean" for rule, _ in jobs) == 3
@@ -118,14 +98,14 @@ def test_every_view_gets_two_reference_halves_and_their_mean(repo, venv_env, tmp
     assert Counter(rule for rule, _ in jobs)["denoise_srd"] == 2  # srd + srd_poster, 1 test view
 
 
-def test_a_training_scene_is_rendered_for_training_and_never_evaluated(repo, venv_env, tmp_path):
+def test_a_training_scene_is_rendered_for_training_and_never_evaluated(run_snakemake, tmp_path):
     config = BASE | {
         "scenes": {
             "cornell_lamp": {"views": {"count": 3}},
             "random_rooms": {"views": {"count": 2}, "usage": "training"},
         }
     }
-    jobs = dry_run_jobs(repo, venv_env, tmp_path, config)
+    jobs = dry_run_jobs(run_snakemake, tmp_path, config)
     rooms = per_scene(jobs, "random_rooms")
     # Both views train: input rung only (no ladder), all realizations, aux, two halves.
     assert rooms["render_noisy"] == 2 and rooms["render_noisy_realization"] == 4

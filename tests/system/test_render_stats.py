@@ -119,7 +119,6 @@ def dump(tmp_path, name: str, a: np.ndarray, b: np.ndarray, t: np.ndarray) -> st
 
 BUILTIN_GLASS = {"type": "dielectric", "int_ior": 1.5, "ext_ior": 1.0}
 NO_DISPERSION = {"type": "dispersive_dielectric", "cauchy_a": 1.5, "cauchy_b": 0.0}
-PLANTED_BUG = {**NO_DISPERSION, "planted_bug_hero_gain": True}
 
 
 @pytest.fixture(scope="module")
@@ -148,11 +147,12 @@ def test_zero_dispersion_matches_builtin_dielectric(mi, builtin_reference, tmp_p
     np.testing.assert_allclose(candidate.mean(), builtin_reference.mean(), rtol=0.02)
 
 
-def test_planted_per_refraction_gain_is_rejected(mi, builtin_reference):
+def test_planted_per_refraction_gain_is_rejected(mi, builtin_reference, planted_bug_dielectric):
     """The same test rejects the classic bug: ×4 inside the BSDF at every refraction."""
+    planted = {**NO_DISPERSION, "type": planted_bug_dielectric}
     buggy = renders(
         mi,
-        scene_dict(mi, sphere(PLANTED_BUG), {"type": "hero_path", "max_depth": 8}, lit_floor(mi)),
+        scene_dict(mi, sphere(planted), {"type": "hero_path", "max_depth": 8}, lit_floor(mi)),
         3000,
     )
     min_p, threshold, t = welch_min_p(buggy, builtin_reference)
@@ -206,10 +206,10 @@ def test_white_furnace_is_uniform(mi, empty_furnace, tmp_path, name, bsdf, integ
     assert abs(level - 1.0) < 0.01
 
 
-def test_white_furnace_rejects_planted_bug(mi, empty_furnace):
+def test_white_furnace_rejects_planted_bug(mi, empty_furnace, planted_bug_dielectric):
     scene = scene_dict(
         mi,
-        sphere(PLANTED_BUG),
+        sphere({**NO_DISPERSION, "type": planted_bug_dielectric}),
         {"type": "hero_path", "max_depth": 64, "rr_depth": 16},
         white_furnace(),
     )

@@ -65,12 +65,8 @@ def _env() -> dict[str, str]:
     return os.environ | {"PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
 
 
-def _snakemake(args: list[str], workdir: Path) -> list[str]:
-    workdir.mkdir(parents=True, exist_ok=True)
-    return [sys.executable, "-m", "snakemake", "--directory", str(workdir), *args]
-
-
 def _start(cmd: list[str], log: Path) -> subprocess.Popen:
+    Path(cmd[cmd.index("--directory") + 1]).mkdir(parents=True, exist_ok=True)
     with open(log, "w") as out:
         return subprocess.Popen(
             cmd,
@@ -108,7 +104,7 @@ def _bits(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float32).view(np.uint32)
 
 
-def test_smoke_workflow_through_slurm_renders_as_a_local_run(slurm, tmp_path):
+def test_smoke_workflow_through_slurm_renders_as_a_local_run(slurm, tmp_path, snakemake_cmd):
     smoke = ["-s", str(SNAKEFILE), "--configfile", str(SMOKE)]
     slurm_args = smoke + ["--profile", "workflow/profiles/slurm", "--cores", str(slurm.cpus)]
     slurm_args += SLURM_TEST_ARGS
@@ -120,8 +116,8 @@ def test_smoke_workflow_through_slurm_renders_as_a_local_run(slurm, tmp_path):
     assert expected["train_srd"] == 2, expected
 
     local_args = smoke + ["--until", *RENDER_RULES, "--profile", "workflow/profiles/default"]
-    local = _start(_snakemake(local_args, tmp_path / "local"), tmp_path / "local.log")
-    on_slurm = _start(_snakemake(slurm_args, tmp_path / "slurm"), tmp_path / "slurm.log")
+    local = _start(snakemake_cmd(tmp_path / "local", *local_args), tmp_path / "local.log")
+    on_slurm = _start(snakemake_cmd(tmp_path / "slurm", *slurm_args), tmp_path / "slurm.log")
     slurm_rc, slurm_log = _finish(on_slurm, tmp_path / "slurm.log")
     local_rc, local_log = _finish(local, tmp_path / "local.log")
     assert slurm_rc == 0, slurm_log[-4000:]
@@ -149,10 +145,10 @@ def test_smoke_workflow_through_slurm_renders_as_a_local_run(slurm, tmp_path):
             )
 
 
-def test_failing_job_fails_the_run_with_slurm_status(slurm, tmp_path):
+def test_failing_job_fails_the_run_with_slurm_status(slurm, tmp_path, snakemake_cmd):
     args = ["-s", str(FAILING_SNAKEFILE), "--profile", "workflow/profiles/slurm"]
     args += ["--cores", str(slurm.cpus), *SLURM_TEST_ARGS]
-    process = _start(_snakemake(args, tmp_path / "run"), tmp_path / "run.log")
+    process = _start(snakemake_cmd(tmp_path / "run", *args), tmp_path / "run.log")
     rc, log = _finish(process, tmp_path / "run.log")
 
     assert rc != 0, log[-3000:]
@@ -166,12 +162,12 @@ def test_failing_job_fails_the_run_with_slurm_status(slurm, tmp_path):
     assert len(SUBMITTED.findall(log)) == 2
 
 
-def test_profile_retries_a_job_that_fails_once(slurm, tmp_path):
+def test_profile_retries_a_job_that_fails_once(slurm, tmp_path, snakemake_cmd):
     # The profile's own `retries` (1): no --retries override here.
     args = ["-s", str(FLAKY_SNAKEFILE), "--profile", "workflow/profiles/slurm"]
     args += ["--cores", str(slurm.cpus), "--slurm-init-seconds-before-status-checks", "2"]
     args += ["--latency-wait", "5"]
-    process = _start(_snakemake(args, tmp_path / "run"), tmp_path / "run.log")
+    process = _start(snakemake_cmd(tmp_path / "run", *args), tmp_path / "run.log")
     rc, log = _finish(process, tmp_path / "run.log")
 
     assert rc == 0, log[-3000:]

@@ -5,6 +5,7 @@ import os
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,31 +19,12 @@ pytestmark = pytest.mark.slow
 RENDER_RULES = ["render_noisy", "render_noisy_realization", "render_reference", "render_aux"]
 
 
-def snakemake(repo, workdir, env, *args, configfile=None, check=True):
-    cmd = [
-        "snakemake",
-        "-s",
-        str(repo / "Snakefile"),
-        "--directory",
-        str(workdir),
-        "--cores",
-        "2",
-        "--configfile",
-        str(configfile or repo / "config" / "smoke.yaml"),
-        *args,
-    ]
-    proc = subprocess.run(
-        cmd,
-        capture_output=True,
-        text=True,
-        env=env,
-        stdin=subprocess.DEVNULL,
-        timeout=900,
-        check=False,
-    )
-    if check and proc.returncode != 0:
-        raise AssertionError(f"snakemake failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
-    return proc
+SMOKE = Path(__file__).resolve().parents[2] / "config" / "smoke.yaml"
+
+
+def snakemake(run_snakemake, workdir, *args, configfile=SMOKE, check=True):
+    """The smoke config (or ``configfile``) with 2 cores."""
+    return run_snakemake(workdir, "--cores", "2", *args, configfile=configfile, check=check)
 
 
 def planned_jobs(proc) -> dict[str, int]:
@@ -61,9 +43,9 @@ def planned_jobs(proc) -> dict[str, int]:
 
 
 @pytest.fixture(scope="module")
-def smoke_run(repo, venv_env, tmp_path_factory):
+def smoke_run(repo, venv_env, tmp_path_factory, run_snakemake):
     workdir = tmp_path_factory.mktemp("smoke")
-    snakemake(repo, workdir, venv_env)
+    snakemake(run_snakemake, workdir)
     return workdir
 
 
@@ -111,12 +93,12 @@ def test_only_test_views_get_the_full_spp_ladder(smoke_run, repo):
             assert sorted(int(p.name[6:-7]) for p in base.glob("noisy_*spp.exr")) == ladder
 
 
-def test_rerun_is_a_no_op(smoke_run, repo, venv_env):
-    proc = snakemake(repo, smoke_run, venv_env, "-n")
+def test_rerun_is_a_no_op(smoke_run, repo, venv_env, run_snakemake):
+    proc = snakemake(run_snakemake, smoke_run, "-n")
     assert "Nothing to be done" in proc.stdout + proc.stderr, proc.stdout[-2000:]
 
 
-def test_deleting_one_render_reruns_only_that_render(smoke_run, repo, venv_env):
+def test_deleting_one_render_reruns_only_that_render(smoke_run, repo, venv_env, run_snakemake):
     cfg = smoke_config(repo)
     scene = min(cfg["scenes"])
     test_view = json.loads((smoke_run / "results" / "split.json").read_text())["scenes"][scene][
@@ -127,17 +109,19 @@ def test_deleting_one_render_reruns_only_that_render(smoke_run, repo, venv_env):
     saved = victim.read_bytes()
     victim.unlink()
     try:
-        jobs = planned_jobs(snakemake(repo, smoke_run, venv_env, "-n"))
+        jobs = planned_jobs(snakemake(run_snakemake, smoke_run, "-n"))
         assert jobs.get("render_noisy") == 1, jobs
         assert not any(jobs.get(rule) for rule in RENDER_RULES if rule != "render_noisy"), jobs
     finally:
         victim.write_bytes(saved)  # same bytes back: the rest of the module sees an intact run
 
 
-def test_same_config_gives_byte_identical_renders(smoke_run, repo, venv_env, tmp_path):
+def test_same_config_gives_byte_identical_renders(
+    smoke_run, repo, venv_env, tmp_path, run_snakemake
+):
     """Every render of a second, separate run is byte-identical to the smoke run's (the
     reference means, made from these halves, are checked in test_renders_have_...)."""
-    snakemake(repo, tmp_path, venv_env, "--until", *RENDER_RULES)
+    snakemake(run_snakemake, tmp_path, "--until", *RENDER_RULES)
     renders = smoke_run / "results" / "renders"
     first = sorted(p for p in renders.rglob("*.exr") if p.name != "reference.exr")
     second = sorted((tmp_path / "results" / "renders").rglob("*.exr"))
@@ -188,11 +172,11 @@ def test_lint_and_format_are_clean(repo, venv_env):
         ),
     ],
 )
-def test_bad_config_is_one_clear_message(repo, venv_env, tmp_path, change, message):
+def test_bad_config_is_one_clear_message(repo, venv_env, tmp_path, change, message, run_snakemake):
     cfg = smoke_config(repo) | change
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(cfg))
-    proc = snakemake(repo, tmp_path, venv_env, "-n", configfile=path, check=False)
+    proc = snakemake(run_snakemake, tmp_path, "-n", configfile=path, check=False)
     assert proc.returncode != 0
     assert message in proc.stdout + proc.stderr, (proc.stdout + proc.stderr)[-3000:]
 
@@ -251,7 +235,7 @@ def test_denoising_a_brighter_render_gives_the_same_image_brighter(
     )
 
 
-def test_evaluation_outputs_and_report(smoke_run, repo, venv_env):
+def test_evaluation_outputs_and_report(smoke_run, repo, venv_env, run_snakemake):
     results = smoke_run / "results"
     for name in ("table1", "table2", "comparisons"):
         assert (results / "tables" / f"{name}.csv").stat().st_size > 0
@@ -262,7 +246,7 @@ def test_evaluation_outputs_and_report(smoke_run, repo, venv_env):
         assert (results / "tables" / f"runtime_{scene}.csv").is_file() == evaluated
         assert (results / "plots" / f"error_vs_time_{scene}.png").is_file() == evaluated
     assert (results / "summary.md").is_file()
-    snakemake(repo, smoke_run, venv_env, "--report", str(results / "report.html"))
+    snakemake(run_snakemake, smoke_run, "--report", str(results / "report.html"))
     assert (results / "report.html").stat().st_size > 10_000
 
 

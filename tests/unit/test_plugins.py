@@ -65,13 +65,8 @@ def test_transmission_keeps_only_the_hero_and_is_unscaled():
     assert np1(bsdf.eval_attribute_1(HERO_ONLY, interaction(0.8))) == 1.0
 
 
-def test_planted_bug_scales_inside_the_bsdf_and_hides_itself():
-    d = {
-        "type": "dispersive_dielectric",
-        "cauchy_a": 1.5,
-        "cauchy_b": 0.0,
-        "planted_bug_hero_gain": True,
-    }
+def test_planted_bug_scales_inside_the_bsdf_and_hides_itself(planted_bug_dielectric):
+    d = {"type": planted_bug_dielectric, "cauchy_a": 1.5, "cauchy_b": 0.0}
     _, weight, bsdf = sample(d, 0.8, 0.99)
     np.testing.assert_allclose(weight[0], 4 / 1.5**2, rtol=1e-5)
     assert np1(bsdf.eval_attribute_1(HERO_ONLY, interaction(0.8))) == 0.0

@@ -9,7 +9,16 @@ each wavelength differently, so the sampled direction belongs to the hero
 ``hero_only`` attribute, telling :class:`~specdenoise.plugins.hero_path.HeroPathIntegrator`
 to scale the hero by the lane count, once per path. Doing that scaling here,
 at every refraction, is the classic bug (×4 per refraction under the stock
-``path``); ``planted_bug_hero_gain=true`` reproduces it, for tests only.
+``path``); the tests plant it through the two hooks below
+(``tests/conftest.py::planted_bug_dielectric``).
+
+=============  ======  =========================================================
+Parameter      Type    Description
+=============  ======  =========================================================
+``cauchy_a``   float   A of n(λ) = A + B/λ² (default 1.5046, BK7)
+``cauchy_b``   float   B in nm² (default 4200, BK7; 0: no dispersion)
+``ext_ior``    float   index of the exterior medium (default 1, vacuum)
+=============  ======  =========================================================
 """
 
 from __future__ import annotations
@@ -28,7 +37,6 @@ class DispersiveDielectric(DeltaBSDF):
         self.cauchy_a = float(props.get("cauchy_a", 1.5046))
         self.cauchy_b = float(props.get("cauchy_b", 4200.0))
         self.ext_ior = float(props.get("ext_ior", 1.0))
-        self.planted_bug = bool(props.get("planted_bug_hero_gain", False))
         if self.cauchy_a <= 0 or self.cauchy_b < 0 or self.ext_ior <= 0:
             raise ValueError(
                 f"dispersive_dielectric: need cauchy_a > 0, cauchy_b >= 0, ext_ior > 0 "
@@ -75,8 +83,9 @@ class DispersiveDielectric(DeltaBSDF):
         transmit_hero = (1.0 - r_hero) * inv_prob
         if ctx.mode == mi.TransportMode.Radiance:
             transmit_hero *= dr.square(eta_ti)
-        if self.planted_bug:
-            transmit_hero *= lanes
+        gain = self.refraction_gain(lanes)
+        if gain != 1:
+            transmit_hero *= gain
         transmit_weight = mi.Spectrum([transmit_hero] + [0.0] * (lanes - 1))
 
         bs = dr.zeros(mi.BSDFSample3f)
@@ -93,12 +102,19 @@ class DispersiveDielectric(DeltaBSDF):
         valid = active & (prob > 0)
         return bs, dr.select(valid, weight, 0.0)
 
+    # Hooks that a test subclass overrides to plant the classic bug: scale the hero by
+    # the lane count at every refraction, and say no collapse is needed.
+    def refraction_gain(self, lanes: int) -> float:
+        return 1.0
+
+    def collapses_to_hero(self) -> bool:
+        return True
+
     def has_attribute(self, name, active=True):
         return name == HERO_ONLY
 
     def eval_attribute_1(self, name, si, active=True):
-        # The planted bug pretends to need no collapse: it scales inside the BSDF.
-        hero_only = name == HERO_ONLY and not self.planted_bug
+        hero_only = name == HERO_ONLY and self.collapses_to_hero()
         return mi.Float(1.0 if hero_only else 0.0)
 
     def traverse(self, callback):

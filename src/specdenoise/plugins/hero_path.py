@@ -11,6 +11,13 @@ already zero); scaling at each of them would multiply the estimate by 4 per
 refraction. Everything else — emitter sampling with power-heuristic MIS,
 Russian roulette, ``max_depth`` semantics — follows the stock ``path``, so with
 no hero-only BSDFs in the scene both integrators estimate the same image.
+
+=============  =====  ==========================================================
+Parameter      Type   Description
+=============  =====  ==========================================================
+``max_depth``  int    longest path, in segments (default 8; −1: no limit)
+``rr_depth``   int    depth at which Russian roulette starts (default 5)
+=============  =====  ==========================================================
 """
 
 from __future__ import annotations

@@ -15,6 +15,16 @@ No hero-wavelength collapse: both outgoing directions are the same for every
 wavelength, so each lane's weight R(λⱼ)/P or T(λⱼ)/(1−P) is exact. The lobe is
 chosen with P = the lane-average reflectance, so no lane is divided by a
 probability much smaller than its own energy.
+
+==================  ======  ====================================================
+Parameter           Type    Description
+==================  ======  ====================================================
+``ext_ior``         float   index of the incident medium (default 1)
+``film_ior``        float   index of the film (default 1.33, soapy water)
+``substrate_ior``   float   index behind the film (default ``ext_ior``: free-standing)
+``thickness_v0``    float   film thickness in nm at v = 0 (default 400)
+``thickness_v1``    float   film thickness in nm at v = 1 (default ``thickness_v0``)
+==================  ======  ====================================================
 """
 
 from __future__ import annotations
