@@ -20,6 +20,7 @@ import argparse
 import json
 import logging
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -182,6 +183,131 @@ def save_checkpoint(path: Path, state: dict) -> None:
         torch.save(state, tmp)
 
 
+@dataclass
+class Run:
+    """A training run's mutable state: what a checkpoint holds."""
+
+    cfg: dict
+    model: UNet
+    optimizer: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.LRScheduler
+    total: int
+    step: int = 0
+    history: list = field(default_factory=list)
+    epoch_sum: float = 0.0
+
+    def state_dict(self) -> dict:
+        return {
+            "epoch": self.step // self.cfg["training"]["steps_per_epoch"],
+            "step": self.step,
+            "model": self.model.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "scheduler": self.scheduler.state_dict(),
+            "rng": torch.get_rng_state(),
+            "finished": self.step >= self.total,
+            "history": self.history,
+            "epoch_loss_sum": self.epoch_sum,
+            "config": self.cfg,
+        }
+
+
+def load_views(cfg: dict, view_dirs: list[str], seed: int):
+    """(training views, validation views, validation folders) of the run's renders."""
+    features, transform, tcfg = cfg["features"], cfg["transform"], cfg["training"]
+    train_dirs, val_dirs = split_validation(view_dirs, tcfg["val_views"], seed)
+    quality = (cfg["guide"] or {}).get("quality", "high")
+    spp, realizations = cfg["data"]["spp"], cfg["data"]["realizations"]
+
+    def load(dirs):
+        return [load_view(v, spp, realizations, features, transform, quality) for v in dirs]
+
+    train_views, val_views = load(train_dirs), load(val_dirs)
+    check_crop(train_views + val_views, tcfg["crop"])
+    log.info("training on %s, validating on %s", train_dirs, val_dirs)
+    return train_views, val_views, val_dirs
+
+
+def start_or_resume(cfg: dict, seed: int, device: torch.device, checkpoint: Path) -> Run:
+    """A new run (weights from the seed), or the one ``checkpoint`` holds if it is
+    unfinished and has the same settings."""
+    tcfg = cfg["training"]
+    torch.manual_seed(seed_for(seed, "train", "init"))
+    model = build_model(cfg["architecture"]).to(device)
+    total = tcfg["epochs"] * tcfg["steps_per_epoch"]
+    optimizer = torch.optim.Adam(model.parameters(), lr=tcfg["lr"])
+    scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=tcfg["lr"], total_steps=total)
+    run = Run(cfg, model, optimizer, scheduler, total)
+    state = (
+        torch.load(checkpoint, weights_only=False, map_location="cpu")
+        if checkpoint.is_file()
+        else None
+    )
+    if state is not None and state["finished"]:
+        # A finished run is not resumed: being asked again means its outputs are
+        # stale (Snakemake reruns the job when inputs or settings changed).
+        log.info("%s is a finished run; training anew", checkpoint)
+        state = None
+    if state is not None:
+        check_resumable(state["config"], cfg, checkpoint)
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        scheduler.load_state_dict(state["scheduler"])
+        torch.set_rng_state(state["rng"])
+        run.step, run.history, run.epoch_sum = (
+            state["step"],
+            state["history"],
+            state["epoch_loss_sum"],
+        )
+        log.info("resuming %s at step %d of %d", checkpoint, run.step, total)
+    return run
+
+
+def train_step(run: Run, views, seed: int, device, ms_ssim_setting) -> float:
+    """One optimizer step on a batch drawn from the step's own seed; returns its loss."""
+    tcfg = run.cfg["training"]
+    rng = np.random.default_rng(seed_for(seed, "train", "batch", run.step))
+    x, y = sample_batch(views, run.cfg["features"], tcfg["batch_size"], tcfg["crop"], rng)
+    x, y = x.to(device), y.to(device)
+    loss = srd_loss(run.model(x), y, *ms_ssim_setting, tcfg["loss"])
+    if not torch.isfinite(loss):
+        raise SpecdenoiseError(f"training loss became {loss.item()} at step {run.step}")
+    run.optimizer.zero_grad()
+    loss.backward()
+    if tcfg["grad_clip"]:
+        torch.nn.utils.clip_grad_norm_(run.model.parameters(), tcfg["grad_clip"])
+    run.optimizer.step()
+    run.scheduler.step()
+    run.step += 1
+    run.epoch_sum += loss.item()
+    return loss.item()
+
+
+def end_epoch(run: Run, val_views, device, ms_ssim_setting) -> None:
+    """Validation loss on the centre crops, one history entry, the epoch sum reset."""
+    tcfg = run.cfg["training"]
+    run.model.eval()
+    with torch.no_grad():
+        vx, vy = (t.to(device) for t in centre_batch(val_views, tcfg["crop"]))
+        val_loss = srd_loss(run.model(vx), vy, *ms_ssim_setting, tcfg["loss"]).item()
+    run.model.train()
+    run.history.append(
+        {
+            "epoch": run.step // tcfg["steps_per_epoch"],
+            "step": run.step,
+            "train_loss": run.epoch_sum / tcfg["steps_per_epoch"],
+            "val_loss": val_loss,
+            "lr": run.scheduler.get_last_lr()[0],
+        }
+    )
+    log.info(
+        "epoch %d: train %.4f, validation %.4f",
+        run.history[-1]["epoch"],
+        run.history[-1]["train_loss"],
+        val_loss,
+    )
+    run.epoch_sum = 0.0
+
+
 def train(
     view_dirs: list[str],
     out_dir: str | Path,
@@ -200,123 +326,47 @@ def train(
     torch.set_num_threads(max(1, threads))
     device = training_device(device)
     out_dir = Path(out_dir)
-    cfg = run_config(train_cfg, seed, spp, realizations, [str(v) for v in view_dirs])
-    features, transform, tcfg = cfg["features"], cfg["transform"], cfg["training"]
-    train_dirs, val_dirs = split_validation([str(v) for v in view_dirs], tcfg["val_views"], seed)
-    quality = (cfg["guide"] or {}).get("quality", "high")
-    train_views = [
-        load_view(v, spp, realizations, features, transform, quality) for v in train_dirs
-    ]
-    val_views = [load_view(v, spp, realizations, features, transform, quality) for v in val_dirs]
-    check_crop(train_views + val_views, tcfg["crop"])
-    win, weights = ms_ssim_settings(tcfg["crop"])
-    log.info(
-        "training on %s, validating on %s; MS-SSIM window %d, %d scales",
-        train_dirs,
-        val_dirs,
-        win,
-        len(weights),
-    )
-
-    torch.manual_seed(seed_for(seed, "train", "init"))
-    model = build_model(cfg["architecture"]).to(device)
-    total = tcfg["epochs"] * tcfg["steps_per_epoch"]
-    optimizer = torch.optim.Adam(model.parameters(), lr=tcfg["lr"])
-    scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=tcfg["lr"], total_steps=total)
-    step, history, epoch_sum = 0, [], 0.0
+    view_dirs = [str(v) for v in view_dirs]
+    cfg = run_config(train_cfg, seed, spp, realizations, view_dirs)
+    tcfg = cfg["training"]
+    train_views, val_views, val_dirs = load_views(cfg, view_dirs, seed)
+    setting = ms_ssim_settings(tcfg["crop"])
+    log.info("MS-SSIM window %d, %d scales", setting[0], len(setting[1]))
     checkpoint = out_dir / "checkpoint.pt"
-    state = (
-        torch.load(checkpoint, weights_only=False, map_location="cpu")
-        if checkpoint.is_file()
-        else None
+    run = start_or_resume(cfg, seed, device, checkpoint)
+
+    stop = run.total if max_steps is None else min(run.total, max_steps)
+    bar = tqdm(
+        total=run.total, initial=run.step, desc="train SRd", unit="step", disable=not progress
     )
-    if state is not None and state["finished"]:
-        # A finished run is not resumed: being asked again means its outputs are
-        # stale (Snakemake reruns the job when inputs or settings changed).
-        log.info("%s is a finished run; training anew", checkpoint)
-        state = None
-    if state is not None:
-        check_resumable(state["config"], cfg, checkpoint)
-        model.load_state_dict(state["model"])
-        optimizer.load_state_dict(state["optimizer"])
-        scheduler.load_state_dict(state["scheduler"])
-        torch.set_rng_state(state["rng"])
-        step, history, epoch_sum = state["step"], state["history"], state["epoch_loss_sum"]
-        log.info("resuming %s at step %d of %d", checkpoint, step, total)
-
-    def state_dict() -> dict:
-        return {
-            "epoch": step // tcfg["steps_per_epoch"],
-            "step": step,
-            "model": model.state_dict(),
-            "optimizer": optimizer.state_dict(),
-            "scheduler": scheduler.state_dict(),
-            "rng": torch.get_rng_state(),
-            "finished": step >= total,
-            "history": history,
-            "epoch_loss_sum": epoch_sum,
-            "config": cfg,
-        }
-
-    stop = total if max_steps is None else min(total, max_steps)
-    bar = tqdm(total=total, initial=step, desc="train SRd", unit="step", disable=not progress)
-    model.train()
-    while step < stop:
-        rng = np.random.default_rng(seed_for(seed, "train", "batch", step))
-        x, y = sample_batch(train_views, features, tcfg["batch_size"], tcfg["crop"], rng)
-        x, y = x.to(device), y.to(device)
-        loss = srd_loss(model(x), y, win, weights, tcfg["loss"])
-        if not torch.isfinite(loss):
-            raise SpecdenoiseError(f"training loss became {loss.item()} at step {step}")
-        optimizer.zero_grad()
-        loss.backward()
-        if tcfg["grad_clip"]:
-            torch.nn.utils.clip_grad_norm_(model.parameters(), tcfg["grad_clip"])
-        optimizer.step()
-        scheduler.step()
-        step += 1
-        epoch_sum += loss.item()
+    run.model.train()
+    while run.step < stop:
+        loss = train_step(run, train_views, seed, device, setting)
         bar.update(1)
-        bar.set_postfix(loss=f"{loss.item():.4f}")
-        if step % tcfg["steps_per_epoch"] == 0:
-            model.eval()
-            with torch.no_grad():
-                vx, vy = (t.to(device) for t in centre_batch(val_views, tcfg["crop"]))
-                val_loss = srd_loss(model(vx), vy, win, weights, tcfg["loss"]).item()
-            model.train()
-            history.append(
-                {
-                    "epoch": step // tcfg["steps_per_epoch"],
-                    "step": step,
-                    "train_loss": epoch_sum / tcfg["steps_per_epoch"],
-                    "val_loss": val_loss,
-                    "lr": scheduler.get_last_lr()[0],
-                }
-            )
-            log.info(
-                "epoch %d: train %.4f, validation %.4f",
-                history[-1]["epoch"],
-                history[-1]["train_loss"],
-                val_loss,
-            )
-            epoch_sum = 0.0
-            save_checkpoint(checkpoint, state_dict())
+        bar.set_postfix(loss=f"{loss:.4f}")
+        if run.step % tcfg["steps_per_epoch"] == 0:
+            end_epoch(run, val_views, device, setting)
+            save_checkpoint(checkpoint, run.state_dict())
     bar.close()
-    if step < total:
-        save_checkpoint(checkpoint, state_dict())
-        log.info("stopped at step %d of %d (step budget); rerun to resume", step, total)
-        return {"step": step, "total_steps": total, "finished": False, "history": history}
-    save_checkpoint(checkpoint, state_dict())
+    save_checkpoint(checkpoint, run.state_dict())
+    if run.step < run.total:
+        log.info("stopped at step %d of %d (step budget); rerun to resume", run.step, run.total)
+        return {
+            "step": run.step,
+            "total_steps": run.total,
+            "finished": False,
+            "history": run.history,
+        }
     summary = {
         **cfg,
-        "step": step,
-        "total_steps": total,
+        "step": run.step,
+        "total_steps": run.total,
         "finished": True,
         "validation_views": [Path(v).name for v in val_dirs],
     }
-    save_model(out_dir, model.cpu(), summary)
-    write_loss_curve(out_dir, history)
-    return {**summary, "history": history}
+    save_model(out_dir, run.model.cpu(), summary)
+    write_loss_curve(out_dir, run.history)
+    return {**summary, "history": run.history}
 
 
 def training_device(name: str) -> torch.device:
