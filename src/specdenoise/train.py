@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
-from pytorch_msssim.ssim import _fspecial_gauss_1d, _ssim
+from pytorch_msssim.ssim import gaussian_filter
 from tqdm import tqdm
 
 from specdenoise.color import RGB_TO_YUV
@@ -55,9 +55,9 @@ def ms_ssim_settings(crop: int) -> tuple[int, list[float]]:
     """(window size, scale weights) of MS-SSIM for square crops of side ``crop``.
 
     The standard setting (11-px window, 5 scales) needs the coarsest scale, crop/16,
-    to hold a window: crop > 160. pytorch-msssim asserts crop > (win−1)·16 whatever
-    the number of scales, which rules out any useful window below 48 px, so
-    :func:`ms_ssim` composes its per-scale ``_ssim`` itself. For small crops the
+    to hold a window: crop > 160. pytorch-msssim's ``ms_ssim`` asserts crop > (win−1)·16
+    whatever the number of scales, which rules out any useful window below 48 px, so
+    :func:`ms_ssim` composes the scales itself (:func:`ssim_and_contrast`). For small crops the
     window shrinks to 7 px (σ = 1.5 still fits within ±2σ) and the scales are those
     whose side is at least one window: L = 1 + ⌊log2(crop / win)⌋ (64 px → 4 scales:
     64, 32, 16, 8; 32 px → 3), with the first L standard weights renormalized to 1.
@@ -70,13 +70,35 @@ def ms_ssim_settings(crop: int) -> tuple[int, list[float]]:
     return win, list(weights / weights.sum())
 
 
+def gaussian_window(size: int, sigma: float = 1.5) -> torch.Tensor:
+    """The normalized 1-D Gaussian of MS-SSIM, 1×1×``size``."""
+    coords = torch.arange(size, dtype=torch.float) - size // 2
+    g = torch.exp(-(coords**2) / (2 * sigma**2))
+    return (g / g.sum())[None, None]
+
+
+def ssim_and_contrast(x: torch.Tensor, y: torch.Tensor, win: torch.Tensor):
+    """Per image and channel: SSIM and its contrast-structure term cs (Wang et al. 2004,
+    K = 0.01, 0.03), with pytorch-msssim's separable Gaussian filter."""
+    c1, c2 = (0.01 * SSIM_DATA_RANGE) ** 2, (0.03 * SSIM_DATA_RANGE) ** 2
+    win = win.to(x.device, dtype=x.dtype)
+    mu_x, mu_y = gaussian_filter(x, win), gaussian_filter(y, win)
+    mu_xx, mu_yy, mu_xy = mu_x.pow(2), mu_y.pow(2), mu_x * mu_y
+    var_x = gaussian_filter(x * x, win) - mu_xx
+    var_y = gaussian_filter(y * y, win) - mu_yy
+    cov = gaussian_filter(x * y, win) - mu_xy
+    cs_map = (2 * cov + c2) / (var_x + var_y + c2)
+    ssim_map = ((2 * mu_xy + c1) / (mu_xx + mu_yy + c1)) * cs_map
+    return torch.flatten(ssim_map, 2).mean(-1), torch.flatten(cs_map, 2).mean(-1)
+
+
 def ms_ssim(x: torch.Tensor, y: torch.Tensor, win_size: int, weights: list[float]) -> torch.Tensor:
     """Mean MS-SSIM of N×C×H×W batches, as pytorch-msssim computes it (non-negative SSIM)."""
-    win = _fspecial_gauss_1d(win_size, 1.5).repeat([x.shape[1], 1, 1, 1])
+    win = gaussian_window(win_size).repeat([x.shape[1], 1, 1, 1])
     w = x.new_tensor(weights)
     values = []
     for level in range(len(weights)):
-        ssim_per_channel, cs = _ssim(x, y, data_range=SSIM_DATA_RANGE, win=win, size_average=False)
+        ssim_per_channel, cs = ssim_and_contrast(x, y, win)
         if level < len(weights) - 1:
             values.append(torch.relu(cs))
             padding = [s % 2 for s in x.shape[2:]]

@@ -287,3 +287,19 @@ def test_training_is_deterministic_across_processes(views, tmp_path, venv_env):
     assert (tmp_path / "a" / "config.json").read_bytes() == (
         tmp_path / "b" / "config.json"
     ).read_bytes()
+
+
+def test_our_ms_ssim_is_pytorch_msssims_where_that_one_applies():
+    """Above 160 px the standard setting holds and pytorch-msssim's public ms_ssim runs:
+    our composition of the scales gives its value."""
+    import pytorch_msssim
+
+    from specdenoise.train import MS_SSIM_WEIGHTS, SSIM_DATA_RANGE, ms_ssim, ms_ssim_settings
+
+    torch.manual_seed(0)
+    x = torch.rand(2, 3, 176, 176)
+    y = (x + 0.1 * torch.randn_like(x)).clamp(0, 1)
+    win, weights = ms_ssim_settings(176)
+    assert (win, len(weights)) == (11, len(MS_SSIM_WEIGHTS))
+    theirs = pytorch_msssim.ms_ssim(x, y, data_range=SSIM_DATA_RANGE, win_size=11, weights=weights)
+    assert float(ms_ssim(x, y, win, weights)) == pytest.approx(float(theirs), rel=1e-5)
