@@ -6,10 +6,13 @@ along the ray), in the color file or in a second file (``--aux``). The SRd
 model's ONNX metadata says which aux features it needs.
 
 Methods: ``oidn`` (OIDN alone), ``srd`` (the network alone), ``final`` (Y from
-OIDN, U, V from SRd; see :mod:`specdenoise.compose`). A guided SRd model (the
-default design) also reads OIDN's output of the same color: it is computed here,
-or read from ``--oidn`` when the caller has it already. Every input problem is one
-error line naming the file; nothing is written unless everything succeeded.
+OIDN, U, V from SRd; see :mod:`specdenoise.compose`). A gated or guided SRd model
+(the default design is gated) also reads OIDN's output of the same color: it is
+computed here, or read from ``--oidn`` when the caller has it already. Before any
+denoiser, non-finite values and fireflies are handled (:mod:`specdenoise.sanitize`).
+Every problem is one error line naming the file or option; nothing is written unless
+everything succeeded; the output keeps the input's windows and standard attributes.
+Hostile cases and what each gives: ``docs/robustness.md``.
 """
 
 from __future__ import annotations
