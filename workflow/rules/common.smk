@@ -174,6 +174,14 @@ def noisy_runtime(wildcards, threads):
     return render_runtime(int(wildcards.spp), threads)
 
 
+def noisy_spp(wildcards):
+    return wildcards.spp
+
+
+def reference_role(wildcards):
+    return f"reference_{wildcards.half}"
+
+
 def reference_half_spp(wildcards):
     return reference_spp_of(wildcards.scene) // 2
 
