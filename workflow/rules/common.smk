@@ -214,6 +214,14 @@ def srd_train_config(model):
     return cfg
 
 
+def split_view_counts_json():
+    """The split's input: the number of views of each train/test scene, as JSON."""
+    counts = {
+        s: len(views_of(s)) for s in SCENES if scene_config(s)["usage"] == "train_test"
+    }
+    return json.dumps(counts)
+
+
 def aux_needed():
     """The aux render feeds SRd when a model uses albedo/normal/depth, and OIDN when asked to."""
     srd_aux = any(aux_features(srd_train_config(m)) for m in srd_models())

@@ -9,13 +9,7 @@ rule split:
     conda:
         "../../envs/render.yaml"
     params:
-        views=json.dumps(
-            {
-                s: len(views_of(s))
-                for s in SCENES
-                if scene_config(s)["usage"] == "train_test"
-            }
-        ),
+        views=split_view_counts_json(),
         test_fraction=config["split"]["test_fraction"],
         seed=config["seed"],
     shell:
