@@ -1,4 +1,4 @@
-"""OIDN: sanitizing, the luminance-preserving gamut map, denoising, the CLI, OptiX probe."""
+"""OIDN: the luminance-preserving gamut map, denoising, the CLI, the OptiX probe."""
 
 import logging
 import os
@@ -12,43 +12,10 @@ from hypothesis.extra.numpy import arrays
 from specdenoise import color, exr
 from specdenoise.__main__ import main
 from specdenoise.oidn import denoise_oidn, into_nonnegative_gamut, optix_available
-from specdenoise.sanitize import MAX_ABS, sanitize
 
 pixels = st.integers(1, 40).flatmap(
     lambda n: arrays(np.float32, (1, n, 3), elements=st.floats(-50, 1e6, width=32))
 )
-
-
-def test_sanitize_fills_non_finite_values_from_their_neighbourhood(caplog):
-    image = np.arange(48, dtype=np.float32).reshape(4, 4, 3)
-    image[1, 1, 0], image[2, 2, 1], image[3, 0, 2] = np.nan, np.inf, -np.inf
-    original = image.copy()
-    with caplog.at_level(logging.WARNING):
-        clean, replaced = sanitize(image, "x.exr color")
-    assert (replaced.nan, replaced.posinf, replaced.neginf, replaced.clipped) == (1, 1, 1, 0)
-    assert "x.exr color: 1 NaN, 1 +Inf, 1 -Inf" in caplog.text
-    finite = np.where(np.isfinite(original), original, np.nan)
-    assert clean[1, 1, 0] == np.nanmedian(finite[0:3, 0:3, 0])
-    assert clean[2, 2, 1] == np.nanmedian(finite[1:4, 1:4, 1])
-    assert clean[3, 0, 2] == np.nanmedian(finite[2:4, 0:2, 2])  # a corner: 3 neighbours
-    assert np.array_equal(np.isnan(image), np.isnan(original))  # input untouched
-    ok = np.isfinite(original)
-    assert np.array_equal(clean[ok], original[ok])
-
-
-def test_sanitize_all_nan_becomes_zero_and_huge_values_are_clipped():
-    clean, replaced = sanitize(np.full((1, 1, 3), np.nan), "x")
-    assert np.array_equal(clean, np.zeros((1, 1, 3))) and replaced.nan == 3
-    clean, replaced = sanitize(np.array([[3e38, -3e38, 1e6]], np.float32), "x")  # H×W
-    assert replaced.clipped == 2 and replaced.total == 2
-    assert np.array_equal(clean, np.array([[MAX_ABS, -MAX_ABS, 1e6]], np.float32))
-
-
-def test_sanitize_clean_image_is_silent_and_unchanged(caplog):
-    image = np.random.default_rng(0).normal(size=(3, 5, 3)).astype(np.float32)
-    with caplog.at_level(logging.WARNING):
-        clean, replaced = sanitize(image, "x")
-    assert replaced.total == 0 and caplog.text == "" and np.array_equal(clean, image)
 
 
 @settings(max_examples=80, deadline=None)

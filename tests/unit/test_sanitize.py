@@ -1,4 +1,7 @@
-"""The firefly pre-pass: one outlier of any magnitude changes only its neighbourhood."""
+"""Sanitizing denoiser inputs: non-finite values, huge values, and the firefly pre-pass
+(one outlier of any magnitude changes only its neighbourhood)."""
+
+import logging
 
 import numpy as np
 import pytest
@@ -7,7 +10,7 @@ from hypothesis import strategies as st
 
 from specdenoise import exr
 from specdenoise.__main__ import main
-from specdenoise.sanitize import FIREFLY_RATIO, clamp_fireflies
+from specdenoise.sanitize import FIREFLY_RATIO, MAX_ABS, clamp_fireflies, sanitize
 
 H, W = 48, 64
 SPOT = (24, 20)
@@ -103,3 +106,35 @@ def test_without_the_pre_pass_one_outlier_spreads(tmp_path):
     base = denoise_with_outlier(tmp_path, 0, "--keep-fireflies")
     out = denoise_with_outlier(tmp_path, 1e10, "--keep-fireflies")
     assert changed_pixels(out, base, 0.20).mean() > 0.5
+
+
+def test_sanitize_fills_non_finite_values_from_their_neighbourhood(caplog):
+    image = np.arange(48, dtype=np.float32).reshape(4, 4, 3)
+    image[1, 1, 0], image[2, 2, 1], image[3, 0, 2] = np.nan, np.inf, -np.inf
+    original = image.copy()
+    with caplog.at_level(logging.WARNING):
+        clean, replaced = sanitize(image, "x.exr color")
+    assert (replaced.nan, replaced.posinf, replaced.neginf, replaced.clipped) == (1, 1, 1, 0)
+    assert "x.exr color: 1 NaN, 1 +Inf, 1 -Inf" in caplog.text
+    finite = np.where(np.isfinite(original), original, np.nan)
+    assert clean[1, 1, 0] == np.nanmedian(finite[0:3, 0:3, 0])
+    assert clean[2, 2, 1] == np.nanmedian(finite[1:4, 1:4, 1])
+    assert clean[3, 0, 2] == np.nanmedian(finite[2:4, 0:2, 2])  # a corner: 3 neighbours
+    assert np.array_equal(np.isnan(image), np.isnan(original))  # input untouched
+    ok = np.isfinite(original)
+    assert np.array_equal(clean[ok], original[ok])
+
+
+def test_sanitize_all_nan_becomes_zero_and_huge_values_are_clipped():
+    clean, replaced = sanitize(np.full((1, 1, 3), np.nan), "x")
+    assert np.array_equal(clean, np.zeros((1, 1, 3))) and replaced.nan == 3
+    clean, replaced = sanitize(np.array([[3e38, -3e38, 1e6]], np.float32), "x")  # H×W
+    assert replaced.clipped == 2 and replaced.total == 2
+    assert np.array_equal(clean, np.array([[MAX_ABS, -MAX_ABS, 1e6]], np.float32))
+
+
+def test_sanitize_clean_image_is_silent_and_unchanged(caplog):
+    image = np.random.default_rng(0).normal(size=(3, 5, 3)).astype(np.float32)
+    with caplog.at_level(logging.WARNING):
+        clean, replaced = sanitize(image, "x")
+    assert replaced.total == 0 and caplog.text == "" and np.array_equal(clean, image)
