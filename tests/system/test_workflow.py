@@ -43,7 +43,7 @@ def planned_jobs(proc) -> dict[str, int]:
 
 
 @pytest.fixture(scope="module")
-def smoke_run(repo, venv_env, tmp_path_factory, run_snakemake):
+def smoke_run(tmp_path_factory, run_snakemake):
     workdir = tmp_path_factory.mktemp("smoke")
     snakemake(run_snakemake, workdir)
     return workdir
@@ -93,12 +93,12 @@ def test_only_test_views_get_the_full_spp_ladder(smoke_run, repo):
             assert sorted(int(p.name[6:-7]) for p in base.glob("noisy_*spp.exr")) == ladder
 
 
-def test_rerun_is_a_no_op(smoke_run, repo, venv_env, run_snakemake):
+def test_rerun_is_a_no_op(smoke_run, run_snakemake):
     proc = snakemake(run_snakemake, smoke_run, "-n")
     assert "Nothing to be done" in proc.stdout + proc.stderr, proc.stdout[-2000:]
 
 
-def test_deleting_one_render_reruns_only_that_render(smoke_run, repo, venv_env, run_snakemake):
+def test_deleting_one_render_reruns_only_that_render(smoke_run, repo, run_snakemake):
     cfg = smoke_config(repo)
     scene = min(cfg["scenes"])
     test_view = json.loads((smoke_run / "results" / "split.json").read_text())["scenes"][scene][
@@ -116,9 +116,7 @@ def test_deleting_one_render_reruns_only_that_render(smoke_run, repo, venv_env, 
         victim.write_bytes(saved)  # same bytes back: the rest of the module sees an intact run
 
 
-def test_same_config_gives_byte_identical_renders(
-    smoke_run, repo, venv_env, tmp_path, run_snakemake
-):
+def test_same_config_gives_byte_identical_renders(smoke_run, tmp_path, run_snakemake):
     """Every render of a second, separate run is byte-identical to the smoke run's (the
     reference means, made from these halves, are checked in test_renders_have_...)."""
     snakemake(run_snakemake, tmp_path, "--until", *RENDER_RULES)
@@ -172,7 +170,7 @@ def test_lint_and_format_are_clean(repo, venv_env):
         ),
     ],
 )
-def test_bad_config_is_one_clear_message(repo, venv_env, tmp_path, change, message, run_snakemake):
+def test_bad_config_is_one_clear_message(repo, tmp_path, change, message, run_snakemake):
     cfg = smoke_config(repo) | change
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(cfg))
@@ -235,7 +233,7 @@ def test_denoising_a_brighter_render_gives_the_same_image_brighter(
     )
 
 
-def test_evaluation_outputs_and_report(smoke_run, repo, venv_env, run_snakemake):
+def test_evaluation_outputs_and_report(smoke_run, repo, run_snakemake):
     results = smoke_run / "results"
     for name in ("table1", "table2", "comparisons"):
         assert (results / "tables" / f"{name}.csv").stat().st_size > 0

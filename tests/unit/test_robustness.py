@@ -147,11 +147,13 @@ def bytes_file(name, data):
     return lambda d: (d / name).write_bytes(data)
 
 
-def valid_exr_bytes() -> bytes:
+def valid_exr_bytes(fraction: float = 1.0) -> bytes:
+    """A valid render's bytes, or their first ``fraction``."""
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
-        return full(Path(tmp), "v.exr").read_bytes()
+        data = full(Path(tmp), "v.exr").read_bytes()
+    return data[: int(len(data) * fraction)]
 
 
 def rgb_with(value_at: Callable[[np.ndarray], None]):
@@ -271,7 +273,7 @@ CASES = [
         "color-truncated",
         "EXR",
         "a valid EXR cut in half",
-        lambda d: (d / "h.exr").write_bytes(valid_exr_bytes()[: len(valid_exr_bytes()) // 2]),
+        lambda d: (d / "h.exr").write_bytes(valid_exr_bytes(0.5)),
         oidn("h.exr"),
         2,
         "h.exr: not a readable EXR file",
