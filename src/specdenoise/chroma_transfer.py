@@ -164,3 +164,64 @@ def _transfer_rows(padded, planes, guide, guide_luma, top, bottom, settings) -> 
     ratio = numerator.transpose(1, 2, 0)
     out[lit] = ratio[lit] / denominator[lit, None] * luma[lit, None]
     return out
+
+
+class WideChromaTransfer:
+    """The transfer over a window twice as wide, at a quarter of the cost: computed on
+    2×2-binned planes (radius 7 there, 15 px here) and carried back to full
+    resolution as a chromaticity, ``rgb / Y``, upsampled bilinearly and put on OIDN's
+    full-resolution luminance. Its window averages about four times as many samples
+    as :class:`ChromaTransfer`'s, which wins on flat regions; the upsampling blurs its
+    chroma across edges by about 2 px, where the gate keeps the full-resolution
+    transfer or OIDN (docs/decisions.md, "SRd design: two transfer widths").
+    Same interface as :class:`ChromaTransfer`; bands of rows are bit-identical to one
+    whole-frame pass (the binned transfer is computed once, on the whole frame)."""
+
+    def __init__(self, noisy, oidn, albedo, normal, **settings):
+        self.height, self.width = noisy.shape[:2]
+        # Negative channels are clamped before binning, as the transfer clamps them.
+        colors = [np.maximum(a, 0.0) for a in (noisy, oidn)]
+        self.binned = [bin_2x2(a) for a in (*colors, albedo, normal)]
+        self.settings = settings
+        self.chromaticity = None  # of the binned transfer, made by the first rows() call
+        self.luma = np.maximum(oidn, 0.0).astype(np.float32) @ LUMA_WEIGHTS
+
+    def _coarse_chromaticity(self, threads: int) -> np.ndarray:
+        coarse = ChromaTransfer(*self.binned, **self.settings)
+        transfer = coarse.rows(0, self.binned[0].shape[0], threads)
+        luma = coarse.guide_luma[..., None]
+        # rgb / Y of the binned transfer; gray where OIDN's binned pixel is black.
+        safe = np.where(luma > 0, luma, np.float32(1.0))
+        return np.where(luma > 0, transfer / safe, np.float32(1.0)).astype(np.float32)
+
+    def rows(self, top: int, bottom: int, threads: int = 1) -> np.ndarray:
+        """Rows top … bottom−1, (bottom−top)×W×3 float32; ``threads`` run the binned
+        transfer (the upsampling is a few vector operations)."""
+        if self.chromaticity is None:
+            self.chromaticity = self._coarse_chromaticity(threads)
+            self.binned = None
+        c = self.chromaticity
+        r0, r1, rf = _bilinear_taps(top, bottom, c.shape[0])
+        c0, c1, cf = _bilinear_taps(0, self.width, c.shape[1])
+        rows = c[r0] * (1 - rf)[:, None, None] + c[r1] * rf[:, None, None]
+        chroma = rows[:, c0] * (1 - cf)[None, :, None] + rows[:, c1] * cf[None, :, None]
+        return chroma * self.luma[top:bottom, :, None]
+
+
+def bin_2x2(a: np.ndarray) -> np.ndarray:
+    """Means of 2×2 pixel blocks, float32 (an odd last row or column is repeated)."""
+    h, w = a.shape[:2]
+    a = np.pad(np.asarray(a, np.float32), ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+    return np.float32(0.25) * (a[0::2, 0::2] + a[1::2, 0::2] + a[0::2, 1::2] + a[1::2, 1::2])
+
+
+def _bilinear_taps(start: int, stop: int, coarse_size: int):
+    """For full-resolution indices start … stop−1 along one axis, the two binned indices
+    and the weight of the second (a binned pixel's centre lies between its two full-
+    resolution pixels; beyond the outer centres, the edge value)."""
+    position = (np.arange(start, stop) - 0.5) / 2.0
+    first = np.floor(position).astype(np.int64)
+    weight = (position - first).astype(np.float32)
+    second = np.clip(first + 1, 0, coarse_size - 1)
+    first = np.clip(first, 0, coarse_size - 1)
+    return first, second, weight

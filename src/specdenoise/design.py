@@ -8,7 +8,9 @@ from __future__ import annotations
 
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
+    CANDIDATE_FEATURES,
     GATED_FEATURES,
+    GATED_WIDE_FEATURES,
     GUIDED_FEATURES,
     POSTER_FEATURES,
     check_features,
@@ -52,6 +54,15 @@ DESIGNS = {
     # (specdenoise.chroma_transfer), bounded by the two estimates.
     "gated": {
         "features": list(GATED_FEATURES),
+        "head": "gate",
+        "loss": {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 4.0},
+        "lr": 3e-4,
+        "widths": [16, 24, 32, 48, 64],
+    },
+    # The gated design with a second candidate: the transfer over a window twice as
+    # wide, at half resolution (specdenoise.chroma_transfer.WideChromaTransfer).
+    "gated_wide": {
+        "features": list(GATED_WIDE_FEATURES),
         "head": "gate",
         "loss": {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 4.0},
         "lr": 3e-4,
@@ -102,8 +113,10 @@ def resolve_design(train_cfg: dict) -> dict:
         )
     if cfg["head"] in ("residual", "gate") and "oidn" not in cfg["features"]:
         raise SpecdenoiseError(f"train.head {cfg['head']!r} needs the 'oidn' feature (its guide)")
-    if cfg["head"] == "gate" and "chroma_transfer" not in cfg["features"]:
-        raise SpecdenoiseError("train.head 'gate' needs the 'chroma_transfer' feature")
+    if cfg["head"] == "gate" and not set(CANDIDATE_FEATURES) & set(cfg["features"]):
+        raise SpecdenoiseError(
+            f"train.head 'gate' needs a candidate feature, one of {list(CANDIDATE_FEATURES)}"
+        )
     return cfg
 
 

@@ -22,6 +22,9 @@ L1/MS-SSIM loss on linear values would be dominated by the few brightest pixels.
   noisy color, OIDN's output, albedo and normal (computed here, from those inputs),
   through the color curve with the same ``s``: the candidate that the ``gate`` head
   blends with OIDN's output.
+* **chroma_transfer_wide** → :class:`specdenoise.chroma_transfer.WideChromaTransfer`:
+  the same transfer over a window twice as wide (computed at half resolution), the
+  gate's second candidate in the ``gated_wide`` design.
 * **albedo** → clamped to [0, 1] (a spectral albedo AOV is a noisy estimate and
   can leave that range).
 * **normal** → ``(n + 1) / 2`` in [0, 1]. Background pixels (n = 0) map to 0.5 in
@@ -51,6 +54,7 @@ FEATURE_SIZES = {
     "color": 3,
     "oidn": 3,
     "chroma_transfer": 3,
+    "chroma_transfer_wide": 3,
     "albedo": 3,
     "normal": 3,
     "depth": 1,
@@ -58,11 +62,22 @@ FEATURE_SIZES = {
 POSTER_FEATURES = ("color", "albedo", "normal", "depth")
 GUIDED_FEATURES = ("color", "oidn", "albedo", "normal", "depth")
 GATED_FEATURES = ("color", "oidn", "chroma_transfer", "albedo", "normal", "depth")
+GATED_WIDE_FEATURES = (
+    "color",
+    "oidn",
+    "chroma_transfer",
+    "chroma_transfer_wide",
+    "albedo",
+    "normal",
+    "depth",
+)
+# The gate head's candidates (blended with OIDN's output), in input order.
+CANDIDATE_FEATURES = ("chroma_transfer", "chroma_transfer_wide")
 # Features that are colors: the same curve and scale, and the same R,G,B permutation
 # in training augmentation.
-COLOR_FEATURES = ("color", "oidn", "chroma_transfer")
+COLOR_FEATURES = ("color", "oidn", *CANDIDATE_FEATURES)
 # Features computed by network_input from other inputs, and what each needs.
-DERIVED_FEATURES = {"chroma_transfer": ("color", "oidn", "albedo", "normal")}
+DERIVED_FEATURES = {f: ("color", "oidn", "albedo", "normal") for f in CANDIDATE_FEATURES}
 # Largest linear magnitude the inverse color curve returns.
 COLOR_MAX = MAX_ABS
 DEFAULT_TRANSFORM = {
@@ -222,19 +237,22 @@ class NetworkInput:
         self.depth_top = None
         if "depth" in self.features:
             self.depth_top = float(np.maximum(self.finite["depth"], 0.0).max(initial=0.0))
-        self.transfer = None
-        if "chroma_transfer" in self.features:
-            from specdenoise.chroma_transfer import ChromaTransfer
+        self.transfers = {}
+        if any(f in CANDIDATE_FEATURES for f in self.features):
+            from specdenoise.chroma_transfer import ChromaTransfer, WideChromaTransfer
 
-            sources = DERIVED_FEATURES["chroma_transfer"]
-            self.transfer = ChromaTransfer(*(self.finite[f] for f in sources))
+            kinds = {"chroma_transfer": ChromaTransfer, "chroma_transfer_wide": WideChromaTransfer}
+            for f in CANDIDATE_FEATURES:
+                if f in self.features:
+                    sources = (self.finite[s] for s in DERIVED_FEATURES[f])
+                    self.transfers[f] = kinds[f](*sources)
 
     def rows(self, top: int, bottom: int) -> np.ndarray:
         """Rows top … bottom−1, (bottom−top)×W×C float32."""
         parts = []
         for f in self.features:
-            if f == "chroma_transfer":
-                a = self.transfer.rows(top, bottom, self.threads)
+            if f in self.transfers:
+                a = self.transfers[f].rows(top, bottom, self.threads)
             else:
                 a = self.finite[f][top:bottom]
             if f in COLOR_FEATURES:

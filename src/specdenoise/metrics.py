@@ -31,6 +31,11 @@ Two families, both against the high-spp reference:
   errors are independent of each other and of x: the reference's own noise drops
   out exactly (up to the denominator, taken from the mean reference). Single
   values can be negative; means over many pixels are not, in practice.
+  ``mse_dual`` and ``chroma_mse_dual`` do the same on the display values (8-bit, and
+  tonemapped U, V): their expectation is the squared error against the halves'
+  *expected display value*, which differs from the true image's display value only
+  by the curvature of the tonemap over a half's noise (second order), so at halves
+  of 1024 spp they rank denoisers without the reference's own noise.
 
 Per-tile errors (16×16 px, :func:`specdenoise.stats.tile_means`) of ``mse``,
 ``chroma_mse`` and, with halves, ``chroma_relmse_dual`` are kept under ``tiles``,
@@ -76,8 +81,14 @@ METRICS = (
     "luma_relmse",
     "chroma_relmse",
 )
-DUAL_METRICS = ("relmse_dual", "luma_relmse_dual", "chroma_relmse_dual")
-TILED = ("mse", "chroma_mse", "chroma_relmse_dual")
+DUAL_METRICS = (
+    "mse_dual",
+    "chroma_mse_dual",
+    "relmse_dual",
+    "luma_relmse_dual",
+    "chroma_relmse_dual",
+)
+TILED = ("mse", "chroma_mse", "mse_dual", "chroma_mse_dual", "chroma_relmse_dual")
 SSIM_WINDOW = 7  # scikit-image's default (Gaussian-free 7×7 uniform window)
 
 
@@ -152,15 +163,28 @@ def flip_hdr(test: np.ndarray, ref: np.ndarray) -> tuple[float, np.ndarray]:
     return float(mean), np.asarray(error_map)[..., 0]
 
 
-def display_error_maps(test: np.ndarray, ref: np.ndarray, exposure: float) -> dict[str, np.ndarray]:
-    """Per-pixel display-referred errors whose means are ``mse`` and ``chroma_mse``."""
-    test8, ref8 = display_uint8(test, exposure), display_uint8(ref, exposure)
+def display_error_maps(
+    test: np.ndarray,
+    ref: np.ndarray,
+    exposure: float,
+    halves: tuple[np.ndarray, np.ndarray] | None = None,
+) -> dict[str, np.ndarray]:
+    """Per-pixel display-referred errors whose means are ``mse`` and ``chroma_mse``,
+    and their dual-reference forms when ``halves`` are given."""
+    test8 = display_uint8(test, exposure).astype(np.float64)
+    ref8 = display_uint8(ref, exposure)
     uv = color.rgb_to_yuv(color.tonemap(test, exposure))[..., 1:]
     uv_ref = color.rgb_to_yuv(color.tonemap(ref, exposure))[..., 1:]
-    return {
-        "mse": np.mean((test8.astype(np.float64) - ref8) ** 2, axis=-1),
+    maps = {
+        "mse": np.mean((test8 - ref8) ** 2, axis=-1),
         "chroma_mse": np.sum((uv - uv_ref) ** 2, axis=-1),
     }
+    if halves is not None:
+        a8, b8 = (test8 - display_uint8(h, exposure) for h in halves)
+        uv_a, uv_b = (uv - color.rgb_to_yuv(color.tonemap(h, exposure))[..., 1:] for h in halves)
+        maps["mse_dual"] = np.mean(a8 * b8, axis=-1)
+        maps["chroma_mse_dual"] = np.sum(uv_a * uv_b, axis=-1)
+    return maps
 
 
 def linear_yuv_error_maps(
@@ -203,7 +227,10 @@ def image_metrics(
         )
     test8, ref8 = display_uint8(test, exposure), display_uint8(ref, exposure)
     per_channel = mse(test8, ref8)
-    maps = {**display_error_maps(test, ref, exposure), **linear_yuv_error_maps(test, ref, halves)}
+    maps = {
+        **display_error_maps(test, ref, exposure, halves),
+        **linear_yuv_error_maps(test, ref, halves),
+    }
     result = {
         "nonfinite": count_nonfinite(test),
         "mse": per_channel,

@@ -10,10 +10,12 @@ Heads:
   ``guide_offset … +3``) plus the decoder's correction. The last convolution starts
   at zero, so an untrained model *is* OIDN and training moves away from it only
   where the loss says so.
-* ``gate``: the output is a per-pixel blend of the guide and a candidate (input
-  channels ``candidate_offset … +3``, the chroma transfer), ``g + σ(w)·(c − g)``:
-  the decoder predicts one weight per pixel and cannot leave the segment between
-  the two estimates. It starts at σ(−3) ≈ 5 % of the candidate.
+* ``gate``: the output is a per-pixel blend of the guide and its candidates (input
+  channels ``offset … +3`` for each of ``candidate_offsets``: the chroma transfers).
+  With one candidate, ``g + σ(w)·(c − g)``; with n, ``g + Σ_i p_i·(c_i − g)`` where
+  ``p = softmax(0, w_1 … w_n)`` (the guide's logit is 0; for n = 1 it is the same
+  blend). The decoder predicts n weights per pixel and cannot leave the convex hull
+  of the estimates. Each candidate starts at a logit of −3 (σ(−3) ≈ 5 % for one).
 
 Five encoder levels (32, 43, 57, 76, 101 channels: ≈ ×4/3 per level), 3×3 convs with
 LeakyReLU, 2×2 max-pool, nearest ×2 upsampling and skip concatenation. Four pools
@@ -77,7 +79,7 @@ class UNet(nn.Module):
         kernel_size: int = 5,
         guide_offset: int | None = None,
         widths: tuple[int, ...] = ENCODER_CHANNELS,
-        candidate_offset: int | None = None,
+        candidate_offsets: tuple[int, ...] = (),
     ):
         super().__init__()
         if head not in HEADS:
@@ -94,14 +96,17 @@ class UNet(nn.Module):
             raise SpecdenoiseError(
                 f"the {head} head needs the guide's 3 channels in the input (guide_offset={guide_offset})"
             )
-        if head == "gate" and (candidate_offset is None or candidate_offset + 3 > in_channels):
+        candidate_offsets = tuple(int(c) for c in candidate_offsets)
+        if head == "gate" and (
+            not candidate_offsets or any(c < 0 or c + 3 > in_channels for c in candidate_offsets)
+        ):
             raise SpecdenoiseError(
-                f"the gate head needs the candidate's 3 channels (candidate_offset={candidate_offset})"
+                f"the gate head needs its candidates' 3 channels each (candidate_offsets={list(candidate_offsets)})"
             )
         if len(widths) != len(ENCODER_CHANNELS):
             raise SpecdenoiseError(f"widths must list {len(ENCODER_CHANNELS)} levels, got {widths}")
         self.head, self.kernel_size, self.guide_offset = head, kernel_size, guide_offset
-        self.candidate_offset = candidate_offset
+        self.candidate_offsets = candidate_offsets
         c0, c1, c2, c3, c4 = widths
         self.enc0 = nn.Sequential(Conv(in_channels, c0), Conv(c0, c0))
         self.enc1 = nn.Sequential(Conv(c0, c1), Conv(c1, c1))
@@ -112,7 +117,9 @@ class UNet(nn.Module):
         self.dec2 = nn.Sequential(Conv(c3 + c2, c2), Conv(c2, c2))
         self.dec1 = nn.Sequential(Conv(c2 + c1, c1), Conv(c1, c1))
         self.dec0 = nn.Sequential(Conv(c1 + c0, c0), Conv(c0, c0))
-        out_channels = {"kpcn": kernel_size * kernel_size, "gate": 1}.get(head, 3)
+        out_channels = {"kpcn": kernel_size * kernel_size, "gate": len(candidate_offsets)}.get(
+            head, 3
+        )
         self.output = nn.Conv2d(c0, out_channels, 3, padding=1)
         if head in ("residual", "gate"):
             nn.init.zeros_(self.output.weight)
@@ -140,8 +147,15 @@ class UNet(nn.Module):
             y = x[:, self.guide_offset : self.guide_offset + 3] + y
         elif self.head == "gate":
             guide = x[:, self.guide_offset : self.guide_offset + 3]
-            candidate = x[:, self.candidate_offset : self.candidate_offset + 3]
-            y = guide + torch.sigmoid(y) * (candidate - guide)
+            candidates = [x[:, c : c + 3] for c in self.candidate_offsets]
+            if len(candidates) == 1:
+                y = guide + torch.sigmoid(y) * (candidates[0] - guide)
+            else:
+                p = torch.softmax(concat(torch.zeros_like(y[:, :1]), y), dim=1)
+                blend = guide
+                for i, candidate in enumerate(candidates, start=1):
+                    blend = blend + p[:, i : i + 1] * (candidate - guide)
+                y = blend
         return y[:, :, :h, :w]
 
 
@@ -153,5 +167,13 @@ def build_model(architecture: dict) -> UNet:
         architecture["kernel_size"],
         architecture.get("guide_offset"),
         tuple(architecture.get("widths", ENCODER_CHANNELS)),
-        architecture.get("candidate_offset"),
+        candidate_offsets(architecture),
     )
+
+
+def candidate_offsets(architecture: dict) -> tuple[int, ...]:
+    """The gate's candidate channels (models of one candidate record ``candidate_offset``)."""
+    if "candidate_offsets" in architecture:
+        return tuple(architecture["candidate_offsets"])
+    single = architecture.get("candidate_offset")
+    return () if single is None else (single,)

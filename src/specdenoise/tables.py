@@ -70,6 +70,8 @@ COMPARISONS = [
     ),
     ("SRd vs OIDN (display chroma MSE)", "srd", "oidn", "chroma_mse"),
     ("SRd vs OIDN (dual-reference linear chroma relMSE)", "srd", "oidn", "chroma_relmse_dual"),
+    ("Final vs OIDN (dual-reference display MSE)", "final", "oidn", "mse_dual"),
+    ("SRd vs OIDN (dual-reference display chroma MSE)", "srd", "oidn", "chroma_mse_dual"),
     ("Final vs Final (poster) (display MSE)", "final", "final_poster", "mse"),
     ("Final (poster) vs OIDN (display MSE)", "final_poster", "oidn", "mse"),
 ]
@@ -127,7 +129,7 @@ def fmt(key: str, value) -> str:
         return str(int(value))
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
-    if key in ("mse", "mse_sum3", "psnr"):
+    if key in ("mse", "mse_sum3", "mse_dual", "psnr"):
         return f"{value:.3f}"  # the poster's precision
     if key in ("ssim", "flip"):
         return f"{value:.4f}"
@@ -148,6 +150,8 @@ MD_HEADERS = {
     "chroma_mse": "chroma MSE",
     "luma_relmse": "luma relMSE",
     "chroma_relmse": "chroma relMSE",
+    "mse_dual": "MSE (dual)",
+    "chroma_mse_dual": "chroma MSE (dual)",
     "relmse_dual": "relMSE (dual)",
     "luma_relmse_dual": "luma relMSE (dual)",
     "chroma_relmse_dual": "chroma relMSE (dual)",
@@ -228,7 +232,9 @@ def comparison_rows(views: list[dict], seed: int = 0) -> list[dict]:
 
 def reference_quality_rows(table2: list[dict]) -> list[dict]:
     """Per scope: the reference's own chroma error (¼ of its halves' mutual error)
-    against OIDN's chroma error; the evaluation can rank chroma where the ratio is small."""
+    against OIDN's chroma error; the evaluation can rank chroma where the ratio is small.
+    OIDN's error is its dual-reference one where there is one (the reference's own
+    noise removed: the honest denominator), else the plain one."""
     rows = []
     for scope in dict.fromkeys(r["scope"] for r in table2):
         by = {r["method"]: r for r in table2 if r["scope"] == scope and r.get("n_views")}
@@ -237,12 +243,15 @@ def reference_quality_rows(table2: list[dict]) -> list[dict]:
         if not halves or not oidn:
             continue
         own = halves["chroma_mse"] / 4.0
+        dual = oidn.get("chroma_mse_dual")
+        against = dual if isinstance(dual, float) and math.isfinite(dual) else oidn["chroma_mse"]
         rows.append(
             {
                 "scope": scope,
                 "reference_chroma_mse": own,
                 "oidn_chroma_mse": oidn["chroma_mse"],
-                "ratio": own / oidn["chroma_mse"] if oidn["chroma_mse"] else math.nan,
+                "oidn_chroma_mse_dual": dual if against is dual else math.nan,
+                "ratio": own / against if against > 0 else math.nan,
             }
         )
     return rows
@@ -269,15 +278,20 @@ def comparisons_markdown(rows: list[dict], quality: list[dict]) -> str:
         "## Can the references rank chroma?",
         "",
         "The reference is the mean of two independent halves, so its own display chroma MSE",
-        "is about ¼ of the halves' mutual chroma MSE. Target: at most 1/5 of OIDN's.",
+        "is about ¼ of the halves' mutual chroma MSE. Target: at most 1/5 of OIDN's",
+        "(its dual-reference chroma MSE: OIDN's error without the reference's own noise).",
+        "Where it is not met, the dual-reference rows above are the ones that rank chroma.",
         "",
-        "| scope | reference's own chroma MSE | OIDN chroma MSE | ratio | ≤ 1/5 |",
-        "|---|---|---|---|---|",
+        "| scope | reference's own chroma MSE | OIDN chroma MSE | OIDN chroma MSE (dual) "
+        "| ratio | ≤ 1/5 |",
+        "|---|---|---|---|---|---|",
     ]
     for q in quality:
+        dual = q["oidn_chroma_mse_dual"]
+        dual_text = f"{dual:.3e}" if math.isfinite(dual) else "–"
         lines.append(
             f"| {q['scope']} | {q['reference_chroma_mse']:.3e} | {q['oidn_chroma_mse']:.3e} "
-            f"| {q['ratio']:.3f} | {'yes' if q['ratio'] <= 0.2 else 'no'} |"
+            f"| {dual_text} | {q['ratio']:.3f} | {'yes' if q['ratio'] <= 0.2 else 'no'} |"
         )
     lines.append("")
     return "\n".join(lines)

@@ -34,6 +34,7 @@ from specdenoise.dataset import centre_batch, check_crop, load_view, sample_batc
 from specdenoise.design import DEFAULTS, DESIGN_KEYS, TRAINING_KEYS, resolve_design
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
+    CANDIDATE_FEATURES,
     DEFAULT_TRANSFORM,
     channel_offset,
     check_features,
@@ -148,7 +149,12 @@ def run_config(train_cfg: dict, seed: int, spp: int, realizations: int, views: l
     if cfg["head"] in ("residual", "gate"):
         architecture["guide_offset"] = channel_offset(features, "oidn")
     if cfg["head"] == "gate":
-        architecture["candidate_offset"] = channel_offset(features, "chroma_transfer")
+        offsets = [channel_offset(features, f) for f in features if f in CANDIDATE_FEATURES]
+        # One candidate keeps the key of the models trained before there were two.
+        if len(offsets) == 1:
+            architecture["candidate_offset"] = offsets[0]
+        else:
+            architecture["candidate_offsets"] = offsets
     return {
         "design": cfg["design"],
         "features": features,

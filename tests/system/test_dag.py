@@ -5,6 +5,8 @@ from collections import Counter
 
 import yaml
 
+from specdenoise.split import split_views
+
 BASE = {
     "seed": 3,
     "image": {"width": 16, "height": 16},
@@ -96,6 +98,39 @@ def test_every_view_gets_two_reference_halves_and_their_mean(run_snakemake, tmp_
     assert sum(rule == "reference_mean" for rule, _ in jobs) == 3
     # and a guided SRd's test-view denoising waits for OIDN's output of the same view
     assert Counter(rule for rule, _ in jobs)["denoise_srd"] == 2  # srd + srd_poster, 1 test view
+
+
+def test_training_views_get_their_own_reference_spp_and_scenes_their_sampler(
+    run_snakemake, tmp_path
+):
+    config = BASE | {
+        "render": {**BASE["render"], "train_reference_spp": 32},  # halves of 16 = 4²
+        "scenes": {
+            "cornell_lamp": {"views": {"count": 3}},
+            "metals": {
+                "views": {"count": 3},
+                "reference_spp": 256,
+                "reference_sampler": "independent",
+            },
+        },
+    }
+    path = tmp_path / "config.yaml"
+    path.write_text(yaml.safe_dump(config))
+    proc = run_snakemake(tmp_path, "-n", "-p", "--cores", "2", configfile=path, timeout=300)
+    halves = {}  # (scene, view) -> {(spp, sampler)}
+    pattern = (
+        r"--role reference_[ab] --scene (\w+) .*--spp (\d+) --sampler (\w+) .*renders/\w+/(v\d+)/"
+    )
+    for m in re.finditer(pattern, proc.stdout):
+        halves.setdefault((m.group(1), m.group(4)), set()).add((int(m.group(2)), m.group(3)))
+    assert len(halves) == 6 and all(len(v) == 1 for v in halves.values())
+    split = split_views({"cornell_lamp": 3, "metals": 3}, 0.34, 3)
+    test = {scene: set(split[scene]["test"]) for scene in split}
+    assert all(len(t) == 1 for t in test.values())
+    for (scene, view), (settings,) in halves.items():
+        sampler = "independent" if scene == "metals" else "stratified"
+        spp = (256 if scene == "metals" else 128) if view in test[scene] else 32
+        assert settings == (spp // 2, sampler), (scene, view)
 
 
 def test_a_training_scene_is_rendered_for_training_and_never_evaluated(run_snakemake, tmp_path):

@@ -87,3 +87,47 @@ def test_any_bands_of_rows_give_the_whole_frames_bits():
     for cuts in ([0, 1, 53], [0, 8, 9, 30, 53], [0, 26, 53]):
         bands = [transfer.rows(a, b, threads=2) for a, b in itertools.pairwise(cuts)]
         assert np.array_equal(np.concatenate(bands), whole), cuts
+
+
+def test_the_wide_transfer_recovers_flat_chroma_on_oidns_luminance_in_any_bands():
+    from specdenoise.chroma_transfer import WideChromaTransfer
+
+    truth, noisy, oidn, albedo, normal = flat_scene(53, 31, seed=3)  # odd sizes: edge bins
+    noisy[::7, ::5] *= -0.5
+    wide = WideChromaTransfer(noisy, oidn, albedo, normal)
+    whole = wide.rows(0, 53, threads=2)
+    assert whole.shape == truth.shape and whole.dtype == np.float32
+    np.testing.assert_allclose(whole @ LUMA_WEIGHTS, oidn @ LUMA_WEIGHTS, rtol=1e-5)
+    # Away from the albedo edge (the upsampling blurs it by ≈ 2 px), it averages more
+    # samples than the full-resolution transfer: less chroma error there.
+    inner = np.r_[0:12, 20:31]
+    narrow = chroma_transfer(noisy, oidn, albedo, normal)
+    assert chroma_error(whole[:, inner], truth[:, inner]) < chroma_error(
+        narrow[:, inner], truth[:, inner]
+    )
+    assert chroma_error(whole[:, inner], truth[:, inner]) < 0.1 * chroma_error(oidn, truth)
+    for cuts in ([0, 1, 53], [0, 8, 9, 30, 53]):
+        bands = [wide.rows(a, b) for a, b in itertools.pairwise(cuts)]
+        assert np.array_equal(np.concatenate(bands), whole), cuts
+
+
+@settings(max_examples=20, deadline=None)
+@given(k=st.floats(1e-3, 1e3))
+def test_the_wide_transfer_is_scale_equivariant(k):
+    from specdenoise.chroma_transfer import WideChromaTransfer
+
+    _, noisy, oidn, albedo, normal = flat_scene(13, 12, seed=1)
+    out = WideChromaTransfer(noisy, oidn, albedo, normal).rows(0, 13)
+    k = np.float32(k)
+    scaled = WideChromaTransfer(k * noisy, k * oidn, albedo, normal).rows(0, 13)
+    np.testing.assert_allclose(scaled, k * out, rtol=1e-4, atol=1e-30)
+
+
+def test_the_wide_transfer_of_black_or_one_pixel_images_is_finite():
+    from specdenoise.chroma_transfer import WideChromaTransfer
+
+    aux = np.zeros((5, 3, 3), np.float32)
+    black = WideChromaTransfer(aux, aux, aux, aux).rows(0, 5)
+    np.testing.assert_array_equal(black, aux)
+    one = WideChromaTransfer(*(np.ones((1, 1, 3), np.float32),) * 4).rows(0, 1)
+    assert one.shape == (1, 1, 3) and np.isfinite(one).all()

@@ -220,6 +220,28 @@ def test_dual_reference_estimate_removes_the_references_own_noise():
     assert len(against_ref["tiles"]["chroma_relmse_dual"]) == 6 * 8  # 16-px tiles of 96×128
 
 
+def test_dual_reference_display_estimates_remove_the_references_own_noise():
+    rng = np.random.default_rng(5)
+    # Linear values inside the display range (no clamping), noise of several 8-bit levels.
+    truth = rng.uniform(0.2, 0.6, (96, 128, 3))
+    a, b = (truth * (1 + rng.normal(0.0, 0.04, truth.shape)) for _ in range(2))
+    x = truth * (1 + rng.normal(0.0, 0.03, truth.shape))
+    ref = (a + b) / 2
+    m = metrics.image_metrics(x, ref, halves=(a, b))
+    display = metrics.color.tonemap
+    true_mse = float(np.mean((display(x) * 255 - display(truth) * 255) ** 2))
+    uv = lambda im: metrics.color.rgb_to_yuv(display(im))[..., 1:]  # noqa: E731
+    true_chroma = float(np.mean(np.sum((uv(x) - uv(truth)) ** 2, -1)))
+    # the plain estimates carry the reference's own variance (0.04² / 2 = 0.9 × 0.03²) ...
+    assert m["mse"] > 1.6 * true_mse and m["chroma_mse"] > 1.6 * true_chroma
+    # ... the dual ones do not (sampling error and 8-bit rounding: a few percent)
+    assert m["mse_dual"] == pytest.approx(true_mse, rel=0.1)
+    assert m["chroma_mse_dual"] == pytest.approx(true_chroma, rel=0.1)
+    assert len(m["tiles"]["chroma_mse_dual"]) == len(m["tiles"]["mse_dual"]) == 6 * 8
+    # without halves there are no dual figures
+    assert "mse_dual" not in metrics.image_metrics(x, ref)
+
+
 def test_tiles_average_to_the_image_metric():
     rng = np.random.default_rng(4)
     ref = rng.uniform(0.0, 1.0, (40, 56, 3)).astype(np.float32)  # partial edge tiles

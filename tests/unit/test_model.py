@@ -65,3 +65,21 @@ def test_bad_architecture_is_refused():
         UNet(10, "kpcn", kernel_size=4)
     with pytest.raises(SpecdenoiseError):
         UNet(2)
+
+
+def test_a_gate_over_two_candidates_stays_in_their_convex_hull():
+    model = UNet(12, "gate", guide_offset=3, candidate_offsets=(6, 9), widths=(8, 8, 8, 8, 8))
+    x = torch.rand(2, 12, 20, 28)
+    with torch.no_grad():
+        # untrained: each candidate at the initial logit, the guide at 0
+        p = torch.softmax(torch.tensor([0.0, -3.0, -3.0]), 0)
+        start = p[0] * x[:, 3:6] + p[1] * x[:, 6:9] + p[2] * x[:, 9:12]
+        torch.testing.assert_close(model(x), start)
+        torch.nn.init.normal_(model.output.weight, std=3.0)  # any logits
+        y = model(x)
+    lo = torch.minimum(torch.minimum(x[:, 3:6], x[:, 6:9]), x[:, 9:12])
+    hi = torch.maximum(torch.maximum(x[:, 3:6], x[:, 6:9]), x[:, 9:12])
+    assert (y >= lo - 1e-6).all() and (y <= hi + 1e-6).all()
+    assert not torch.allclose(y, start)
+    with pytest.raises(SpecdenoiseError):
+        UNet(12, "gate", guide_offset=3, candidate_offsets=(6, 10))  # beyond the input

@@ -145,3 +145,29 @@ def test_duplicate_method_of_a_view_is_an_error(tmp_path):
     b = write_view(tmp_path / "b.json", "s", "v000", {"srd": entry(2.0)})
     with pytest.raises(SpecdenoiseError, match="b.json"):
         metrics.merge_views(metrics.load_metrics([a, b]))
+
+
+def test_the_references_quality_is_judged_against_oidns_error_without_their_noise():
+    def row(scope, method, chroma, dual=""):
+        return {
+            "scope": scope,
+            "method": method,
+            "n_views": 3,
+            "chroma_mse": chroma,
+            "chroma_mse_dual": dual,
+        }
+
+    floor = "Reference halves (reference_a vs reference_b; the reference has ≈ ¼ of it)"
+    table2 = [
+        # the reference's own chroma MSE is 4e-4 / 4 = 1e-4 in both scopes
+        row("a", floor, 4e-4),
+        row("a", "Intel (OIDN)", 6e-4, 5e-4),
+        row("b", floor, 4e-4),
+        row("b", "Intel (OIDN)", 6e-4),  # no halves: plain error
+    ]
+    quality = {q["scope"]: q for q in tables.reference_quality_rows(table2)}
+    assert quality["a"]["ratio"] == pytest.approx(0.2)  # 1e-4 / 5e-4, the dual error
+    assert quality["b"]["ratio"] == pytest.approx(1 / 6)  # 1e-4 / 6e-4
+    text = tables.comparisons_markdown([], list(quality.values()))
+    assert "| a | 1.000e-04 | 6.000e-04 | 5.000e-04 | 0.200 | yes |" in text
+    assert "| b | 1.000e-04 | 6.000e-04 | – | 0.167 | yes |" in text

@@ -65,8 +65,23 @@ def scene_config(scene):
     return config["scenes"][scene]
 
 
-def reference_spp_of(scene):
-    return scene_config(scene).get("reference_spp", config["render"]["reference_spp"])
+def reference_spp_of(scene, view=None):
+    """The reference spp of a test view (view=None: any test view), or of a training
+    view: training targets may be noisier than test references (render.train_reference_spp)."""
+    cfg, render = scene_config(scene), config["render"]
+    test_spp = cfg.get("reference_spp", render["reference_spp"])
+    if view is None or view not in train_views(scene):
+        return test_spp
+    return cfg.get("train_reference_spp", render.get("train_reference_spp", test_spp))
+
+
+def reference_sampler_of(scene):
+    return scene_config(scene).get("reference_sampler", config["render"]["reference_sampler"])
+
+
+def reference_spp_choices(scene):
+    """Every reference spp the scene's views use (test and training)."""
+    return sorted({reference_spp_of(scene, v) for v in views_of(scene)} | {reference_spp_of(scene)})
 
 
 def _check_config():
@@ -77,29 +92,30 @@ def _check_config():
         )
     for scene in config["scenes"]:
         get_scene(scene)  # unknown names fail here, with the list of known scenes
-        if reference_spp_of(scene) % 2:
-            raise ValueError(
-                f"config: scene {scene}: reference_spp={reference_spp_of(scene)} must be even "
-                "(the reference is the mean of two independent halves)"
-            )
-        half = reference_spp_of(scene) // 2
-        check_sample_count(
-            config["render"]["reference_sampler"],
-            half,
-            f"config: scene {scene}: half of reference_spp",
+        for spp in reference_spp_choices(scene):
+            _check_reference_spp(scene, spp)
+
+
+def _check_reference_spp(scene, spp):
+    if spp % 2:
+        raise ValueError(
+            f"config: scene {scene}: reference_spp={spp} must be even "
+            "(the reference is the mean of two independent halves)"
         )
-        if config["render"]["reference_threads"] > 1 and half & (half - 1):
-            # Measured: 576 and 600 spp on 2 threads differ between runs in the last
-            # bits; 512 and 1024 are bit-identical (work split across threads).
-            print(
-                f"config: warning: scene {scene}: reference halves of {half} spp on "
-                f"{config['render']['reference_threads']} threads are not bit-reproducible; "
-                "use a power of two",
-                file=sys.stderr,
-            )
+    half = spp // 2
+    check_sample_count(
+        reference_sampler_of(scene), half, f"config: scene {scene}: half of reference_spp={spp}"
+    )
+    if config["render"]["reference_threads"] > 1 and half & (half - 1):
+        # Measured: 576 and 600 spp on 2 threads differ between runs in the last
+        # bits; 512 and 1024 are bit-identical (work split across threads).
+        print(
+            f"config: warning: scene {scene}: reference halves of {half} spp on "
+            f"{config['render']['reference_threads']} threads are not bit-reproducible; "
+            "use a power of two",
+            file=sys.stderr,
+        )
 
-
-_check_config()
 SCENES = sorted(config["scenes"])
 # Scenes with test views (training scenes have none): tables, plots and figures.
 EVALUATED_SCENES = [s for s in SCENES if config["scenes"][s]["usage"] != "training"]
@@ -183,7 +199,11 @@ def reference_role(wildcards):
 
 
 def reference_half_spp(wildcards):
-    return reference_spp_of(wildcards.scene) // 2
+    return reference_spp_of(wildcards.scene, wildcards.view) // 2
+
+
+def reference_sampler(wildcards):
+    return reference_sampler_of(wildcards.scene)
 
 
 def reference_runtime(wildcards, threads):
@@ -283,6 +303,10 @@ def split_of(scene):
 
     views = {scene: len(views_of(scene))}
     return split_views(views, config["split"]["test_fraction"], config["seed"])[scene]
+
+
+# After the split: a view's reference spp depends on its side of it.
+_check_config()
 
 
 # --- SRd stage (train.smk): input functions below this line -------------------

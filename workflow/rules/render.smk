@@ -59,7 +59,7 @@ use rule render_noisy as render_reference with:
     params:
         role=reference_role,
         spp=reference_half_spp,
-        sampler=config["render"]["reference_sampler"],
+        sampler=reference_sampler,
         camera=camera_json,
         seed=reference_seed,
         variation=scene_variation,

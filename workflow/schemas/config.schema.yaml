@@ -41,6 +41,10 @@ properties:
         minimum: 1
         default: 2048
         description: Samples per pixel of the reference (ground truth), rendered as two independent halves of reference_spp/2 (reference_a, reference_b) whose mean is the reference; a scene may override it.
+      train_reference_spp:
+        type: integer
+        minimum: 2
+        description: "Samples per pixel of the references of training views (train split and training scenes); default reference_spp. Training targets may be noisier than test references (the loss averages over many crops; only test references must rank chroma): the default run uses 512 (halves of 256 = 16²) and spends the time on test references. A scene may override it."
       aux_spp:
         type: integer
         minimum: 1
@@ -89,6 +93,14 @@ properties:
           type: integer
           minimum: 1
           description: Override of render.reference_spp for this scene (caustics need more). Even, since the reference is the mean of two halves of reference_spp/2.
+        train_reference_spp:
+          type: integer
+          minimum: 2
+          description: Override of render.train_reference_spp for this scene's training views.
+        reference_sampler:
+          type: string
+          enum: [independent, stratified, multijitter, orthogonal, ldsampler]
+          description: Override of render.reference_sampler for this scene (stratified needs square halves and gains nothing on dispersion and thin_film, docs/decisions.md).
         convergence:
           type: boolean
           default: true
@@ -119,9 +131,9 @@ properties:
     properties:
       design:
         type: string
-        enum: [gated, guided, poster]
+        enum: [gated, gated_wide, guided, poster]
         default: gated
-        description: "SRd's design (specdenoise.design). gated (chosen on validation views and unseen rooms): a per-pixel blend of OIDN's output and the noisy render's edge-aware chroma transfer, loss with a chroma term; guided: also fed OIDN's output, predicts an unbounded correction to it; poster: the published design (noisy color + albedo + normal + depth, full RGB out, 0.8·(1−MS-SSIM)+0.2·L1). features, head, loss, lr and widths override parts of it."
+        description: "SRd's design (specdenoise.design). gated (chosen on validation views and unseen rooms): a per-pixel blend of OIDN's output and the noisy render's edge-aware chroma transfer, loss with a chroma term; gated_wide: the same with a second candidate, the transfer over a window twice as wide; guided: also fed OIDN's output, predicts an unbounded correction to it; poster: the published design (noisy color + albedo + normal + depth, full RGB out, 0.8·(1−MS-SSIM)+0.2·L1). features, head, loss, lr and widths override parts of it."
       poster_baseline:
         type: boolean
         default: true
@@ -133,11 +145,11 @@ properties:
         description: "Epochs of the srd_poster model. Its wider U-Net costs 2.5× more per step than the gated design's, so 14 against 35 gives both the same training time (docs/decisions.md)."
       features:
         type: array
-        items: {type: string, enum: [color, oidn, chroma_transfer, albedo, normal, depth]}
+        items: {type: string, enum: [color, oidn, chroma_transfer, chroma_transfer_wide, albedo, normal, depth]}
         minItems: 1
         uniqueItems: true
-        description: "Network input features, in order; must start with color (default: the design's). oidn is OIDN's output of the same noisy color; chroma_transfer the noisy color's local chromaticity on OIDN's luminance (needs oidn, albedo, normal). Recorded in the model (config.json and ONNX metadata); resuming with another set is refused."
-      head: {type: string, enum: [direct, kpcn, residual, gate], description: "direct: the U-Net predicts the color; kpcn: per-pixel softmax kernels applied to the noisy color (Bako et al. 2017); residual: a correction added to the oidn feature, starting at zero; gate: a per-pixel blend of the oidn and chroma_transfer features (default: the design's)."}
+        description: "Network input features, in order; must start with color (default: the design's). oidn is OIDN's output of the same noisy color; chroma_transfer the noisy color's local chromaticity on OIDN's luminance (needs oidn, albedo, normal); chroma_transfer_wide the same over a window twice as wide, at half resolution. Recorded in the model (config.json and ONNX metadata); resuming with another set is refused."
+      head: {type: string, enum: [direct, kpcn, residual, gate], description: "direct: the U-Net predicts the color; kpcn: per-pixel softmax kernels applied to the noisy color (Bako et al. 2017); residual: a correction added to the oidn feature, starting at zero; gate: a per-pixel blend of the oidn feature and the chroma transfer features (default: the design's)."}
       loss:
         type: object
         additionalProperties: false
