@@ -5,18 +5,24 @@ render:
   spp_ladder: [16, 64, 256]
   input_spp: 64
   reference_spp: 2048
+  # Training targets: halves of 256 = 16² (docs/decisions.md, "Reference spp"); the time
+  # goes to the test references of dispersion and thin_film.
+  train_reference_spp: 512
   aux_spp: 32
   train_realizations: 3
 scenes:
   cornell_lamp:
     views: {count: 10}
   # Caustics through dispersive glass (hero-wavelength collapse), a phenomenon the
-  # denoisers never train on. At 2048 spp two references differ ~10x less (chroma MSE)
-  # than a 64-spp render does; 4096 spp would double that margin for ~6 more minutes.
+  # denoisers never train on. Its references are the noisiest (at 2048 spp their own
+  # chroma error was 0.65 of OIDN's): 4096 spp, on `independent`, which is as good as
+  # `stratified` here and takes halves of 2048 (not a square).
   dispersion:
     views: {count: 10}
     usage: evaluation
     exposure: 0.7
+    reference_spp: 4096
+    reference_sampler: independent
   metals:
     views: {count: 10}
     # Halves of 1024 spp: a square (stratified) and a power of two (bit-reproducible on 2 threads).
@@ -24,12 +30,13 @@ scenes:
   thin_film:
     views: {count: 10}
     exposure: 2.5
+    reference_spp: 4096  # as dispersion: stratified gains nothing here
+    reference_sampler: independent
   # Procedural training rooms, each view its own (docs/decisions.md: training on them
   # too made unseen rooms' worst view −0.10 dB instead of −0.29). Training targets may
-  # be noisier than test references: halves of 256 spp (16², a power of two).
+  # be noisier than test references (render.train_reference_spp).
   random_rooms:
     views: {count: 24}
     usage: training
-    reference_spp: 512
 split:
   test_fraction: 0.3

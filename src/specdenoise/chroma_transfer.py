@@ -30,6 +30,12 @@ SIGMA_SPATIAL = 5.0
 SIGMA_RANGE = 0.5
 SIGMA_AUX = 0.3
 LOG_OFFSET = 1e-3  # of the log color: keeps black pixels finite
+# Of the wide transfer's joint bilateral upsampling: below this summed weight (of 1 for
+# a pixel equal to its neighbours) a pixel keeps OIDN's own chromaticity.
+UPSAMPLING_MIN_WEIGHT = 1e-3
+# Its range σ are the transfer's × 0.25: a binned pixel across an edge has mixed values,
+# and only narrow weights reject it (validation views and unseen rooms, docs/decisions.md).
+UPSAMPLING_SIGMA_SCALE = 0.25
 
 
 def chroma_transfer(
@@ -169,43 +175,76 @@ def _transfer_rows(padded, planes, guide, guide_luma, top, bottom, settings) -> 
 class WideChromaTransfer:
     """The transfer over a window twice as wide, at a quarter of the cost: computed on
     2×2-binned planes (radius 7 there, 15 px here) and carried back to full
-    resolution as a chromaticity, ``rgb / Y``, upsampled bilinearly and put on OIDN's
-    full-resolution luminance. Its window averages about four times as many samples
-    as :class:`ChromaTransfer`'s, which wins on flat regions; the upsampling blurs its
-    chroma across edges by about 2 px, where the gate keeps the full-resolution
-    transfer or OIDN (docs/decisions.md, "SRd design: two transfer widths").
-    Same interface as :class:`ChromaTransfer`; bands of rows are bit-identical to one
-    whole-frame pass (the binned transfer is computed once, on the whole frame)."""
+    resolution as a chromaticity, ``rgb / Y``, put on OIDN's full-resolution
+    luminance. Its window averages about four times as many samples as
+    :class:`ChromaTransfer`'s, which wins on flat regions. The upsampling is joint
+    bilateral (Kopf et al. 2007): each of a pixel's four binned neighbours has its
+    bilinear weight times the transfer's range weights (OIDN's log color, albedo,
+    normal: this pixel's against the neighbour's binned values), so chroma does not
+    cross the edges that the binning blurred; a pixel like none of its neighbours (a
+    thin feature) keeps OIDN's own chromaticity. Same interface as
+    :class:`ChromaTransfer`; bands of rows are bit-identical to one whole-frame pass
+    (the binned transfer is computed once, on the whole frame)."""
 
     def __init__(self, noisy, oidn, albedo, normal, **settings):
         self.height, self.width = noisy.shape[:2]
-        # Negative channels are clamped before binning, as the transfer clamps them.
-        colors = [np.maximum(a, 0.0) for a in (noisy, oidn)]
-        self.binned = [bin_2x2(a) for a in (*colors, albedo, normal)]
+        # Binned before the transfer clamps negative channels: a mean of four pixels has
+        # fewer of them, and clamping single noisy pixels biases their mean.
+        self.binned = [bin_2x2(a) for a in (noisy, oidn, albedo, normal)]
         self.settings = settings
         self.chromaticity = None  # of the binned transfer, made by the first rows() call
-        self.luma = np.maximum(oidn, 0.0).astype(np.float32) @ LUMA_WEIGHTS
+        self.guide = np.maximum(oidn, 0.0).astype(np.float32)
+        self.offset = np.float32(LOG_OFFSET * max(float(self.guide.mean()), 1e-30))
+        self.luma = self.guide @ LUMA_WEIGHTS
+        self.albedo, self.normal = albedo, normal
 
-    def _coarse_chromaticity(self, threads: int) -> np.ndarray:
-        coarse = ChromaTransfer(*self.binned, **self.settings)
-        transfer = coarse.rows(0, self.binned[0].shape[0], threads)
-        luma = coarse.guide_luma[..., None]
+    def _edges(self, guide, albedo, normal) -> np.ndarray:
+        """Planes whose squared distance is the transfer's range exponent ×2."""
+        sigma_range = self.settings.get("sigma_range", SIGMA_RANGE) * UPSAMPLING_SIGMA_SCALE
+        sigma_aux = self.settings.get("sigma_aux", SIGMA_AUX) * UPSAMPLING_SIGMA_SCALE
+        return np.concatenate(
+            [
+                np.log(np.maximum(guide, 0.0) + self.offset) / np.float32(sigma_range),
+                np.asarray(albedo, np.float32) / np.float32(sigma_aux),
+                np.asarray(normal, np.float32) / np.float32(sigma_aux),
+            ],
+            axis=-1,
+        )
+
+    def _make_coarse(self, threads: int) -> None:
+        transfer = ChromaTransfer(*self.binned, **self.settings)
+        coarse = transfer.rows(0, self.binned[0].shape[0], threads)
+        luma = transfer.guide_luma[..., None]
         # rgb / Y of the binned transfer; gray where OIDN's binned pixel is black.
         safe = np.where(luma > 0, luma, np.float32(1.0))
-        return np.where(luma > 0, transfer / safe, np.float32(1.0)).astype(np.float32)
+        self.chromaticity = np.where(luma > 0, coarse / safe, np.float32(1.0)).astype(np.float32)
+        self.coarse_edges = self._edges(*self.binned[1:])
+        self.binned = None
 
     def rows(self, top: int, bottom: int, threads: int = 1) -> np.ndarray:
         """Rows top … bottom−1, (bottom−top)×W×3 float32; ``threads`` run the binned
         transfer (the upsampling is a few vector operations)."""
         if self.chromaticity is None:
-            self.chromaticity = self._coarse_chromaticity(threads)
-            self.binned = None
-        c = self.chromaticity
+            self._make_coarse(threads)
+        c, coarse_edges = self.chromaticity, self.coarse_edges
+        band = slice(top, bottom)
+        edges = self._edges(self.guide[band], self.albedo[band], self.normal[band])
         r0, r1, rf = _bilinear_taps(top, bottom, c.shape[0])
         c0, c1, cf = _bilinear_taps(0, self.width, c.shape[1])
-        rows = c[r0] * (1 - rf)[:, None, None] + c[r1] * rf[:, None, None]
-        chroma = rows[:, c0] * (1 - cf)[None, :, None] + rows[:, c1] * cf[None, :, None]
-        return chroma * self.luma[top:bottom, :, None]
+        total = np.zeros((bottom - top, self.width, 3), np.float32)
+        weights = np.zeros((bottom - top, self.width), np.float32)
+        for rows, row_weight in ((r0, 1 - rf), (r1, rf)):
+            for cols, col_weight in ((c0, 1 - cf), (c1, cf)):
+                d = edges - coarse_edges[rows][:, cols]
+                w = row_weight[:, None] * col_weight[None, :] * np.exp(-0.5 * np.sum(d * d, -1))
+                total += w[..., None] * c[rows][:, cols]
+                weights += w
+        luma = self.luma[band, :, None]
+        own = np.where(luma > 0, self.guide[band] / np.where(luma > 0, luma, 1.0), 1.0)
+        # A pixel like none of its binned neighbours keeps OIDN's chromaticity.
+        alike = weights[..., None] > UPSAMPLING_MIN_WEIGHT
+        chroma = np.where(alike, total / np.where(alike, weights[..., None], 1.0), own)
+        return (chroma * luma).astype(np.float32)
 
 
 def bin_2x2(a: np.ndarray) -> np.ndarray:

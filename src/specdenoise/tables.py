@@ -282,8 +282,7 @@ def comparisons_markdown(rows: list[dict], quality: list[dict]) -> str:
         "(its dual-reference chroma MSE: OIDN's error without the reference's own noise).",
         "Where it is not met, the dual-reference rows above are the ones that rank chroma.",
         "",
-        "| scope | reference's own chroma MSE | OIDN chroma MSE | OIDN chroma MSE (dual) "
-        "| ratio | ≤ 1/5 |",
+        "| scope | reference's own chroma MSE | OIDN chroma MSE | OIDN chroma MSE (dual) | ratio | ≤ 1/5 |",
         "|---|---|---|---|---|---|",
     ]
     for q in quality:

@@ -111,6 +111,20 @@ def test_the_wide_transfer_recovers_flat_chroma_on_oidns_luminance_in_any_bands(
         assert np.array_equal(np.concatenate(bands), whole), cuts
 
 
+def test_the_wide_transfers_upsampling_keeps_chroma_on_its_side_of_an_edge():
+    """Binned pixels straddle an edge at an odd column; the joint bilateral upsampling
+    must not carry their mixed chroma onto either side (bilinear upsampling does)."""
+    from specdenoise.chroma_transfer import WideChromaTransfer
+
+    truth, noisy, oidn, albedo, normal = flat_scene(24, 33, seed=4)
+    edge = 16  # flat_scene's edge at w // 2: binned pixel 8 holds columns 16 and 17
+    out = WideChromaTransfer(noisy, oidn, albedo, normal).rows(0, 24)
+    assert (out[:, :edge, 0] > out[:, :edge, 2]).all()  # orange: red above blue
+    assert (out[:, edge:, 2] > out[:, edge:, 0]).all()  # blue
+    near = np.r_[edge - 2 : edge + 2]
+    assert chroma_error(out[:, near], truth[:, near]) < 0.2 * chroma_error(oidn, truth)
+
+
 @settings(max_examples=20, deadline=None)
 @given(k=st.floats(1e-3, 1e3))
 def test_the_wide_transfer_is_scale_equivariant(k):

@@ -119,6 +119,35 @@ def test_a_gated_model_stays_between_oidn_and_the_chroma_transfer(tmp_path):
     assert t.std() > 0.01  # the random weights do move it
 
 
+def test_a_gated_wide_model_stays_inside_the_hull_of_oidn_and_both_transfers(tmp_path):
+    from specdenoise.chroma_transfer import WideChromaTransfer, chroma_transfer
+    from specdenoise.features import color_forward, input_scale
+
+    folder = make_model_dir(tmp_path, design="gated_wide")
+    state = torch.load(folder / "model.pt", weights_only=True)
+    state["model"]["output.weight"] = 30 * torch.randn_like(state["model"]["output.weight"])
+    torch.save(state, folder / "model.pt")
+    export(folder, folder / "srd.onnx")  # the exported (ONNX) softmax gate
+    model = load_srd(folder / "srd.onnx", threads=1)
+    assert model.features[2:4] == ("chroma_transfer", "chroma_transfer_wide")
+    inputs = scene(21, 34)
+    inputs["oidn"] = np.abs(inputs["color"] * 0.5 + 0.1).astype(np.float32)
+    scale = input_scale(inputs["color"])
+    out = color_forward(model.denoise(inputs), scale)
+    sources = [inputs[f] for f in ("color", "oidn", "albedo", "normal")]
+    estimates = [
+        color_forward(e, scale)
+        for e in (
+            inputs["oidn"],
+            chroma_transfer(*sources),
+            WideChromaTransfer(*sources).rows(0, 21),
+        )
+    ]
+    lo, hi = np.minimum.reduce(estimates), np.maximum.reduce(estimates)
+    assert (out >= lo - 1e-4).all() and (out <= hi + 1e-4).all()
+    assert np.abs(out - estimates[0]).max() > 1e-2  # the random weights do move it
+
+
 @pytest.mark.parametrize("k", [1e-3, 0.37, 1.0, 25.0, 1e3])
 def test_srd_output_scales_with_the_input(onnx_path, k):
     model = load_srd(onnx_path, threads=1)

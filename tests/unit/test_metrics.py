@@ -230,7 +230,7 @@ def test_dual_reference_display_estimates_remove_the_references_own_noise():
     m = metrics.image_metrics(x, ref, halves=(a, b))
     display = metrics.color.tonemap
     true_mse = float(np.mean((display(x) * 255 - display(truth) * 255) ** 2))
-    uv = lambda im: metrics.color.rgb_to_yuv(display(im))[..., 1:]  # noqa: E731
+    uv = lambda im: metrics.color.rgb_to_yuv(display(im))[..., 1:]
     true_chroma = float(np.mean(np.sum((uv(x) - uv(truth)) ** 2, -1)))
     # the plain estimates carry the reference's own variance (0.04² / 2 = 0.9 × 0.03²) ...
     assert m["mse"] > 1.6 * true_mse and m["chroma_mse"] > 1.6 * true_chroma

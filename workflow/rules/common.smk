@@ -67,7 +67,8 @@ def scene_config(scene):
 
 def reference_spp_of(scene, view=None):
     """The reference spp of a test view (view=None: any test view), or of a training
-    view: training targets may be noisier than test references (render.train_reference_spp)."""
+    view: training targets may be noisier than test references (render.train_reference_spp).
+    """
     cfg, render = scene_config(scene), config["render"]
     test_spp = cfg.get("reference_spp", render["reference_spp"])
     if view is None or view not in train_views(scene):
@@ -76,12 +77,17 @@ def reference_spp_of(scene, view=None):
 
 
 def reference_sampler_of(scene):
-    return scene_config(scene).get("reference_sampler", config["render"]["reference_sampler"])
+    return scene_config(scene).get(
+        "reference_sampler", config["render"]["reference_sampler"]
+    )
 
 
 def reference_spp_choices(scene):
     """Every reference spp the scene's views use (test and training)."""
-    return sorted({reference_spp_of(scene, v) for v in views_of(scene)} | {reference_spp_of(scene)})
+    return sorted(
+        {reference_spp_of(scene, v) for v in views_of(scene)}
+        | {reference_spp_of(scene)}
+    )
 
 
 def _check_config():
@@ -104,7 +110,9 @@ def _check_reference_spp(scene, spp):
         )
     half = spp // 2
     check_sample_count(
-        reference_sampler_of(scene), half, f"config: scene {scene}: half of reference_spp={spp}"
+        reference_sampler_of(scene),
+        half,
+        f"config: scene {scene}: half of reference_spp={spp}",
     )
     if config["render"]["reference_threads"] > 1 and half & (half - 1):
         # Measured: 576 and 600 spp on 2 threads differ between runs in the last
@@ -115,6 +123,7 @@ def _check_reference_spp(scene, spp):
             "use a power of two",
             file=sys.stderr,
         )
+
 
 SCENES = sorted(config["scenes"])
 # Scenes with test views (training scenes have none): tables, plots and figures.
