@@ -2,7 +2,9 @@
 seed: 20261214
 image: {width: 128, height: 96}
 render:
-  spp_ladder: [16, 64, 256]
+  # 1024: every method's equal-error point interpolated, not extrapolated, except
+  # dispersion's (≈ 1600 spp); ≈ 1.5 min of the run.
+  spp_ladder: [16, 64, 256, 1024]
   input_spp: 64
   reference_spp: 2048
   # Training targets: halves of 256 = 16² (docs/decisions.md, "Reference spp"); the time

@@ -168,6 +168,10 @@ def test_lint_and_format_are_clean(repo, venv_env):
             {"render": {"spp_ladder": [4, 16], "input_spp": 16, "reference_spp": 129}},
             "reference_spp=129 must be even",
         ),
+        (  # the training views' own count is checked too (smoke: 128 = two halves of 8²)
+            {"render": {"spp_ladder": [4, 16], "input_spp": 16, "train_reference_spp": 100}},
+            "half of train_reference_spp=50: the stratified sampler would render 64 samples",
+        ),
     ],
 )
 def test_bad_config_is_one_clear_message(repo, tmp_path, change, message, run_snakemake):

@@ -82,12 +82,13 @@ def reference_sampler_of(scene):
     )
 
 
-def reference_spp_choices(scene):
-    """Every reference spp the scene's views use (test and training)."""
-    return sorted(
-        {reference_spp_of(scene, v) for v in views_of(scene)}
-        | {reference_spp_of(scene)}
-    )
+def reference_spp_settings(scene):
+    """(config key, spp) of the scene's test references and of its training views'."""
+    settings = {("reference_spp", reference_spp_of(scene))}
+    settings |= {
+        ("train_reference_spp", reference_spp_of(scene, v)) for v in train_views(scene)
+    }
+    return sorted(settings)
 
 
 def _check_config():
@@ -98,21 +99,19 @@ def _check_config():
         )
     for scene in config["scenes"]:
         get_scene(scene)  # unknown names fail here, with the list of known scenes
-        for spp in reference_spp_choices(scene):
-            _check_reference_spp(scene, spp)
+        for key, spp in reference_spp_settings(scene):
+            _check_reference_spp(scene, key, spp)
 
 
-def _check_reference_spp(scene, spp):
+def _check_reference_spp(scene, key, spp):
     if spp % 2:
         raise ValueError(
-            f"config: scene {scene}: reference_spp={spp} must be even "
+            f"config: scene {scene}: {key}={spp} must be even "
             "(the reference is the mean of two independent halves)"
         )
     half = spp // 2
     check_sample_count(
-        reference_sampler_of(scene),
-        half,
-        f"config: scene {scene}: half of reference_spp={spp}",
+        reference_sampler_of(scene), half, f"config: scene {scene}: half of {key}"
     )
     if config["render"]["reference_threads"] > 1 and half & (half - 1):
         # Measured: 576 and 600 spp on 2 threads differ between runs in the last
