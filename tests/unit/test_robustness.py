@@ -940,10 +940,9 @@ def table() -> str:
 
 
 def large_render(folder: Path) -> Path:
-    """Big enough that OIDN and the EXR write take many seconds, so that a signal lands
-    mid-run on a fast machine too (1.9 MP finished within the 4 s once: a flaky test)."""
+    """Big enough that OIDN and the EXR write take seconds: a signal lands mid-run."""
     rng = np.random.default_rng(0)
-    rgb = rng.gamma(2.0, 0.5, (1800, 2400, 3)).astype(np.float32)
+    rgb = rng.gamma(2.0, 0.5, (1200, 1600, 3)).astype(np.float32)
     return write_exr(folder / "big.exr", color_channels(rgb=rgb))
 
 
@@ -956,8 +955,11 @@ def interrupt_mid_run(folder, venv_env, signum) -> tuple[int, str]:
         env=venv_env,
         stderr=subprocess.PIPE,
         text=True,
+        # A shell without job control starts background jobs (e.g. `make test &`) with
+        # SIGINT ignored, and a child keeps that: the signal would never arrive.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    time.sleep(4.0)  # imports ≈ 1 s; OIDN on 4.3 MP with one thread ≈ 9 s
+    time.sleep(4.0)  # imports ≈ 1 s; OIDN on 1.9 MP with one thread ≈ 4 s
     proc.send_signal(signum)
     _, err = proc.communicate(timeout=120)
     assert snapshot(folder) == before, "an output or temporary file was left"
