@@ -949,15 +949,19 @@ def large_render(folder: Path) -> Path:
 def interrupt_mid_run(folder, venv_env, signum) -> tuple[int, str]:
     src = large_render(folder)
     before = snapshot(folder)
-    cmd = [sys.executable, "-m", "specdenoise", "denoise", "--method", "oidn", "--threads", "1"]
+    # A shell without job control starts background jobs (e.g. `make test &`) with SIGINT
+    # ignored, and a child keeps that: the signal would never arrive. So the child first
+    # puts Python's own SIGINT handler back, as an interactive start would have it.
+    start = (
+        "import runpy, signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        "runpy.run_module('specdenoise', run_name='__main__', alter_sys=True)"
+    )
+    cmd = [sys.executable, "-c", start, "denoise", "--method", "oidn", "--threads", "1"]
     proc = subprocess.Popen(
         [*cmd, "--color", str(src), "--out", str(folder / "out.exr")],
         env=venv_env,
         stderr=subprocess.PIPE,
         text=True,
-        # A shell without job control starts background jobs (e.g. `make test &`) with
-        # SIGINT ignored, and a child keeps that: the signal would never arrive.
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     time.sleep(4.0)  # imports ≈ 1 s; OIDN on 1.9 MP with one thread ≈ 4 s
     proc.send_signal(signum)
