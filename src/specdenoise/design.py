@@ -59,16 +59,11 @@ DESIGNS = {
         "lr": 3e-4,
         "widths": [16, 24, 32, 48, 64],
     },
-    # The gated design with a second candidate: the transfer over a window twice as
-    # wide, at half resolution (specdenoise.chroma_transfer.WideChromaTransfer).
-    "gated_wide": {
-        "features": list(GATED_WIDE_FEATURES),
-        "head": "gate",
-        "loss": {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 4.0},
-        "lr": 3e-4,
-        "widths": [16, 24, 32, 48, 64],
-    },
 }
+# The gated design with a second candidate: the transfer over a window twice as wide, at
+# half resolution (specdenoise.chroma_transfer.WideChromaTransfer). Measured, not the
+# default: it lost on 9 of 12 unseen rooms (docs/decisions.md).
+DESIGNS["gated_wide"] = {**DESIGNS["gated"], "features": list(GATED_WIDE_FEATURES)}
 # The schema's defaults (workflow/schemas/config.schema.yaml, section ``train``);
 # tests/unit/test_train.py checks that the two agree.
 DEFAULTS = {
