@@ -9,6 +9,8 @@ dependencies:
       - pytorch-msssim==1.0.0
       - onnx==1.23.2
       - onnxruntime==1.32.0
+      - numba==0.68.1
+      - llvmlite==0.50.0
       - numpy==2.4.6
       - OpenEXR==3.5.3
       - matplotlib==3.11.2

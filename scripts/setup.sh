@@ -30,3 +30,6 @@ if [ ! -x .venv/bin/python ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; th
   .venv/bin/pip install -q --no-deps -e .
   echo "$want" > "$stamp"
 fi
+# Compile the chroma transfer's kernel once (numba caches it beside the source), so the
+# workflow's first parallel jobs do not each compile it.
+.venv/bin/python -c "import specdenoise.chroma_transfer as t; t.warm_up()"

@@ -16,11 +16,15 @@ transfer").
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
+import math
 
+import llvmlite.ir
+import numba
+import numba.extending
 import numpy as np
 
 from specdenoise.color import RGB_TO_YUV
+from specdenoise.features import TRANSFER_NEGATIVES
 
 LUMA_WEIGHTS = RGB_TO_YUV[0].astype(np.float32)
 # Chosen on validation views (docs/decisions.md): radius 7 px, σ 5 px, OIDN log-color σ 0.5,
@@ -30,6 +34,9 @@ SIGMA_SPATIAL = 5.0
 SIGMA_RANGE = 0.5
 SIGMA_AUX = 0.3
 LOG_OFFSET = 1e-3  # of the log color: keeps black pixels finite
+# The window's net luminance Σw·Y must exceed this share of Σw·|Y|; below it negative
+# samples cancel most of the light and the ratio's error is amplified (> 4×).
+MIN_NET_LUMA = 0.25
 # Of the wide transfer's joint bilateral upsampling: below this summed weight (of 1 for
 # a pixel equal to its neighbours) a pixel keeps OIDN's own chromaticity.
 UPSAMPLING_MIN_WEIGHT = 1e-3
@@ -49,18 +56,26 @@ def chroma_transfer(
     """H×W×3 float32: OIDN's luminance with the noisy image's local chromaticity.
 
     Inputs are finite H×W×3 arrays (linear noisy and OIDN colors, albedo, normal);
-    ``settings``: ``radius``, ``sigma_spatial``, ``sigma_range``, ``sigma_aux``.
+    ``settings``: ``radius``, ``sigma_spatial``, ``sigma_range``, ``sigma_aux``,
+    ``negatives`` (one of :data:`specdenoise.features.TRANSFER_NEGATIVES`).
     Scale-equivariant: k·noisy with k·oidn gives k·out (the range term compares
     log colors, which a scale shifts alike; the offset is relative to the image)."""
     return ChromaTransfer(noisy, oidn, albedo, normal, **settings).rows(0, noisy.shape[0], threads)
 
 
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernel, on a 2×2 frame."""
+    ones = np.ones((2, 2, 3), np.float32)
+    chroma_transfer(ones, ones, ones, ones)
+
+
 class ChromaTransfer:
     """The transfer of one frame, computed for any band of rows (:meth:`rows`), so a
     4K frame needs the whole-frame arrays of only a few planes. Every pixel's
-    arithmetic is the same whatever the bands: the result is bit-identical to one
-    whole-frame pass. The planes whose values come from reductions or matrix products
-    (log offset, luminances, log guide) are computed once here, on the whole frame."""
+    arithmetic is the same whatever the bands and threads: the result is bit-identical
+    to one whole-frame pass. The planes whose values come from reductions or matrix
+    products (log offset, luminances, log guide) are computed once here, on the whole
+    frame."""
 
     def __init__(
         self,
@@ -72,104 +87,146 @@ class ChromaTransfer:
         sigma_spatial: float = SIGMA_SPATIAL,
         sigma_range: float = SIGMA_RANGE,
         sigma_aux: float = SIGMA_AUX,
+        negatives: str = "keep",
     ):
+        if negatives not in TRANSFER_NEGATIVES:
+            raise ValueError(f"negatives={negatives!r}; expected one of {TRANSFER_NEGATIVES}")
+        # Clamped per pixel, the noisy color's negative channels (spectral renders have
+        # them) bias each window's mean chroma; models trained before this keep "clamp".
+        if negatives == "clamp":
+            noisy = np.maximum(noisy, 0.0)
         self.noisy, self.oidn, self.albedo, self.normal = noisy, oidn, albedo, normal
-        self.settings = (radius, sigma_spatial, sigma_range, sigma_aux)
+        self.radius = int(radius)
+        taps = np.arange(-self.radius, self.radius + 1, dtype=np.float64) ** 2
+        self.spatial_exponent = ((taps[:, None] + taps[None]) / (2.0 * sigma_spatial**2)).astype(
+            np.float32
+        )
+        self.inv_range = np.float32(1.0 / (2.0 * sigma_range**2))
+        self.inv_aux = np.float32(1.0 / (2.0 * sigma_aux**2))
         guide = np.maximum(oidn, 0.0).astype(np.float32)
         # The log offset follows the image's brightness, so the weights are scale-free.
         offset = np.float32(LOG_OFFSET * max(float(guide.mean()), 1e-30))
         self.log_guide = np.log(guide + offset)
         self.guide_luma = guide @ LUMA_WEIGHTS
         del guide
-        self.luma = np.maximum(noisy, 0.0).astype(np.float32) @ LUMA_WEIGHTS
+        self.luma = np.asarray(noisy, np.float32) @ LUMA_WEIGHTS
 
     def rows(self, top: int, bottom: int, threads: int = 1) -> np.ndarray:
-        """Rows top … bottom−1 of the transfer, (bottom−top)×W×3 float32. ``threads``
-        bands of these rows run side by side (numpy releases the GIL)."""
-        radius = self.settings[0]
-        h, w = self.noisy.shape[:2]
-        lo, hi = max(0, top - radius), min(h, bottom + radius)
-        # Zero rows and columns beyond the image, with zero weight (``inside``): a border
-        # pixel must not count once per padded copy of it.
-        margins = ((radius - (top - lo), radius - (hi - bottom)), (radius, radius))
+        """Rows top … bottom−1 of the transfer, (bottom−top)×W×3 float32, rows split
+        among ``threads`` (numba's; each row is one thread's, in one fixed order)."""
+        h = self.noisy.shape[0]
+        lo, hi = max(0, top - self.radius), min(h, bottom + self.radius)
 
-        def pad(a):
-            # Channel-first planes: every step of the window loop is then an operation
-            # on contiguous rows, not a reduction over a short axis.
-            a = np.pad(a, (*margins, (0, 0)))
+        def planes(*arrays):
+            # Channel-first planes of the band and its halo: every tap of the kernel is
+            # then a pass over contiguous rows.
+            a = np.concatenate([np.asarray(x[lo:hi], np.float32) for x in arrays], axis=-1)
             return np.ascontiguousarray(a.transpose(2, 0, 1))
 
-        aux = np.concatenate([self.albedo[lo:hi], self.normal[lo:hi]], axis=-1)
-        aux = aux.astype(np.float32, copy=False)
-        padded = {
-            "color": pad(np.maximum(self.noisy[lo:hi], 0.0).astype(np.float32, copy=False)),
-            "log": pad(self.log_guide[lo:hi]),
-            "aux": pad(aux),
-            "inside": pad(np.ones((hi - lo, w, 1), np.float32))[0],
-            "luma": np.pad(self.luma[lo:hi], margins),
-        }
-        centre = slice(top - lo, bottom - lo)
-        planes = {
-            "log": np.ascontiguousarray(self.log_guide[top:bottom].transpose(2, 0, 1)),
-            "aux": np.ascontiguousarray(aux[centre].transpose(2, 0, 1)),
-        }
-        del aux
-        guide = np.maximum(self.oidn[top:bottom], 0.0).astype(np.float32)
-        guide_luma = self.guide_luma[top:bottom]
-        out = np.empty_like(guide)
-        bands = np.array_split(np.arange(bottom - top), max(1, min(threads, bottom - top)))
-        jobs = [(b[0], b[-1] + 1) for b in bands if b.size]
-
-        def run(band: tuple[int, int]) -> None:
-            first, last = band
-            out[first:last] = _transfer_rows(
-                padded, planes, guide, guide_luma, first, last, self.settings
-            )
-
-        if len(jobs) == 1:
-            run(jobs[0])
-        else:
-            with ThreadPoolExecutor(len(jobs)) as pool:
-                list(pool.map(run, jobs))
+        out = np.empty((bottom - top, self.noisy.shape[1], 3), np.float32)
+        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+        _transfer_kernel(
+            planes(self.noisy),
+            np.ascontiguousarray(self.luma[lo:hi]),
+            planes(self.log_guide),
+            planes(self.albedo, self.normal),
+            np.maximum(self.oidn[top:bottom], 0.0).astype(np.float32),
+            np.ascontiguousarray(self.guide_luma[top:bottom]),
+            top - lo,
+            self.spatial_exponent,
+            self.inv_range,
+            self.inv_aux,
+            out,
+        )
         return out
 
 
-def _squared_distance(padded: np.ndarray, centre: np.ndarray, rows, cols) -> np.ndarray:
-    """Σ_c (padded[c][rows, cols] − centre[c])² over the channel planes."""
-    total = None
-    for c in range(centre.shape[0]):
-        d = padded[c, rows, cols] - centre[c]
-        d *= d
-        total = d if total is None else total + d
-    return total
+@numba.extending.intrinsic
+def _float32_from_bits(typingctx, bits):
+    """The float32 whose IEEE bits are the int32 ``bits`` (a bitcast: vectorizes)."""
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], llvmlite.ir.FloatType())
+
+    return numba.types.float32(numba.types.int32), codegen
 
 
-def _transfer_rows(padded, planes, guide, guide_luma, top, bottom, settings) -> np.ndarray:
-    """The transfer of image rows top … bottom−1 (the padded planes hold their halo)."""
-    radius, sigma_spatial, sigma_range, sigma_aux = settings
-    h, w = bottom - top, guide.shape[1]
-    log_rows, aux_rows = planes["log"][:, top:bottom], planes["aux"][:, top:bottom]
-    numerator = np.zeros((3, h, w), np.float32)
-    denominator = np.zeros((h, w), np.float32)
-    inv_range, inv_aux = 1.0 / (2.0 * sigma_range**2), 1.0 / (2.0 * sigma_aux**2)
-    for dy in range(-radius, radius + 1):
-        for dx in range(-radius, radius + 1):
-            rows = slice(top + radius + dy, top + radius + dy + h)
-            cols = slice(radius + dx, radius + dx + w)
-            exponent = _squared_distance(padded["log"], log_rows, rows, cols) * inv_range
-            exponent += _squared_distance(padded["aux"], aux_rows, rows, cols) * inv_aux
-            weight = np.exp(-exponent - (dy * dy + dx * dx) / (2.0 * sigma_spatial**2))
-            weight *= padded["inside"][rows, cols]
-            for c in range(3):
-                numerator[c] += weight * padded["color"][c, rows, cols]
-            denominator += weight * padded["luma"][rows, cols]
-    luma = guide_luma[top:bottom]
-    # Where the window holds no light at all, keep OIDN's color.
-    lit = denominator > 0
-    out = guide[top:bottom].copy()
-    ratio = numerator.transpose(1, 2, 0)
-    out[lit] = ratio[lit] / denominator[lit, None] * luma[lit, None]
-    return out
+_LOG2E = np.float32(1.0 / np.log(2.0))
+_LN2 = np.float32(np.log(2.0))
+# exp(x) on |x| ≤ ln2 / 2: Taylor to x⁶, relative error < 2e-7 (float32's own ≈ 6e-8).
+_EXP_TAYLOR = tuple(np.float32(1.0 / math.factorial(k)) for k in range(7))
+
+
+@numba.njit(inline="always")
+def _exp_negative(z):
+    """exp(−z) for float32 z ≥ 0, as z·log2(e) = n + f: 2⁻ⁿ from the exponent bits, e^(−f·ln2)
+    from a polynomial. Unlike libm's expf it vectorizes, which makes the kernel ≈ 2× faster;
+    z is clamped at 87 (e⁻⁸⁷ ≈ 1.6e-38, float32's smallest normal)."""
+    t = min(z, np.float32(87.0)) * _LOG2E
+    n = np.int32(t + np.float32(0.5))
+    f = (t - np.float32(n)) * -_LN2
+    c0, c1, c2, c3, c4, c5, c6 = _EXP_TAYLOR
+    p = ((((((c6 * f + c5) * f + c4) * f + c3) * f + c2) * f + c1) * f) + c0
+    return p * _float32_from_bits((np.int32(127) - n) << np.int32(23))
+
+
+@numba.njit(parallel=True, cache=True, nogil=True, boundscheck=False)
+def _transfer_kernel(
+    color, luma, log_guide, aux, guide, guide_luma, first, spatial, inv_range, inv_aux, out
+):
+    """Rows first … first+len(out)−1 of the band planes (channel-first, with their halo;
+    taps beyond them are beyond the image and count nothing) into ``out``."""
+    h, w = luma.shape
+    radius = spatial.shape[0] // 2
+    for row in numba.prange(out.shape[0]):
+        y = first + row
+        numerator = np.zeros((3, w), np.float32)
+        denominator = np.zeros(w, np.float32)
+        absolute = np.zeros(w, np.float32)
+        exponent = np.empty(w, np.float32)
+        for ty in range(2 * radius + 1):
+            yy = y + ty - radius
+            if yy < 0 or yy >= h:
+                continue
+            for tx in range(2 * radius + 1):
+                dx = tx - radius
+                # Slices whose loops start at 0: numba's index wraparound then folds away
+                # and the loops vectorize.
+                x0, x1 = max(0, -dx), min(w, w - dx)
+                here, there = slice(x0, x1), slice(x0 + dx, x1 + dx)
+                z = exponent[here]
+                z[:] = spatial[ty, tx]
+                for c in range(log_guide.shape[0]):
+                    a, b = log_guide[c, yy, there], log_guide[c, y, here]
+                    for i in range(x1 - x0):
+                        d = a[i] - b[i]
+                        z[i] += d * d * inv_range
+                for c in range(aux.shape[0]):
+                    a, b = aux[c, yy, there], aux[c, y, here]
+                    for i in range(x1 - x0):
+                        d = a[i] - b[i]
+                        z[i] += d * d * inv_aux
+                r, g, bl = color[0, yy, there], color[1, yy, there], color[2, yy, there]
+                lum = luma[yy, there]
+                nr, ng, nb = numerator[0, here], numerator[1, here], numerator[2, here]
+                den, ab = denominator[here], absolute[here]
+                for i in range(x1 - x0):
+                    weight = _exp_negative(z[i])
+                    nr[i] += weight * r[i]
+                    ng[i] += weight * g[i]
+                    nb[i] += weight * bl[i]
+                    den[i] += weight * lum[i]
+                    ab[i] += weight * abs(lum[i])
+        for x in range(w):
+            # Where the window holds no light, or so much negative light that the ratio
+            # is unreliable, keep OIDN's color.
+            if denominator[x] > MIN_NET_LUMA * absolute[x]:
+                q = guide_luma[row, x] / denominator[x]
+                for c in range(3):
+                    out[row, x, c] = numerator[c, x] * q
+            else:
+                for c in range(3):
+                    out[row, x, c] = guide[row, x, c]
 
 
 class WideChromaTransfer:

@@ -80,12 +80,18 @@ COLOR_FEATURES = ("color", "oidn", *CANDIDATE_FEATURES)
 DERIVED_FEATURES = {f: ("color", "oidn", "albedo", "normal") for f in CANDIDATE_FEATURES}
 # Largest linear magnitude the inverse color curve returns.
 COLOR_MAX = MAX_ABS
+# What the chroma transfer does with the noisy color's negative channels (spectral
+# renders have them): sum them as they are (unbiased), or clamp each pixel at 0 first,
+# which biases a window's mean chroma. A model's transform says which; models without
+# the key were trained with "clamp".
+TRANSFER_NEGATIVES = ("keep", "clamp")
 DEFAULT_TRANSFORM = {
     "color": "signed_log1p",
     "exposure": 1.0,
     "autoexposure": True,
     "key": 0.18,
     "color_max": COLOR_MAX,
+    "transfer_negatives": "keep",
 }
 # OIDN's autoexposure: block size and the luminance below which a block is ignored.
 AUTOEXPOSURE_BLOCK = 16
@@ -245,7 +251,8 @@ class NetworkInput:
             for f in CANDIDATE_FEATURES:
                 if f in self.features:
                     sources = (self.finite[s] for s in DERIVED_FEATURES[f])
-                    self.transfers[f] = kinds[f](*sources)
+                    negatives = transform.get("transfer_negatives", "clamp")
+                    self.transfers[f] = kinds[f](*sources, negatives=negatives)
 
     def rows(self, top: int, bottom: int) -> np.ndarray:
         """Rows top … bottom−1, (bottom−top)×W×C float32."""

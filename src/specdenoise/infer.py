@@ -31,7 +31,12 @@ from onnxruntime.capi import onnxruntime_pybind11_state as ort_state
 
 from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE, DOWNSAMPLING
 from specdenoise.errors import SpecdenoiseError
-from specdenoise.features import NetworkInput, color_inverse, input_channels
+from specdenoise.features import (
+    TRANSFER_NEGATIVES,
+    NetworkInput,
+    color_inverse,
+    input_channels,
+)
 from specdenoise.oidn import QUALITIES
 from specdenoise.sanitize import sanitize
 
@@ -155,6 +160,9 @@ def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> No
         value = transform.get(key)
         if not isinstance(value, int | float) or not (0 < value < float("inf")):
             fail(f"transform {key}={value!r}; expected a finite number > 0")
+    negatives = transform.get("transfer_negatives", "clamp")
+    if negatives not in TRANSFER_NEGATIVES:
+        fail(f"transform transfer_negatives={negatives!r}; expected one of {TRANSFER_NEGATIVES}")
     guide = meta["guide"]
     if guide is not None and (
         not isinstance(guide, dict)

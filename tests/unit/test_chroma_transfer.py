@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -56,6 +57,51 @@ def test_scale_equivariant(k):
     out = chroma_transfer(noisy, oidn, albedo, normal)
     scaled = chroma_transfer(np.float32(k) * noisy, np.float32(k) * oidn, albedo, normal)
     np.testing.assert_allclose(scaled, np.float32(k) * out, rtol=1e-4, atol=1e-30)
+
+
+def reference_transfer(
+    noisy, oidn, albedo, normal, negatives, radius=7, sigma_s=5.0, sigma_r=0.5, sigma_a=0.3
+):
+    """The transfer's definition, pixel by pixel, in float64 with libm's exp."""
+    h, w = noisy.shape[:2]
+    color = noisy.astype(np.float64)
+    if negatives == "clamp":
+        color = np.maximum(color, 0.0)
+    guide = np.maximum(oidn, 0.0).astype(np.float64)
+    log = np.log(guide + 1e-3 * guide.mean())
+    aux = np.concatenate([albedo, normal], axis=-1).astype(np.float64)
+    luma, guide_luma = color @ LUMA_WEIGHTS, guide @ LUMA_WEIGHTS
+    out = guide.copy()
+    for y, x in itertools.product(range(h), range(w)):
+        ys = slice(max(0, y - radius), min(h, y + radius + 1))
+        xs = slice(max(0, x - radius), min(w, x + radius + 1))
+        yy, xx = np.mgrid[ys, xs]
+        exponent = ((yy - y) ** 2 + (xx - x) ** 2) / (2 * sigma_s**2)
+        exponent = exponent + np.sum((log[ys, xs] - log[y, x]) ** 2, -1) / (2 * sigma_r**2)
+        exponent = exponent + np.sum((aux[ys, xs] - aux[y, x]) ** 2, -1) / (2 * sigma_a**2)
+        weight = np.exp(-exponent)
+        denominator = np.sum(weight * luma[ys, xs])
+        if denominator > 0.25 * np.sum(weight * np.abs(luma[ys, xs])):
+            out[y, x] = (
+                np.sum(weight[..., None] * color[ys, xs], (0, 1)) / denominator * guide_luma[y, x]
+            )
+    return out
+
+
+@pytest.mark.parametrize("negatives", ["keep", "clamp"])
+def test_the_kernel_computes_the_definition(negatives):
+    """The compiled kernel (its own exp, float32 sums) against the definition in float64:
+    an albedo edge, negative noisy channels, black pixels, a border on every side,
+    range exponents from 0 to beyond the kernel's clamp at 87, and windows whose
+    negative samples cancel most of their light (they keep OIDN's color)."""
+    _, noisy, oidn, albedo, normal = flat_scene(19, 23, seed=4)
+    noisy[::5, ::3] *= -0.5
+    noisy[7:9, 4:6] = 0.0
+    noisy[12:, 18:] *= -0.8  # a corner of mostly negative light
+    oidn[2, 2] = 0.0  # log guide far below its neighbours: exponents clamp
+    expected = reference_transfer(noisy, oidn, albedo, normal, negatives)
+    out = chroma_transfer(noisy, oidn, albedo, normal, threads=2, negatives=negatives)
+    np.testing.assert_allclose(out, expected, rtol=2e-5, atol=1e-6 * float(expected.max()))
 
 
 def test_black_windows_keep_oidns_color_and_tiny_images_work():
