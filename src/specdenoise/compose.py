@@ -40,6 +40,7 @@ import numpy as np
 from specdenoise import color, exr
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.sanitize import MAX_ABS, sanitize
+from specdenoise.timing import add_timing_option, write_timing
 
 log = logging.getLogger(__name__)
 
@@ -141,6 +142,7 @@ def add_parser(sub) -> None:
         help="exposure of the display encoding (display domain only; default 1)",
     )
     p.add_argument("--out", required=True, help="output EXR path (R,G,B, linear)")
+    add_timing_option(p)
     p.set_defaults(func=run)
 
 
@@ -151,20 +153,15 @@ def run(args: argparse.Namespace) -> None:
     start = time.perf_counter()
     final = compose(srd, oidn, args.domain, args.exposure, sources=(args.srd, args.oidn))
     seconds = time.perf_counter() - start
-    srd_meta, oidn_meta = exr.read_metadata(args.srd), exr.read_metadata(args.oidn)
+    oidn_meta = exr.read_metadata(args.oidn)
     meta = {
         **{k: v for k, v in oidn_meta.items() if k in ("scene", "spp")},
         "method": "final",
         "compose_domain": args.domain,
         "compose_exposure": args.exposure,
-        "compose_seconds": seconds,
     }
-    if "denoise_seconds" in srd_meta and "denoise_seconds" in oidn_meta:
-        # The whole method's cost: both denoisers plus this step.
-        meta["denoise_seconds"] = (
-            float(srd_meta["denoise_seconds"]) + float(oidn_meta["denoise_seconds"]) + seconds
-        )
     exr.write_exr(args.out, exr.unstack(final, exr.COLOR), meta)
+    write_timing(args.timing, "compose", seconds, compose_seconds=seconds)
     log.info(
         "composed %s (Y) + %s (UV) in the %s domain in %.3f s -> %s",
         args.oidn,

@@ -32,6 +32,7 @@ from specdenoise.features import autoexposure, source_features
 from specdenoise.files import atomic_path, check_output_paths
 from specdenoise.oidn import QUALITIES, denoise_oidn, set_threads
 from specdenoise.sanitize import clamp_fireflies, sanitize
+from specdenoise.timing import add_timing_option, write_timing
 
 log = logging.getLogger(__name__)
 
@@ -264,6 +265,7 @@ def add_parser(sub) -> None:
         default=DEFAULT_OVERLAP,
         help=f"overlap of SRd tiles in pixels (default {DEFAULT_OVERLAP})",
     )
+    add_timing_option(p)
     p.set_defaults(func=run)
 
 
@@ -350,18 +352,15 @@ def run(args: argparse.Namespace) -> None:
         keep_fireflies=args.keep_fireflies,
         max_memory_mb=args.max_memory_mb,
     )
-    meta = {
-        "method": args.method,
-        "source": Path(args.color).name,
-        "denoise_seconds": sum(seconds.values()),
-        **seconds,
-    }
+    meta = {"method": args.method, "source": Path(args.color).name}
     if "oidn_seconds" in seconds:
         meta["oidn_quality"] = args.quality
     if args.method == "final":
         meta["compose_domain"] = args.domain
     attributes = exr.read_carried_attributes(args.color)
     write_outputs(args.out, out, meta, args.preview, exposure, attributes)
+    compute = sum(seconds.values())
+    write_timing(args.timing, f"denoise_{args.method}", compute, **seconds)
     peak = peak_resident_mb()
     if args.max_memory_mb and peak > args.max_memory_mb:
         log.warning(
@@ -370,4 +369,4 @@ def run(args: argparse.Namespace) -> None:
             peak,
             args.max_memory_mb,
         )
-    log.info("%s: %s in %.3f s -> %s", args.color, args.method, meta["denoise_seconds"], args.out)
+    log.info("%s: %s in %.3f s -> %s", args.color, args.method, compute, args.out)

@@ -32,6 +32,7 @@ from onnxruntime.capi import onnxruntime_pybind11_state as ort_state
 from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE, DOWNSAMPLING
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
+    CANDIDATE_FEATURES,
     TRANSFER_NEGATIVES,
     NetworkInput,
     color_inverse,
@@ -195,6 +196,12 @@ class SRd:
         self.features = tuple(parsed["features"])
         self.transform, self.architecture = parsed["transform"], parsed["architecture"]
         self.input_name = session.get_inputs()[0].name
+        if any(f in CANDIDATE_FEATURES for f in self.features):
+            # Compile (or load from numba's cache) the chroma transfer now: loading
+            # belongs to the model's set-up, not to the first frame's compute.
+            from specdenoise.chroma_transfer import warm_up
+
+            warm_up()
 
     def run_network(self, x: np.ndarray) -> np.ndarray:
         """Transformed h×w×C input → transformed h×w×3 output."""

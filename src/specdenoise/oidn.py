@@ -73,9 +73,9 @@ def denoise_oidn(
     ``albedo`` and ``normal`` (H×W×3, optional, normal only with albedo, as in
     OIDN) are the aux features; ``source`` names the input in warnings;
     ``max_memory_mb`` > 0 bounds OIDN's own scratch memory (it then denoises in
-    tiles; measured bit-identical to one pass). The seconds are the wall time of
-    input preparation and OIDN, including OIDN's one-time device setup but not
-    the Python import.
+    tiles; measured bit-identical to one pass). The seconds are the per-frame
+    compute: input preparation and the filter's execution, not the Python import,
+    OIDN's device creation or the filter's set-up (:mod:`specdenoise.timing`).
     """
     pyoidn = import_pyoidn()
 
@@ -91,8 +91,10 @@ def denoise_oidn(
         aux["albedo"] = np.clip(sanitize(albedo, f"{source} albedo")[0], 0.0, 1.0)
     if normal is not None:
         aux["normal"] = np.clip(sanitize(normal, f"{source} normal")[0], -1.0, 1.0)
-    out = run_filter(pyoidn, into_nonnegative_gamut(finite), aux, quality, max_memory_mb)
-    return out, time.perf_counter() - start
+    color = into_nonnegative_gamut(finite)
+    preparation = time.perf_counter() - start
+    out, execution = run_filter(pyoidn, color, aux, quality, max_memory_mb)
+    return out, preparation + execution
 
 
 _devices: dict = {}  # one committed CPU device per process, as pyoidn.denoise keeps
@@ -101,7 +103,8 @@ _devices: dict = {}  # one committed CPU device per process, as pyoidn.denoise k
 def run_filter(pyoidn, color: np.ndarray, aux: dict, quality: str, max_memory_mb: int):
     """OIDN's RT filter in HDR mode on contiguous float32 images; the filter (and its
     scratch memory) is released before returning. pyoidn's one-call ``denoise`` keeps
-    its filter for the process's life and takes no ``maxMemoryMB``."""
+    its filter for the process's life and takes no ``maxMemoryMB``. Returns the output
+    and the seconds of ``execute()`` alone."""
     if "cpu" not in _devices:
         device = pyoidn.Device()
         device.commit()
@@ -121,13 +124,15 @@ def run_filter(pyoidn, color: np.ndarray, aux: dict, quality: str, max_memory_mb
         if max_memory_mb > 0:
             flt.set_int("maxMemoryMB", int(max_memory_mb))
         flt.commit()
+        start = time.perf_counter()
         flt.execute()
+        execution = time.perf_counter() - start
         error = device.get_error()
     finally:
         flt.release()
     if error:
         raise SpecdenoiseError(f"OIDN failed: {error}")
-    return output
+    return output, execution
 
 
 def import_pyoidn():

@@ -28,6 +28,7 @@ import numpy as np
 from specdenoise import exr
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.scenes import get_scene
+from specdenoise.timing import add_timing_option, write_timing
 from specdenoise.variant import mitsuba
 from specdenoise.views import Camera
 
@@ -121,7 +122,10 @@ def render(
     sampler: str = "independent",
     variation: int = 0,
 ):
-    """Render and return ``(channels, seconds, variant)``; ``seconds`` excludes scene loading."""
+    """Render and return ``(channels, seconds, variant)``. ``seconds``: ``scene_load``
+    (building the scene), ``render`` (``mi.render`` and the read-back) and ``jit``, the
+    part of ``render`` that Dr.Jit spent compiling kernels (its kernel history's code
+    generation and backend times; near 0 when its kernel cache has them)."""
     if role not in ROLES:
         raise SpecdenoiseError(f"unknown render role {role!r}; expected one of {ROLES}")
     if sampler not in SAMPLERS:
@@ -137,10 +141,22 @@ def render(
 
     if threads > 0:
         dr.set_thread_count(threads)
-    scene = mi.load_dict(scene_dict)
     start = time.perf_counter()
-    image = np.array(mi.render(scene, spp=spp, seed=seed), dtype=np.float32)
-    seconds = time.perf_counter() - start
+    scene = mi.load_dict(scene_dict)
+    seconds = {"scene_load": time.perf_counter() - start}
+    dr.kernel_history()  # empties the history: only this render's kernels below
+    history_was_on = dr.flag(dr.JitFlag.KernelHistory)
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+    start = time.perf_counter()
+    try:
+        image = np.array(mi.render(scene, spp=spp, seed=seed), dtype=np.float32)
+        seconds["render"] = time.perf_counter() - start
+        kernels = dr.kernel_history()
+    finally:
+        dr.set_flag(dr.JitFlag.KernelHistory, history_was_on)
+    # Milliseconds, per kernel launch.
+    compiling = sum(k.get("codegen_time", 0.0) + k.get("backend_time", 0.0) for k in kernels)
+    seconds["jit"] = min(compiling / 1e3, seconds["render"])
     if role == "aux":
         channels = exr.unstack(image, exr.AUX)
     else:
@@ -200,6 +216,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--threads", type=int, default=0, help="render threads (0: all cores)")
     p.add_argument("--out", required=True, help="output EXR path")
+    add_timing_option(p)
     p.set_defaults(func=run)
 
 
@@ -221,7 +238,7 @@ def run(args: argparse.Namespace) -> None:
         args.variation,
     )
     # No timings in the header: the same config must give byte-identical files
-    # (run times are in the log and in Snakemake's benchmark TSVs).
+    # (run times are in the log, the --timing JSON and Snakemake's benchmark TSVs).
     meta = {
         "scene": args.scene,
         "role": args.role,
@@ -233,12 +250,15 @@ def run(args: argparse.Namespace) -> None:
     if args.variation:
         meta["variation"] = args.variation
     exr.write_exr(args.out, channels, meta)
+    write_timing(args.timing, "render", seconds["render"] - seconds["jit"], **seconds)
     log.info(
-        "%s %s %d spp in %.3f s (%s) -> %s",
+        "%s %s %d spp in %.3f s, of which JIT %.3f s; scene built in %.3f s (%s) -> %s",
         args.scene,
         args.role,
         args.spp,
-        seconds,
+        seconds["render"],
+        seconds["jit"],
+        seconds["scene_load"],
         variant,
         args.out,
     )

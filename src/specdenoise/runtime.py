@@ -1,22 +1,29 @@
 """Error against run time: the noisy render's convergence along the spp ladder, each
-denoised method as a point at its total time, and the equal-error speedup.
+denoised method as a point at its total time, and the equal-error speedup, on two
+bases side by side:
 
-Times are Snakemake's ``benchmark:`` measurements, never constants: the wall-clock
-``s`` column of each job's TSV. (Its ``cpu_time`` is sampled by Snakemake's polling
-and reads 0.00 for sub-second jobs, so it is not usable at our image sizes.) Wall time
-includes process start, imports and Mitsuba's JIT, as a user would wait for them.
+* **compute**: the per-frame compute seconds each job measured itself
+  (:mod:`specdenoise.timing`): sampling without scene build or JIT, OIDN's filter
+  without its set-up, SRd's features and network without the model load, the
+  composition. What a renderer with its scene and models loaded pays per frame: the
+  headline.
+* **wall**: Snakemake's ``benchmark:`` measurement of each job, the wall-clock ``s``
+  column of its TSV (its ``cpu_time`` is sampled by Snakemake's polling and reads 0.00
+  for sub-second jobs). It includes process start, imports, loading, Mitsuba's JIT and
+  file I/O: what this pipeline of processes waits for.
+
 Noisy and aux renders run on one thread, references on ``render.reference_threads``:
-their wall time is what it took, not core-seconds.
+their times are what it took, not core-seconds.
 
 A method's time is the sum of the jobs that made it, per view, averaged over views
 (the plan below lists them): e.g. Final = noisy input render + aux render + SRd + OIDN
 + composition. Its error is the mean of one metric (``relmse`` by default) over the
 same views.
 
-Equal-error speedup: the spp (and time) at which the noisy render would reach the
-method's error, interpolated piecewise-linearly in log–log space along the ladder;
-outside the ladder, extrapolated from the nearest rung with the least-squares log–log
-slope of the whole ladder, and flagged.
+Equal-error speedup: the spp (and time, on each basis) at which the noisy render would
+reach the method's error, interpolated piecewise-linearly in log–log space along the
+ladder; outside the ladder, extrapolated from the nearest rung with the least-squares
+log–log slope of the whole ladder, and flagged.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ import numpy as np
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.files import atomic_path, write_csv_atomic, write_text_atomic
 from specdenoise.metrics import NOISE_FLOOR, load_metrics, merge_views
+from specdenoise.timing import read_compute_seconds
 
 DENOISED = ("srd", "oidn", "final")
 LABELS = {"srd": "SRd", "oidn": "Intel (OIDN)", "final": "Final", "reference": "Reference"}
@@ -39,15 +47,23 @@ COLUMNS = (
     "method",
     "spp",
     "seconds",
+    "compute_seconds",
     "error_metric",
     "error",
     "equal_error_spp",
     "equal_error_seconds",
+    "equal_error_compute_seconds",
     "speedup_spp",
     "speedup_seconds",
+    "speedup_compute",
     "extrapolated",
     "note",
 )
+# The two time bases: (row key of a method's time, of its equal-error time, of the speedup).
+BASES = {
+    "compute": ("compute_seconds", "equal_error_compute_seconds", "speedup_compute"),
+    "wall": ("seconds", "equal_error_seconds", "speedup_seconds"),
+}
 
 
 def noisy_method(spp: int) -> str:
@@ -71,13 +87,11 @@ def read_benchmark_seconds(path: str) -> float:
     return float(np.mean(values))
 
 
-def method_seconds(times: dict[str, list[str]]) -> float:
-    """Mean over views of the summed job times of each view."""
+def method_seconds(times: dict[str, list[str]], read=read_benchmark_seconds) -> float:
+    """Mean over views of the summed job times of each view (``read``: one job's)."""
     if not times:
         raise SpecdenoiseError("runtime plan: a method lists no views")
-    return float(
-        np.mean([sum(read_benchmark_seconds(p) for p in paths) for paths in times.values()])
-    )
+    return float(np.mean([sum(read(p) for p in paths) for paths in times.values()]))
 
 
 def loglog_fit_slope(x: np.ndarray, y: np.ndarray) -> float:
@@ -134,31 +148,36 @@ def runtime_rows(
         return float(np.mean(values))
 
     base = {"scene": scene, "error_metric": metric}
-    times = plan["times"]
+    times, compute = plan["times"], plan["compute"]
+
+    def both_times(method):
+        return {
+            "seconds": method_seconds(times[method]),
+            "compute_seconds": method_seconds(compute[method], read_compute_seconds),
+        }
+
     ladder = sorted(plan["ladder"])
     rows = []
     for spp in ladder:
-        seconds = method_seconds(times[noisy_method(spp)])
         rows.append(
             {
                 **base,
                 "method": noisy_method(spp),
                 "spp": spp,
-                "seconds": seconds,
+                **both_times(noisy_method(spp)),
                 "error": mean_error(views, noisy_method(spp)),
                 "note": "",
             }
         )
     ladder_spp = [r["spp"] for r in rows]
     ladder_err = [r["error"] for r in rows]
-    ladder_sec = [r["seconds"] for r in rows]
     if "reference" in times and floor:
         rows.append(
             {
                 **base,
                 "method": "reference",
                 "spp": plan["reference_spp"],
-                "seconds": method_seconds(times["reference"]),
+                **both_times("reference"),
                 # The mean of two independent halves has ¼ of their mutual squared error.
                 # (A dual-reference metric has no halves to use here: its plain form.)
                 "error": mean_error(floor, NOISE_FLOOR, metric.removesuffix("_dual")) / 4.0,
@@ -169,9 +188,14 @@ def runtime_rows(
         if method not in times:
             continue
         error = mean_error(views, method)
-        seconds = method_seconds(times[method])
+        spent = both_times(method)
         spp_needed, extrapolated = equal_error(ladder_spp, ladder_err, error)
-        seconds_needed = interpolate_loglog(ladder_spp, ladder_sec, spp_needed)
+        equal = {}
+        for key, needed_key, speedup_key in BASES.values():
+            ladder_seconds = [r[key] for r in rows[: len(ladder)]]
+            needed = interpolate_loglog(ladder_spp, ladder_seconds, spp_needed)
+            equal[needed_key] = needed
+            equal[speedup_key] = needed / spent[key] if spent[key] > 0 else math.nan
         note = ""
         if len(ladder) < 2:
             note = "one-rung ladder: no convergence curve"
@@ -184,12 +208,11 @@ def runtime_rows(
                 **base,
                 "method": method,
                 "spp": plan["input_spp"],
-                "seconds": seconds,
+                **spent,
                 "error": error,
                 "equal_error_spp": spp_needed,
-                "equal_error_seconds": seconds_needed,
+                **equal,
                 "speedup_spp": spp_needed / plan["input_spp"],
-                "speedup_seconds": seconds_needed / seconds,
                 "extrapolated": extrapolated,
                 "note": note,
             }
@@ -205,95 +228,51 @@ def to_markdown(rows: list[dict]) -> str:
     lines = [
         f"# Error ({metric}) against run time",
         "",
-        "| method | spp | seconds | error | equal-error spp | equal-error s | speedup (spp) | speedup (time) | note |",
-        "|---|---|---|---|---|---|---|---|---|",
+        (
+            "| method | spp | error | compute s | equal-error compute s | speedup (compute) "
+            "| wall s | equal-error wall s | speedup (wall) | equal-error spp | speedup (spp) | note |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| {LABELS.get(r['method'], r['method'])} | {r['spp']} | {r['seconds']:.2f} | {r['error']:.3e} | "
-            f"{num(r.get('equal_error_spp'), '.0f')} | {num(r.get('equal_error_seconds'), '.2f')} | "
-            f"{num(r.get('speedup_spp'), '.2f')} | {num(r.get('speedup_seconds'), '.2f')} | {r['note']} |"
+            f"| {LABELS.get(r['method'], r['method'])} | {r['spp']} | {r['error']:.3e} | "
+            f"{r['compute_seconds']:.3f} | {num(r.get('equal_error_compute_seconds'), '.3f')} | "
+            f"{num(r.get('speedup_compute'), '.2f')} | "
+            f"{r['seconds']:.2f} | {num(r.get('equal_error_seconds'), '.2f')} | "
+            f"{num(r.get('speedup_seconds'), '.2f')} | "
+            f"{num(r.get('equal_error_spp'), '.0f')} | {num(r.get('speedup_spp'), '.2f')} | "
+            f"{r['note']} |"
         )
     lines += [
         "",
-        "Seconds: wall-clock `s` of the Snakemake benchmark TSVs, summed over the jobs that make a method",
-        "(Final = noisy input + aux + SRd + OIDN + composition), averaged over test views.",
+        "Compute s: the per-frame compute the jobs measured (sampling, OIDN's filter, SRd's",
+        "features and network, the composition; no process start, imports, loading, JIT or",
+        "file I/O). Wall s: wall-clock `s` of the Snakemake benchmark TSVs. Both summed over",
+        "the jobs that make a method (Final = noisy input + aux + SRd + OIDN + composition)",
+        "and averaged over test views; the noisy ladder is on the same basis.",
         "",
     ]
     return "\n".join(lines)
 
 
 def plot(rows: list[dict], scene: str, png: str, svg: str) -> None:
+    """Two panels, per-frame compute and job wall time, each with the ladder's curve."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import matplotlib.ticker
 
-    metric = rows[0]["error_metric"]
-    ladder = [r for r in rows if r["method"].startswith("noisy_")]
-    fig, ax = plt.subplots(figsize=(6, 4.2))
-    ax.plot(
-        [r["seconds"] for r in ladder],
-        [r["error"] for r in ladder],
-        "o-",
-        color="0.3",
-        label="noisy (spp ladder)",
-    )
-    for r in ladder:
-        ax.annotate(
-            f"{r['spp']} spp",
-            (r["seconds"], r["error"]),
-            textcoords="offset points",
-            xytext=(4, 4),
-            fontsize=8,
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+    for ax, (basis, keys) in zip(axes, BASES.items(), strict=True):
+        plot_basis(ax, rows, *keys)
+        ax.set_xlabel(
+            "per-frame compute seconds (render + denoise)"
+            if basis == "compute"
+            else "job wall-clock seconds (render + denoise)"
         )
-    markers = {
-        "reference": ("k", "*"),
-        "srd": ("tab:blue", "s"),
-        "oidn": ("tab:orange", "^"),
-        "final": ("tab:red", "D"),
-    }
-    for r in rows:
-        if r["method"] in markers:
-            c, m = markers[r["method"]]
-            ax.plot(
-                r["seconds"],
-                r["error"],
-                m,
-                color=c,
-                markersize=8,
-                linestyle="none",
-                label=LABELS[r["method"]],
-            )
-            if r["method"] == "final" and math.isfinite(r["equal_error_seconds"]):
-                ax.plot([r["seconds"], r["equal_error_seconds"]], [r["error"]] * 2, ":", color=c)
-                if r["extrapolated"]:  # the fitted-slope continuation of the ladder
-                    end = min(ladder, key=lambda p: abs(math.log(p["error"] / r["error"])))
-                    ax.plot(
-                        [end["seconds"], r["equal_error_seconds"]],
-                        [end["error"], r["error"]],
-                        "--",
-                        color="0.3",
-                    )
-                ax.plot(
-                    r["equal_error_seconds"],
-                    r["error"],
-                    "o",
-                    mfc="none",
-                    color=c,
-                    label=f"noisy at equal error (×{r['speedup_seconds']:.1f}{', extrapolated' if r['extrapolated'] else ''})",
-                )
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
-    ax.xaxis.set_minor_locator(matplotlib.ticker.LogLocator(subs=(2.0, 5.0)))
-    ax.xaxis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
-    ax.set_xlabel("wall-clock seconds (render + denoise)")
-    ax.set_ylabel(f"{metric} vs reference")
-    ax.set_title(f"{scene}: error against run time")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+        ax.set_title(f"{scene}: error against {basis} time")
+    axes[0].set_ylabel(f"{rows[0]['error_metric']} vs reference")
     fig.tight_layout()
     for path in (png, svg):
         with atomic_path(path) as tmp:
@@ -306,6 +285,67 @@ def plot(rows: list[dict], scene: str, png: str, svg: str) -> None:
     plt.close(fig)
 
 
+def plot_basis(ax, rows: list[dict], key: str, needed_key: str, speedup_key: str) -> None:
+    import matplotlib.ticker
+
+    ladder = [r for r in rows if r["method"].startswith("noisy_")]
+    ax.plot(
+        [r[key] for r in ladder],
+        [r["error"] for r in ladder],
+        "o-",
+        color="0.3",
+        label="noisy (spp ladder)",
+    )
+    for r in ladder:
+        ax.annotate(
+            f"{r['spp']} spp",
+            (r[key], r["error"]),
+            textcoords="offset points",
+            xytext=(4, 4),
+            fontsize=8,
+        )
+    markers = {
+        "reference": ("k", "*"),
+        "srd": ("tab:blue", "s"),
+        "oidn": ("tab:orange", "^"),
+        "final": ("tab:red", "D"),
+    }
+    for r in rows:
+        if r["method"] not in markers:
+            continue
+        c, m = markers[r["method"]]
+        ax.plot(
+            r[key],
+            r["error"],
+            m,
+            color=c,
+            markersize=8,
+            linestyle="none",
+            label=LABELS[r["method"]],
+        )
+        if r["method"] == "final" and math.isfinite(r[needed_key]):
+            ax.plot([r[key], r[needed_key]], [r["error"]] * 2, ":", color=c)
+            if r["extrapolated"]:  # the fitted-slope continuation of the ladder
+                end = min(ladder, key=lambda p: abs(math.log(p["error"] / r["error"])))
+                ax.plot([end[key], r[needed_key]], [end["error"], r["error"]], "--", color="0.3")
+            extrapolated = ", extrapolated" if r["extrapolated"] else ""
+            ax.plot(
+                r[needed_key],
+                r["error"],
+                "o",
+                mfc="none",
+                color=c,
+                label=f"noisy at equal error (×{r[speedup_key]:.1f}{extrapolated})",
+            )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+    ax.xaxis.set_minor_locator(matplotlib.ticker.LogLocator(subs=(2.0, 5.0)))
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+
+
 def add_parser(sub) -> None:
     p = sub.add_parser(
         "runtime", help="error against run time for one scene: table (CSV, MD) and plot (PNG, SVG)"
@@ -314,7 +354,8 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--plan",
         required=True,
-        help='JSON {"input_spp", "reference_spp", "ladder": [...], "times": {method: {view: [benchmark TSV, ...]}}}',
+        help='JSON {"input_spp", "reference_spp", "ladder": [...], "times": {method: {view:'
+        ' [benchmark TSV, ...]}}, "compute": {method: {view: [timing JSON, ...]}}}',
     )
     p.add_argument(
         "--metrics", nargs="+", required=True, help="metrics JSON of the scene's test views"
@@ -333,7 +374,7 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> None:
     try:
         plan = json.loads(args.plan)
-        plan["times"], plan["ladder"], plan["input_spp"]
+        plan["times"], plan["compute"], plan["ladder"], plan["input_spp"]
     except (ValueError, KeyError, TypeError) as exc:
         raise SpecdenoiseError(f"--plan: not a runtime plan ({exc})") from exc
     views = merge_views(load_metrics(args.metrics))
@@ -344,5 +385,7 @@ def run(args: argparse.Namespace) -> None:
     for r in rows:
         if r["method"] == "final":
             print(
-                f"{args.scene}: Final {r['seconds']:.2f} s, equal-error speedup ×{r['speedup_seconds']:.2f} (time), ×{r['speedup_spp']:.2f} (spp)"
+                f"{args.scene}: Final {r['compute_seconds']:.3f} s compute, {r['seconds']:.2f} s"
+                f" wall; equal-error speedup ×{r['speedup_compute']:.2f} (compute),"
+                f" ×{r['speedup_seconds']:.2f} (wall), ×{r['speedup_spp']:.2f} (spp)"
             )

@@ -334,9 +334,12 @@ def summary_markdown(
             continue
         flag = " (extrapolated beyond the spp ladder)" if row["extrapolated"] == "True" else ""
         lines.append(
-            f"- `{row['scene']}`: Final takes {float(row['seconds']):.2f} s; the noisy render needs "
-            f"≈{float(row['equal_error_spp']):.0f} spp / {float(row['equal_error_seconds']):.2f} s to match its "
-            f"{row['error_metric']} — equal-error speedup ×{float(row['speedup_seconds']):.2f} in time, "
+            f"- `{row['scene']}`: Final takes {float(row['compute_seconds']):.3f} s of per-frame "
+            f"compute ({float(row['seconds']):.2f} s of job wall time); the noisy render needs "
+            f"≈{float(row['equal_error_spp']):.0f} spp ({float(row['equal_error_compute_seconds']):.3f} s "
+            f"compute, {float(row['equal_error_seconds']):.2f} s wall) to match its "
+            f"{row['error_metric']} — equal-error speedup ×{float(row['speedup_compute']):.2f} in "
+            f"compute time, ×{float(row['speedup_seconds']):.2f} in wall time, "
             f"×{float(row['speedup_spp']):.2f} in spp{flag}."
         )
     lines.append("")

@@ -1,5 +1,6 @@
 """End to end: the smoke config through Snakemake, as a user runs it."""
 
+import csv
 import json
 import os
 import signal
@@ -247,6 +248,12 @@ def test_evaluation_outputs_and_report(smoke_run, repo, run_snakemake):
         evaluated = scene_cfg.get("usage") != "training"
         assert (results / "tables" / f"runtime_{scene}.csv").is_file() == evaluated
         assert (results / "plots" / f"error_vs_time_{scene}.png").is_file() == evaluated
+        if evaluated:
+            # Per-frame compute (the jobs' timing JSONs) is part of each job's wall time.
+            with open(results / "tables" / f"runtime_{scene}.csv", newline="") as f:
+                rows = {r["method"]: r for r in csv.DictReader(f)}
+            for method in ("noisy_4spp", "noisy_16spp", "oidn", "final"):
+                assert 0 < float(rows[method]["compute_seconds"]) < float(rows[method]["seconds"])
     assert (results / "summary.md").is_file()
     snakemake(run_snakemake, smoke_run, "--report", str(results / "report.html"))
     assert (results / "report.html").stat().st_size > 10_000

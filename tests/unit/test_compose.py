@@ -1,5 +1,6 @@
 """YUV composition: round trips, identities, Y from OIDN / chroma from SRd, extremes, CLI."""
 
+import json
 import logging
 
 import numpy as np
@@ -157,20 +158,21 @@ def test_bad_domain_and_exposure_are_refused():
         compose(x, x, "display", 0.0)
 
 
-def test_compose_cli_writes_composed_exr_with_metadata(tmp_path):
+def test_compose_cli_writes_composed_exr_with_metadata_and_a_timing_json(tmp_path):
     rng = np.random.default_rng(3)
     srd, oidn = rng.uniform(0, 2, (5, 7, 3)), rng.uniform(0, 2, (5, 7, 3))
-    exr.write_exr(tmp_path / "srd.exr", exr.unstack(srd, exr.COLOR), {"denoise_seconds": 0.5})
-    exr.write_exr(
-        tmp_path / "oidn.exr", exr.unstack(oidn, exr.COLOR), {"denoise_seconds": 0.25, "scene": "s"}
-    )
-    out = tmp_path / "final.exr"
+    exr.write_exr(tmp_path / "srd.exr", exr.unstack(srd, exr.COLOR), {})
+    exr.write_exr(tmp_path / "oidn.exr", exr.unstack(oidn, exr.COLOR), {"scene": "s"})
+    out, timing = tmp_path / "final.exr", tmp_path / "t" / "compose.json"
     argv = ["compose", "--srd", str(tmp_path / "srd.exr"), "--oidn", str(tmp_path / "oidn.exr")]
-    assert main([*argv, "--domain", "display", "--exposure", "2", "--out", str(out)]) == 0
+    argv += ["--domain", "display", "--exposure", "2", "--out", str(out), "--timing", str(timing)]
+    assert main(argv) == 0
     np.testing.assert_allclose(exr.read_rgb(out), compose(srd, oidn, "display", 2.0), atol=1e-6)
     meta = exr.read_metadata(out)
     assert meta["compose_domain"] == "display" and meta["scene"] == "s"
-    assert meta["denoise_seconds"] == pytest.approx(0.75 + meta["compose_seconds"])
+    assert not any("seconds" in key for key in meta)
+    recorded = json.loads(timing.read_text())
+    assert recorded["stage"] == "compose" and recorded["compute_seconds"] > 0
 
 
 def test_compose_cli_size_mismatch_exits_2_without_output(tmp_path, capsys):

@@ -1,5 +1,6 @@
 """``specdenoise denoise`` on EXRs written by hand with OpenEXR, as another renderer would."""
 
+import json
 import subprocess
 import sys
 
@@ -98,14 +99,17 @@ def test_final_takes_luminance_from_oidn_and_chroma_from_srd(tmp_path, untrained
     outs = {m: tmp_path / f"{m}.exr" for m in ("final", "srd", "oidn")}
     for method, out in outs.items():
         argv = ["denoise", "--color", str(src), "--model", str(untrained_srd), "--method", method]
+        argv += ["--timing", str(out.with_suffix(".json"))]
         assert main([*argv, "--domain", "linear", "--threads", "1", "--out", str(out)]) == 0
     final, srd, oidn = (colour.rgb_to_yuv(exr.read_rgb(outs[m])) for m in ("final", "srd", "oidn"))
     np.testing.assert_allclose(final[..., 0], oidn[..., 0], atol=1e-5)
     np.testing.assert_allclose(final[..., 1:], srd[..., 1:], atol=1e-5)
     meta = exr.read_metadata(outs["final"])
     assert meta["method"] == "final" and meta["compose_domain"] == "linear"
-    parts = meta["srd_seconds"] + meta["oidn_seconds"] + meta["compose_seconds"]
-    assert meta["denoise_seconds"] == pytest.approx(parts)
+    timing = json.loads(outs["final"].with_suffix(".json").read_text())
+    parts = timing["parts"]
+    assert set(parts) == {"srd_seconds", "oidn_seconds", "compose_seconds"}
+    assert timing["compute_seconds"] == pytest.approx(sum(parts.values()))
 
 
 def test_srd_method_matches_the_model_and_reads_aux_from_a_second_file(tmp_path, untrained_srd):

@@ -1,5 +1,6 @@
 """OIDN: the luminance-preserving gamut map, denoising, the CLI, the OptiX probe."""
 
+import json
 import logging
 import os
 
@@ -100,7 +101,7 @@ def test_oidn_argument_errors():
         denoise_oidn(x, normal=x)
 
 
-def test_denoise_cli_oidn_writes_exr_with_its_time_and_quality(tmp_path):
+def test_denoise_cli_oidn_writes_exr_with_its_quality_and_a_timing_json(tmp_path):
     _, noisy = noisy_constant(shape=(12, 20))
     src = tmp_path / "noisy.exr"
     exr.write_exr(src, exr.unstack(noisy, exr.COLOR), {"scene": "box", "spp": 64})
@@ -110,11 +111,16 @@ def test_denoise_cli_oidn_writes_exr_with_its_time_and_quality(tmp_path):
     exr.write_exr(aux, {**albedo, **normal, "Z": np.ones((12, 20))})
     out = tmp_path / "oidn.exr"
     argv = ["denoise", "--method", "oidn", "--color", str(src), "--aux", str(aux), "--oidn-aux"]
-    assert main([*argv, "--threads", "1", "--quality", "fast", "--out", str(out)]) == 0
+    timing = tmp_path / "oidn.json"
+    argv += ["--threads", "1", "--quality", "fast", "--out", str(out), "--timing", str(timing)]
+    assert main(argv) == 0
     meta = exr.read_metadata(out)
     assert meta["method"] == "oidn" and meta["oidn_quality"] == "fast"
-    assert meta["oidn_seconds"] > 0 and meta["denoise_seconds"] == meta["oidn_seconds"]
+    assert not any("seconds" in key for key in meta)  # the EXR stays byte-stable
     assert exr.read_rgb(out).shape == (12, 20, 3)
+    recorded = json.loads(timing.read_text())
+    assert recorded["stage"] == "denoise_oidn"
+    assert recorded["compute_seconds"] == recorded["parts"]["oidn_seconds"] > 0
 
 
 def test_optix_probe_answers_truthfully():

@@ -98,6 +98,8 @@ def _render_cli(out, seed):
         "noisy",
         "--out",
         str(out),
+        "--timing",
+        str(out.with_suffix(".json")),
     ]
     subprocess.run(cmd, check=True, capture_output=True)
     return out.read_bytes()
@@ -109,6 +111,13 @@ def test_same_seed_is_byte_identical_across_processes(tmp_path):
     _render_cli(tmp_path / "c.exr", 12)
     assert a == b
     assert exr.read_rgb(tmp_path / "a.exr").tolist() != exr.read_rgb(tmp_path / "c.exr").tolist()
+    # Timings go beside the render, split into the scene build, JIT and sampling.
+    timing = json.loads((tmp_path / "a.json").read_text())
+    parts = timing["parts"]
+    assert timing["stage"] == "render" and set(parts) == {"scene_load", "render", "jit"}
+    assert 0 <= parts["jit"] <= parts["render"]
+    assert timing["compute_seconds"] == pytest.approx(parts["render"] - parts["jit"])
+    assert parts["scene_load"] > 0 and timing["compute_seconds"] > 0
 
 
 def test_line_lamp_gives_real_color_noise():

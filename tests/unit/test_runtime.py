@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from specdenoise import runtime
 from specdenoise.__main__ import main
 from specdenoise.errors import SpecdenoiseError
+from specdenoise.timing import read_compute_seconds, write_timing
 
 HEADER = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
 
@@ -19,6 +20,27 @@ def tsv(path, seconds):
         HEADER + f"{seconds:.2f}\t0:00:00\t100.0\t200.0\t50.0\t60.0\t0.00\t0.00\t0.00\t0.00\n"
     )
     return str(path)
+
+
+def timing(benchmark_tsv, share):
+    """The timing JSON beside a benchmark TSV: compute = ``share`` of its wall seconds."""
+    path = benchmark_tsv.removesuffix(".tsv") + ".json"
+    compute = share * runtime.read_benchmark_seconds(benchmark_tsv)
+    write_timing(path, "test", compute)
+    return path
+
+
+def test_timing_files_are_checked(tmp_path):
+    good = tmp_path / "t.json"
+    write_timing(str(good), "render", 0.5, render=0.6, jit=0.1)
+    assert read_compute_seconds(str(good)) == 0.5
+    for name, text in (("broken.json", "{"), ("other.json", '{"seconds": 1}')):
+        (tmp_path / name).write_text(text)
+        with pytest.raises(SpecdenoiseError, match=name):
+            read_compute_seconds(str(tmp_path / name))
+    write_timing(str(tmp_path / "negative.json"), "render", -1.0)
+    with pytest.raises(SpecdenoiseError, match="negative.json.*finite number"):
+        read_compute_seconds(str(tmp_path / "negative.json"))
 
 
 def test_benchmark_reads_wall_seconds_not_cpu_time(tmp_path):
@@ -90,7 +112,18 @@ def test_runtime_cli_end_to_end(tmp_path):
     times["reference"] = {
         "v000": [tsv(b / "render_reference" / f"v000_{h}.tsv", 10.0) for h in "ab"]
     }
-    plan = {"input_spp": 16, "reference_spp": 256, "ladder": [4, 16], "times": times}
+    # Each job's compute: a tenth of a render's wall time, a fiftieth of a denoiser's.
+    compute = {
+        method: {v: [timing(p, 0.1 if "render" in p else 0.02) for p in ps] for v, ps in vs.items()}
+        for method, vs in times.items()
+    }
+    plan = {
+        "input_spp": 16,
+        "reference_spp": 256,
+        "ladder": [4, 16],
+        "times": times,
+        "compute": compute,
+    }
     files = [
         metrics_file(
             tmp_path / f"{v}.json",
@@ -132,6 +165,11 @@ def test_runtime_cli_end_to_end(tmp_path):
     assert float(final["speedup_spp"]) == pytest.approx(10.0)
     assert float(final["equal_error_seconds"]) == pytest.approx(40.0)  # time ∝ spp on this ladder
     assert float(final["speedup_seconds"]) == pytest.approx(40.0 / 7.5)
+    # Compute: 0.1 × (noisy 4.0 + aux 0.5) + 0.02 × (SRd 1.0 + OIDN 1.5 + compose 0.5);
+    # the ladder's compute is 0.1 s at 4 spp and ∝ spp.
+    assert float(final["compute_seconds"]) == pytest.approx(0.45 + 0.06)
+    assert float(final["equal_error_compute_seconds"]) == pytest.approx(4.0)
+    assert float(final["speedup_compute"]) == pytest.approx(4.0 / 0.51)
     assert final["extrapolated"] == "True" and "extrapolated" in final["note"]
     assert rows["oidn"]["extrapolated"] == "True"
     # The reference (mean of two halves) carries ¼ of the halves' mutual error; both halves' time.

@@ -24,6 +24,8 @@ shell.prefix(
 RESULTS = "results"
 LOGS = f"{RESULTS}/logs"
 BENCHMARKS = f"{RESULTS}/benchmarks"
+# Each job's per-frame compute seconds (specdenoise.timing), beside its benchmark TSV.
+TIMINGS = f"{RESULTS}/timings"
 
 
 # The interchange files, each path named once. Called with values (or **wildcards) they
@@ -473,9 +475,16 @@ def get_all_metrics(wildcards):
     }
 
 
+def timing_of(benchmark):
+    """The timing JSON of the job whose benchmark TSV this is (same relative path)."""
+    return TIMINGS + benchmark.removeprefix(BENCHMARKS).removesuffix(".tsv") + ".json"
+
+
 def runtime_plan(scene):
-    """The benchmark TSVs whose wall times add up to each method's time, per view:
-    {method: {view: [tsv, ...]}}. Final = noisy input + aux + SRd + OIDN + composition.
+    """The jobs whose times add up to each method's time, per view: their benchmark
+    TSVs (wall time) under ``times``, their timing JSONs (per-frame compute) under
+    ``compute``, each {method: {view: [file, ...]}}. Final = noisy input + aux + SRd +
+    OIDN + composition.
     """
 
     def bench(rule, view, **more):
@@ -509,18 +518,30 @@ def runtime_plan(scene):
         v: [bench(rules.render_reference, v, half=h) for h in "ab"]
         for v in test_views(scene)
     }
+    compute = {
+        method: {v: [timing_of(p) for p in paths] for v, paths in views.items()}
+        for method, views in times.items()
+    }
     return {
         "input_spp": spp_in,
         "reference_spp": reference_spp_of(scene),
         "ladder": spp_ladder_of(scene),
         "times": times,
+        "compute": compute,
     }
 
 
 def get_runtime_benchmarks(wildcards):
+    """The benchmark TSVs and timing JSONs that the scene's runtime table reads."""
     plan = runtime_plan(wildcards.scene)
     return sorted(
-        {p for views in plan["times"].values() for ps in views.values() for p in ps}
+        {
+            p
+            for key in ("times", "compute")
+            for views in plan[key].values()
+            for ps in views.values()
+            for p in ps
+        }
     )
 
 

@@ -7,7 +7,8 @@ rule denoise_oidn:
     input:
         unpack(get_oidn_inputs),
     output:
-        denoised(method="oidn"),
+        exr=denoised(method="oidn"),
+        timing=f"{TIMINGS}/denoise_oidn/{{scene}}/{{view}}.json",
     log:
         f"{LOGS}/denoise_oidn/{{scene}}/{{view}}.log",
     benchmark:
@@ -23,14 +24,16 @@ rule denoise_oidn:
         quality=config["denoise"]["oidn_quality"],
     shell:
         "specdenoise denoise --method oidn --color {input.noisy} {params.aux}"
-        " --quality {params.quality} --threads {threads} --out {output} > {log} 2>&1"
+        " --quality {params.quality} --threads {threads} --out {output.exr}"
+        " --timing {output.timing} > {log} 2>&1"
 
 
 rule denoise_srd:
     input:
         unpack(get_srd_denoise_inputs),
     output:
-        denoised(method="{model}"),
+        exr=denoised(method="{model}"),
+        timing=f"{TIMINGS}/denoise_srd/{{scene}}/{{view}}/{{model}}.json",
     log:
         f"{LOGS}/denoise_srd/{{scene}}/{{view}}/{{model}}.log",
     benchmark:
@@ -47,7 +50,8 @@ rule denoise_srd:
         inputs=srd_input_options,
     shell:
         "specdenoise denoise --method srd --model {input.model} --color {input.noisy} {params.inputs}"
-        " --out {output} --threads {threads} --tile {params.tile} --overlap {params.overlap}"
+        " --out {output.exr} --timing {output.timing} --threads {threads}"
+        " --tile {params.tile} --overlap {params.overlap}"
         " > {log} 2>&1"
 
 
@@ -56,7 +60,8 @@ rule compose:
         srd=denoised(method="srd"),
         oidn=denoised(method="oidn"),
     output:
-        denoised(method="final"),
+        exr=denoised(method="final"),
+        timing=f"{TIMINGS}/compose/{{scene}}/{{view}}.json",
     log:
         f"{LOGS}/compose/{{scene}}/{{view}}.log",
     benchmark:
@@ -72,7 +77,7 @@ rule compose:
         exposure=scene_exposure,
     shell:
         "specdenoise compose --srd {input.srd} --oidn {input.oidn} --domain {params.domain}"
-        " --exposure {params.exposure} --out {output} > {log} 2>&1"
+        " --exposure {params.exposure} --out {output.exr} --timing {output.timing} > {log} 2>&1"
 
 
 # Final of the poster's SRd design, for the tables.
@@ -81,7 +86,8 @@ use rule compose as compose_poster with:
         srd=denoised(method="srd_poster"),
         oidn=denoised(method="oidn"),
     output:
-        denoised(method="final_poster"),
+        exr=denoised(method="final_poster"),
+        timing=f"{TIMINGS}/compose_poster/{{scene}}/{{view}}.json",
     log:
         f"{LOGS}/compose_poster/{{scene}}/{{view}}.log",
     benchmark:

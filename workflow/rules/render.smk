@@ -4,7 +4,8 @@
 
 rule render_noisy:
     output:
-        noisy(),
+        exr=noisy(),
+        timing=f"{TIMINGS}/render_noisy/{{scene}}/{{view}}/{{spp}}.json",
     log:
         f"{LOGS}/render_noisy/{{scene}}/{{view}}/{{spp}}.log",
     benchmark:
@@ -29,13 +30,14 @@ rule render_noisy:
         "specdenoise render --role {params.role} --scene {wildcards.scene}"
         " --camera '{params.camera}' --width {params.width} --height {params.height}"
         " --spp {params.spp} --sampler {params.sampler} --seed {params.seed} {params.variation}"
-        " --threads {threads} --out {output} > {log} 2>&1"
+        " --threads {threads} --out {output.exr} --timing {output.timing} > {log} 2>&1"
 
 
 # Extra independent realizations of a training view: the same render, another seed.
 use rule render_noisy as render_noisy_realization with:
     output:
-        noisy(realization="{k}"),
+        exr=noisy(realization="{k}"),
+        timing=f"{TIMINGS}/render_noisy_realization/{{scene}}/{{view}}/{{spp}}_r{{k}}.json",
     log:
         f"{LOGS}/render_noisy_realization/{{scene}}/{{view}}/{{spp}}_r{{k}}.log",
     benchmark:
@@ -47,7 +49,8 @@ use rule render_noisy as render_noisy_realization with:
 # remove it (dual-reference estimates, specdenoise.metrics).
 use rule render_noisy as render_reference with:
     output:
-        reference(half="{half}"),
+        exr=reference(half="{half}"),
+        timing=f"{TIMINGS}/render_reference/{{scene}}/{{view}}/{{half}}.json",
     log:
         f"{LOGS}/render_reference/{{scene}}/{{view}}/{{half}}.log",
     benchmark:
@@ -87,7 +90,8 @@ rule reference_mean:
 
 use rule render_noisy as render_aux with:
     output:
-        aux(),
+        exr=aux(),
+        timing=f"{TIMINGS}/render_aux/{{scene}}/{{view}}.json",
     log:
         f"{LOGS}/render_aux/{{scene}}/{{view}}.log",
     benchmark:
