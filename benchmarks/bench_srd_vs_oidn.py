@@ -153,7 +153,7 @@ def main() -> None:
             args.runs,
         )
         print(
-            f"chroma transfer (numpy, 1 thread; part of every SRd time below): "
+            f"chroma transfer (numba kernel, 1 thread; part of every SRd time below): "
             f"{ct / mp:.3f} s/MP  (transfer/OIDN = {ct / oidn:.2f})"
         )
 

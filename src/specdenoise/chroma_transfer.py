@@ -120,8 +120,13 @@ class ChromaTransfer:
         def planes(*arrays):
             # Channel-first planes of the band and its halo: every tap of the kernel is
             # then a pass over contiguous rows.
-            a = np.concatenate([np.asarray(x[lo:hi], np.float32) for x in arrays], axis=-1)
-            return np.ascontiguousarray(a.transpose(2, 0, 1))
+            bands = [np.asarray(x[lo:hi], np.float32) for x in arrays]
+            out = np.empty((sum(b.shape[2] for b in bands), hi - lo, bands[0].shape[1]), np.float32)
+            first = 0
+            for band in bands:
+                _channel_first(np.ascontiguousarray(band), out[first : first + band.shape[2]])
+                first += band.shape[2]
+            return out
 
         out = np.empty((bottom - top, self.noisy.shape[1], 3), np.float32)
         numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
@@ -139,6 +144,16 @@ class ChromaTransfer:
             out,
         )
         return out
+
+
+@numba.njit(parallel=True, cache=True, nogil=True, boundscheck=False)
+def _channel_first(image, out):
+    """H×W×C ``image`` into C×H×W ``out``, rows in parallel (numpy's transposed copy is
+    one thread and cost half as much as the transfer itself)."""
+    for y in numba.prange(image.shape[0]):
+        for c in range(image.shape[2]):
+            for x in range(image.shape[1]):
+                out[c, y, x] = image[y, x, c]
 
 
 @numba.extending.intrinsic
