@@ -18,8 +18,10 @@ Two domains, chosen by ``denoise.compose_domain``:
   −10 weigh 64× more than +10). Every finite value, 1e6 included, round-trips;
   on [0, 1] the encoding equals ``color.tonemap``.
 
-Default ``display``, chosen by measurement (``docs/decisions.md``): in linear YUV,
-U and V scale with intensity, so SRd's chroma on OIDN's luminance changes saturation.
+Default ``linear``, chosen by measurement (``docs/decisions.md``, "Composition domain"):
+with the gated SRd, whose luminance is close to OIDN's, linear YUV is better in display
+MSE too, and the display domain's log shoulder turned saturated chroma on bright
+pixels into linear outliers (a lamp pixel of OIDN 4.7, SRd 10.5 came out 101).
 
 Negative RGB after recombination is kept, not clamped: the renders themselves
 hold out-of-gamut values (lamp scene: 3–5% of the channel values at 64 spp,
@@ -45,7 +47,7 @@ from specdenoise.timing import add_timing_option, write_timing
 log = logging.getLogger(__name__)
 
 DOMAINS = ("linear", "display")
-DEFAULT_DOMAIN = "display"
+DEFAULT_DOMAIN = "linear"
 
 # sRGB OETF: linear toe below TOE, power segment up to 1, then our log shoulder.
 TOE = 0.0031308

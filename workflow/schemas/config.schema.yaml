@@ -203,8 +203,8 @@ properties:
       compose_domain:
         type: string
         enum: [linear, display]
-        default: display
-        description: "YUV of display-encoded values (the scene's exposure + sRGB OETF, with an invertible log shoulder above 1 and mirrored negatives), decoded back to linear; or of the linear HDR values. display won on validation views (see specdenoise.compose)."
+        default: linear
+        description: "YUV of the linear HDR values; or of display-encoded values (the scene's exposure + sRGB OETF, with an invertible log shoulder above 1 and mirrored negatives), decoded back to linear. linear won on validation views and unseen rooms with the gated SRd (docs/decisions.md, Composition domain)."
   evaluate:
     # Section owned by the evaluation stage (workflow/rules/evaluate.smk).
     type: object
