@@ -12,8 +12,3 @@ rerun-incomplete: true
 # Print each job's shell command, and the logs of failed jobs.
 printshellcmds: true
 show-failed-logs: true
-
-# The gated SRd's training is the run's critical path: render its training views
-# first, so that it starts after a few minutes and the test views' ladders and
-# references fill the cores around it (measured: docs/decisions.md, "Run budget").
-prioritize: results/models/srd/model.pt
