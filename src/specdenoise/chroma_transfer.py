@@ -12,6 +12,12 @@ is wrong where chroma changes inside a window of equal albedo, normal and OIDN
 color (colored shadows, caustics, interference fringes): SRd's ``gate`` head learns
 per pixel how much of it to take (docs/decisions.md, "SRd design: gated chroma
 transfer").
+
+The noisy color's negative channels (out-of-gamut spectral samples) are summed as they
+are: the mean of signed samples is unbiased, while clamping each pixel first biased
+every window's chroma (``negatives="clamp"`` keeps that for models trained with it).
+The 225-tap loop is one compiled numba kernel, cached beside this file
+(docs/decisions.md, "Chroma transfer: a compiled kernel").
 """
 
 from __future__ import annotations
