@@ -196,15 +196,20 @@ def test_final_has_oidn_luminance_and_srd_chroma_on_real_renders(smoke_run, repo
     for final in finals:
         scene = final.parent.parent.name
         exposure = cfg["scenes"][scene].get("exposure", 1.0)
-        images = {m: exr.read_rgb(final.parent / f"{m}.exr") for m in ("final", "oidn", "srd")}
+        names = ("final", "final_poster", "oidn", "srd", "srd_poster")
+        images = {m: exr.read_rgb(final.parent / f"{m}.exr") for m in names}
         if domain == "display":
             images = {m: display_encode(im, exposure) for m, im in images.items()}
         yuv = {m: color.rgb_to_yuv(im) for m, im in images.items()}
-        np.testing.assert_allclose(yuv["final"][..., 0], yuv["oidn"][..., 0], atol=1e-4)
-        np.testing.assert_allclose(yuv["final"][..., 1:], yuv["srd"][..., 1:], atol=1e-4)
-        # and it is not trivially one of its inputs
-        assert not np.allclose(images["final"], images["oidn"], atol=1e-3)
-        assert not np.allclose(images["final"], images["srd"], atol=1e-3)
+        for composed, srd in (("final", "srd"), ("final_poster", "srd_poster")):
+            np.testing.assert_allclose(yuv[composed][..., 0], yuv["oidn"][..., 0], atol=1e-4)
+            np.testing.assert_allclose(yuv[composed][..., 1:], yuv[srd][..., 1:], atol=1e-4)
+            # and it is not trivially OIDN's image
+            assert not np.allclose(images[composed], images["oidn"], atol=1e-3)
+        # The poster's SRd predicts its own luminance, so its Final is not its SRd either.
+        # (The gated SRd's output has OIDN's luminance by construction: there Final is
+        # its SRd up to rounding in the linear domain.)
+        assert not np.allclose(images["final_poster"], images["srd_poster"], atol=1e-3)
 
 
 @settings(
