@@ -266,8 +266,8 @@ class WideChromaTransfer:
 
     def __init__(self, noisy, oidn, albedo, normal, **settings):
         self.height, self.width = noisy.shape[:2]
-        # Binned before the transfer clamps negative channels: a mean of four pixels has
-        # fewer of them, and clamping single noisy pixels biases their mean.
+        # Binned before the transfer (which clamps negative channels in "clamp" mode): a
+        # mean of four pixels has fewer of them, and clamping single pixels biases it.
         self.binned = [bin_2x2(a) for a in (noisy, oidn, albedo, normal)]
         self.settings = settings
         self.chromaticity = None  # of the binned transfer, made by the first rows() call

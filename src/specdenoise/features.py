@@ -85,6 +85,13 @@ COLOR_MAX = MAX_ABS
 # which biases a window's mean chroma. A model's transform says which; models without
 # the key were trained with "clamp".
 TRANSFER_NEGATIVES = ("keep", "clamp")
+
+
+def transfer_negatives(transform: dict) -> str:
+    """What a model's chroma transfer does with negative channels (absent: "clamp")."""
+    return transform.get("transfer_negatives", "clamp")
+
+
 DEFAULT_TRANSFORM = {
     "color": "signed_log1p",
     "exposure": 1.0,
@@ -251,7 +258,7 @@ class NetworkInput:
             for f in CANDIDATE_FEATURES:
                 if f in self.features:
                     sources = (self.finite[s] for s in DERIVED_FEATURES[f])
-                    negatives = transform.get("transfer_negatives", "clamp")
+                    negatives = transfer_negatives(transform)
                     self.transfers[f] = kinds[f](*sources, negatives=negatives)
 
     def rows(self, top: int, bottom: int) -> np.ndarray:

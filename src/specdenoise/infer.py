@@ -37,6 +37,7 @@ from specdenoise.features import (
     NetworkInput,
     color_inverse,
     input_channels,
+    transfer_negatives,
 )
 from specdenoise.oidn import QUALITIES
 from specdenoise.sanitize import sanitize
@@ -161,7 +162,7 @@ def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> No
         value = transform.get(key)
         if not isinstance(value, int | float) or not (0 < value < float("inf")):
             fail(f"transform {key}={value!r}; expected a finite number > 0")
-    negatives = transform.get("transfer_negatives", "clamp")
+    negatives = transfer_negatives(transform)
     if negatives not in TRANSFER_NEGATIVES:
         fail(f"transform transfer_negatives={negatives!r}; expected one of {TRANSFER_NEGATIVES}")
     guide = meta["guide"]
