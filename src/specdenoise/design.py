@@ -37,6 +37,7 @@ DESIGNS = {
         "loss": {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 0.0},
         "lr": 1e-3,
         "widths": list(ENCODER_CHANNELS),
+        "space_to_depth": 1,
     },
     # OIDN's output as an extra input, an unbounded correction to it as output, and the
     # loss on the chroma that Final keeps. It learned per-scene color shifts that hurt
@@ -48,6 +49,7 @@ DESIGNS = {
         # At 1e-3 it diverged at the one-cycle peak, with or without clipping.
         "lr": 3e-4,
         "widths": list(ENCODER_CHANNELS),
+        "space_to_depth": 1,
     },
     # Chosen on validation views and unseen rooms (docs/decisions.md): a per-pixel choice
     # between OIDN's output and the edge-aware chroma transfer of the noisy render
@@ -58,12 +60,16 @@ DESIGNS = {
         "loss": {"ms_ssim": 0.8, "l1": 0.2, "chroma_l1": 4.0},
         "lr": 3e-4,
         "widths": [16, 24, 32, 48, 64],
+        "space_to_depth": 1,
     },
 }
 # The gated design with a second candidate: the transfer over a window twice as wide, at
 # half resolution (specdenoise.chroma_transfer.WideChromaTransfer). Measured, not the
 # default: it lost on 9 of 12 unseen rooms (docs/decisions.md).
 DESIGNS["gated_wide"] = {**DESIGNS["gated"], "features": list(GATED_WIDE_FEATURES)}
+# The gated design with its U-Net at half resolution (specdenoise.model, space_to_depth):
+# the blend weights come per 2×2 block, the network costs ≈ ¼ per pixel.
+DESIGNS["gated_half"] = {**DESIGNS["gated"], "space_to_depth": 2}
 # The schema's defaults (workflow/schemas/config.schema.yaml, section ``train``);
 # tests/unit/test_train.py checks that the two agree.
 DEFAULTS = {
@@ -90,7 +96,7 @@ TRAINING_KEYS = (
     "loss",
 )
 # The config keys a design sets; the config may override each.
-DESIGN_KEYS = ("features", "head", "loss", "lr", "widths")
+DESIGN_KEYS = ("features", "head", "loss", "lr", "widths", "space_to_depth")
 
 
 def resolve_design(train_cfg: dict) -> dict:

@@ -22,6 +22,12 @@ LeakyReLU, 2×2 max-pool, nearest ×2 upsampling and skip concatenation. Four po
 need H and W divisible by 16: the forward pass pads (replicate) and crops back, so
 any size works, 1×1 included. Built from tiny export-friendly helpers, as OIDN's
 training code is: every op maps to one ONNX op at opset 17.
+
+``space_to_depth`` f > 1 runs the whole U-Net at 1/f resolution: the input's f×f
+blocks become channels (pixel-unshuffle) and the last convolution's f² outputs per
+block become the block's pixels (pixel-shuffle). The heads still blend the
+full-resolution guide and candidates, so only the blend weights come from the coarse
+grid; the network costs ≈ 1/f² per pixel.
 """
 
 from __future__ import annotations
@@ -80,6 +86,7 @@ class UNet(nn.Module):
         guide_offset: int | None = None,
         widths: tuple[int, ...] = ENCODER_CHANNELS,
         candidate_offsets: tuple[int, ...] = (),
+        space_to_depth: int = 1,
     ):
         super().__init__()
         if head not in HEADS:
@@ -103,12 +110,15 @@ class UNet(nn.Module):
             raise SpecdenoiseError(
                 f"the gate head needs its candidates' 3 channels each (candidate_offsets={list(candidate_offsets)})"
             )
+        if int(space_to_depth) != space_to_depth or space_to_depth < 1:
+            raise SpecdenoiseError(f"space_to_depth must be a positive integer, got {space_to_depth}")
         if len(widths) != len(ENCODER_CHANNELS):
             raise SpecdenoiseError(f"widths must list {len(ENCODER_CHANNELS)} levels, got {widths}")
         self.head, self.kernel_size, self.guide_offset = head, kernel_size, guide_offset
         self.candidate_offsets = candidate_offsets
+        self.space_to_depth = f = int(space_to_depth)
         c0, c1, c2, c3, c4 = widths
-        self.enc0 = nn.Sequential(Conv(in_channels, c0), Conv(c0, c0))
+        self.enc0 = nn.Sequential(Conv(in_channels * f * f, c0), Conv(c0, c0))
         self.enc1 = nn.Sequential(Conv(c0, c1), Conv(c1, c1))
         self.enc2 = nn.Sequential(Conv(c1, c2), Conv(c2, c2))
         self.enc3 = nn.Sequential(Conv(c2, c3), Conv(c3, c3))
@@ -120,7 +130,7 @@ class UNet(nn.Module):
         out_channels = {"kpcn": kernel_size * kernel_size, "gate": len(candidate_offsets)}.get(
             head, 3
         )
-        self.output = nn.Conv2d(c0, out_channels, 3, padding=1)
+        self.output = nn.Conv2d(c0, out_channels * f * f, 3, padding=1)
         if head in ("residual", "gate"):
             nn.init.zeros_(self.output.weight)
             nn.init.zeros_(self.output.bias)
@@ -129,9 +139,11 @@ class UNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h, w = x.shape[-2:]
-        # Pad up to a multiple of 16 (replicate works even for a 1×1 image), crop at the end.
-        x = F.pad(x, (0, (-w) % DOWNSAMPLING, 0, (-h) % DOWNSAMPLING), mode="replicate")
-        s0 = self.enc0(x)
+        # Pad up to a multiple of 16·f (replicate works even for a 1×1 image), crop at the end.
+        f = self.space_to_depth
+        multiple = DOWNSAMPLING * f
+        x = F.pad(x, (0, (-w) % multiple, 0, (-h) % multiple), mode="replicate")
+        s0 = self.enc0(F.pixel_unshuffle(x, f) if f > 1 else x)
         s1 = self.enc1(pool(s0))
         s2 = self.enc2(pool(s1))
         s3 = self.enc3(pool(s2))
@@ -141,6 +153,8 @@ class UNet(nn.Module):
         y = self.dec1(concat(upsample(y), s1))
         y = self.dec0(concat(upsample(y), s0))
         y = self.output(y)
+        if f > 1:
+            y = F.pixel_shuffle(y, f)
         if self.head == "kpcn":
             y = apply_kernels(x[:, :3], torch.softmax(y, dim=1), self.kernel_size)
         elif self.head == "residual":
@@ -168,6 +182,7 @@ def build_model(architecture: dict) -> UNet:
         architecture.get("guide_offset"),
         tuple(architecture.get("widths", ENCODER_CHANNELS)),
         candidate_offsets(architecture),
+        architecture.get("space_to_depth", 1),
     )
 
 

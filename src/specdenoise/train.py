@@ -146,6 +146,9 @@ def run_config(train_cfg: dict, seed: int, spp: int, realizations: int, views: l
         "kernel_size": cfg["kernel_size"],
         "widths": [int(w) for w in cfg["widths"]],
     }
+    # Recorded only where it is not 1, so that full-resolution models keep their record.
+    if cfg["space_to_depth"] != 1:
+        architecture["space_to_depth"] = int(cfg["space_to_depth"])
     if cfg["head"] in ("residual", "gate"):
         architecture["guide_offset"] = channel_offset(features, "oidn")
     if cfg["head"] == "gate":

@@ -89,11 +89,12 @@ def test_an_untrained_guided_model_returns_its_guide(tmp_path):
     np.testing.assert_allclose(model.denoise(inputs), inputs["oidn"], rtol=1e-5, atol=1e-7)
 
 
-def test_a_gated_model_stays_between_oidn_and_the_chroma_transfer(tmp_path):
+@pytest.mark.parametrize("design", ["gated", "gated_half"])
+def test_a_gated_model_stays_between_oidn_and_the_chroma_transfer(tmp_path, design):
     from specdenoise.chroma_transfer import chroma_transfer
     from specdenoise.features import color_forward, input_scale
 
-    folder = make_model_dir(tmp_path, design="gated")
+    folder = make_model_dir(tmp_path, design=design)
     # Random decoder weights, not the zero start: whatever the network says, the output
     # is a per-pixel blend of the two estimates in the network's (log) domain.
     state = torch.load(folder / "model.pt", weights_only=True)

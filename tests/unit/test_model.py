@@ -9,9 +9,10 @@ from specdenoise.model import UNet, apply_kernels
 
 @pytest.mark.parametrize("head", ["direct", "kpcn"])
 @pytest.mark.parametrize("size", [(1, 1), (17, 33), (16, 16), (5, 40)])
-def test_output_has_input_size(head, size):
+@pytest.mark.parametrize("space_to_depth", [1, 2])
+def test_output_has_input_size(head, size, space_to_depth):
     torch.manual_seed(0)
-    model = UNet(10, head).eval()
+    model = UNet(10, head, space_to_depth=space_to_depth).eval()
     with torch.no_grad():
         y = model(torch.rand(2, 10, *size))
     assert y.shape == (2, 3, *size)
@@ -65,6 +66,8 @@ def test_bad_architecture_is_refused():
         UNet(10, "kpcn", kernel_size=4)
     with pytest.raises(SpecdenoiseError):
         UNet(2)
+    with pytest.raises(SpecdenoiseError):
+        UNet(10, space_to_depth=0)
 
 
 def test_a_gate_over_two_candidates_stays_in_their_convex_hull():
@@ -83,3 +86,36 @@ def test_a_gate_over_two_candidates_stays_in_their_convex_hull():
     assert not torch.allclose(y, start)
     with pytest.raises(SpecdenoiseError):
         UNet(12, "gate", guide_offset=3, candidate_offsets=(6, 10))  # beyond the input
+
+
+def test_a_half_resolution_gate_weighs_each_pixel_and_costs_a_quarter():
+    torch.manual_seed(0)
+    kwargs = {"guide_offset": 3, "candidate_offsets": (6,), "widths": (16, 24, 32, 48, 64)}
+    full, half = UNet(9, "gate", **kwargs), UNet(9, "gate", space_to_depth=2, **kwargs)
+    x = torch.rand(1, 9, 18, 30)  # not a multiple of 32: padded and cropped
+    with torch.no_grad():
+        start = x[:, 3:6] + torch.sigmoid(torch.tensor(-3.0)) * (x[:, 6:9] - x[:, 3:6])
+        torch.testing.assert_close(half(x), start)
+        torch.nn.init.normal_(half.output.weight, std=3.0)
+        y = half(x)
+    t = (y - x[:, 3:6]) / (x[:, 6:9] - x[:, 3:6])
+    assert (t > -1e-4).all() and (t < 1 + 1e-4).all()
+    # pixel-shuffle: the four pixels of a 2×2 block get weights of their own
+    block = t[0, 0, :2, :2]
+    assert block.max() - block.min() > 1e-3
+    # the convolutions after the first see a quarter of the pixels: count their MACs
+    def macs(model, size):
+        total = 0
+
+        def hook(module, inputs, output):
+            nonlocal total
+            total += output.numel() * module.in_channels * module.kernel_size[0] ** 2
+
+        handles = [m.register_forward_hook(hook) for m in model.modules() if isinstance(m, torch.nn.Conv2d)]
+        with torch.no_grad():
+            model(torch.rand(1, 9, size, size))
+        for h in handles:
+            h.remove()
+        return total
+
+    assert macs(half, 64) < 0.4 * macs(full, 64)

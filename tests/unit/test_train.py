@@ -223,6 +223,13 @@ def test_kpcn_head_and_reduced_features_train(views, tmp_path):
     assert summary["architecture"]["in_channels"] == 4 and summary["architecture"]["head"] == "kpcn"
 
 
+def test_the_half_resolution_design_trains_and_records_its_factor(views, tmp_path):
+    summary = run(views, tmp_path, cfg={**CONFIG, "design": "gated_half", "epochs": 1})
+    assert summary["architecture"]["space_to_depth"] == 2
+    model, _ = load_trained(tmp_path)
+    assert model.space_to_depth == 2 and model.enc0[0][0].in_channels == 4 * 16
+
+
 def test_bad_inputs_are_named(views, tmp_path):
     with pytest.raises(SpecdenoiseError, match="smaller than train.crop"):
         run(views, tmp_path / "a", cfg={**CONFIG, "crop": 48})

@@ -131,9 +131,9 @@ properties:
     properties:
       design:
         type: string
-        enum: [gated, gated_wide, guided, poster]
+        enum: [gated, gated_half, gated_wide, guided, poster]
         default: gated
-        description: "SRd's design (specdenoise.design). gated (chosen on validation views and unseen rooms): a per-pixel blend of OIDN's output and the noisy render's edge-aware chroma transfer, loss with a chroma term; gated_wide: the same with a second candidate, the transfer over a window twice as wide; guided: also fed OIDN's output, predicts an unbounded correction to it; poster: the published design (noisy color + albedo + normal + depth, full RGB out, 0.8·(1−MS-SSIM)+0.2·L1). features, head, loss, lr and widths override parts of it."
+        description: "SRd's design (specdenoise.design). gated (chosen on validation views and unseen rooms): a per-pixel blend of OIDN's output and the noisy render's edge-aware chroma transfer, loss with a chroma term; gated_half: the same with the U-Net at half resolution (space_to_depth 2); gated_wide: the same with a second candidate, the transfer over a window twice as wide; guided: also fed OIDN's output, predicts an unbounded correction to it; poster: the published design (noisy color + albedo + normal + depth, full RGB out, 0.8·(1−MS-SSIM)+0.2·L1). features, head, loss, lr, widths and space_to_depth override parts of it."
       poster_baseline:
         type: boolean
         default: true
@@ -164,6 +164,7 @@ properties:
         minItems: 5
         maxItems: 5
         description: "Channels of the U-Net's five encoder levels (default: the design's; the poster's are 32, 43, 57, 76, 101)."
+      space_to_depth: {type: integer, minimum: 1, description: "The U-Net runs at 1/f resolution on f×f blocks of the input (pixel-unshuffle; default: the design's, 2 for gated_half, else 1)."}
       kernel_size: {type: integer, minimum: 1, default: 5, description: Side of the kpcn head's per-pixel kernels (odd).}
       epochs: {type: integer, minimum: 1, default: 35, description: "Training epochs of the configured design (validation and a checkpoint after each). Default 35 × 110 steps: with the poster's 14 (poster_epochs), both models train side by side in about 13 minutes on 2 cores."}
       steps_per_epoch: {type: integer, minimum: 1, default: 110, description: "Optimizer steps per epoch."}
