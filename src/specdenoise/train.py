@@ -50,6 +50,8 @@ log = logging.getLogger(__name__)
 MS_SSIM_WEIGHTS = (0.0448, 0.2856, 0.3001, 0.2363, 0.1333)
 # Transformed colors of ordinary content lie in about [0, 2.5] (log1p of 0…10).
 SSIM_DATA_RANGE = 1.0
+# chroma_l2's ε, in the network's linear units (autoexposure puts the key at 0.18).
+CHROMA_L2_EPSILON = 0.01
 
 
 def ms_ssim_settings(crop: int) -> tuple[int, list[float]]:
@@ -116,6 +118,29 @@ def chroma(x: torch.Tensor) -> torch.Tensor:
     return torch.einsum("cr,nrhw->nchw", uv, x)
 
 
+def chroma_l2(output: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Squared error of linear U,V over the output's own luminance (+ ε), the denominator
+    held constant.
+
+    Linear and squared, so its expectation against a noisy training reference is the
+    error against the clean one plus the reference's variance: the minimizer does not
+    move with the references' noise (the L1 and MS-SSIM terms' does; Lehtinen et al.
+    2018). The weight 1/(Y + ε) below the key's white: sRGB's ≈ 1/2.2 power makes a
+    squared display error ≈ Δ²·Y^−1.09, as the display-referred tables weigh pixels;
+    times 1/(1 + Y)², log1p's slope squared, so that highlights (which the display
+    clips) do not dominate it.
+    """
+
+    def linear(y):
+        return torch.sign(y) * torch.expm1(torch.abs(y))
+
+    out, tgt = linear(output), linear(target)
+    luma = torch.einsum("r,nrhw->nhw", torch.as_tensor(RGB_TO_YUV[0], dtype=out.dtype), out)
+    y = luma.detach().abs().unsqueeze(1)
+    weight = 1.0 / ((y + CHROMA_L2_EPSILON) * (1.0 + y) ** 2)
+    return torch.mean(weight * (chroma(out) - chroma(tgt)) ** 2)
+
+
 def srd_loss(
     output: torch.Tensor,
     target: torch.Tensor,
@@ -124,8 +149,9 @@ def srd_loss(
     loss_weights: dict[str, float],
 ) -> torch.Tensor:
     """``ms_ssim``·(1 − MS-SSIM) + ``l1``·L1 + ``chroma_l1``·L1 of U,V, all in the
-    transformed color space. The poster's loss is 0.8 / 0.2 / 0; the chroma term
-    weighs what Final keeps of SRd (its U, V)."""
+    transformed color space, + ``chroma_l2``·:func:`chroma_l2` (linear). The poster's
+    loss is 0.8 / 0.2 / 0 / 0; the chroma terms weigh what Final keeps of SRd (its U, V).
+    Loss records without ``chroma_l2`` (models trained before it) have 0."""
     loss = output.new_zeros(())
     if loss_weights["ms_ssim"]:
         loss = loss + loss_weights["ms_ssim"] * (1.0 - ms_ssim(output, target, win_size, weights))
@@ -133,6 +159,8 @@ def srd_loss(
         loss = loss + loss_weights["l1"] * F.l1_loss(output, target)
     if loss_weights["chroma_l1"]:
         loss = loss + loss_weights["chroma_l1"] * F.l1_loss(chroma(output), chroma(target))
+    if loss_weights.get("chroma_l2", 0.0):
+        loss = loss + loss_weights["chroma_l2"] * chroma_l2(output, target)
     return loss
 
 

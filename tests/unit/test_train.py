@@ -11,10 +11,11 @@ import torch
 from specdenoise.design import DEFAULTS, DESIGN_KEYS, DESIGNS
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.exr import ExrError, write_exr
-from specdenoise.features import GATED_FEATURES
+from specdenoise.features import GATED_FEATURES, color_forward
 from specdenoise.model import UNet
 from specdenoise.train import (
     MS_SSIM_WEIGHTS,
+    chroma_l2,
     load_trained,
     ms_ssim,
     ms_ssim_settings,
@@ -103,7 +104,8 @@ def test_loss_is_zero_for_a_perfect_output_and_finite_on_extremes():
     huge = torch.full((1, 3, 32, 32), float(np.log1p(1e6)))
     zero = torch.zeros(1, 3, 32, 32)
     for a, b in [(huge, zero), (zero, zero), (zero, huge), (-huge, huge)]:
-        value = srd_loss(a.clone().requires_grad_(), b, win, w, DESIGNS["guided"]["loss"])
+        weights = DESIGNS["guided"]["loss"] | {"chroma_l2": 1.0}
+        value = srd_loss(a.clone().requires_grad_(), b, win, w, weights)
         value.backward()
         assert torch.isfinite(value)
 
@@ -250,6 +252,39 @@ def test_chroma_term_penalizes_a_hue_shift_more_than_the_posters_loss():
         srd_loss(gray, target, win, weights, with_chroma),
         srd_loss(gray, target, win, weights, POSTER_LOSS),
     )
+
+
+def test_chroma_l2_is_minimized_by_a_noisy_targets_mean_the_l1_by_its_median():
+    # A reference whose red channel carries skewed, mean-preserving noise (exponential
+    # factors: mean 1, median ln 2), as a line lamp's chroma noise is skewed.
+    rng = np.random.default_rng(0)
+    clean = (
+        np.full((1, 3, 64, 64), 0.3, dtype=np.float32)
+        * np.float32([[1.2], [1.0], [0.8]])[..., None]
+    )
+    noisy = clean.copy()
+    noisy[:, 0] *= rng.exponential(1.0, noisy[:, 0].shape).astype(np.float32)
+    median = clean.copy()
+    median[:, 0] *= np.float32(np.log(2.0))
+    target, at_mean, at_median = (
+        torch.from_numpy(color_forward(a)) for a in (noisy, clean, median)
+    )
+    assert chroma_l2(at_mean, target) < chroma_l2(at_median, target)
+    l1 = {k: 0.0 for k in POSTER_LOSS} | {"chroma_l1": 1.0}
+    win, weights = ms_ssim_settings(64)
+    assert srd_loss(at_median, target, win, weights, l1) < srd_loss(
+        at_mean, target, win, weights, l1
+    )
+    assert chroma_l2(target, target) == 0.0
+    # a luminance offset has no U,V; a hue shift costs more on a darker pixel
+    assert chroma_l2(torch.from_numpy(color_forward(clean + 0.1)), at_mean) == pytest.approx(
+        0.0, abs=1e-9
+    )
+    hue = np.float32([[0.02], [-0.02], [0.0]])[..., None]
+    dark, bright = clean * 0.25, clean
+    assert chroma_l2(
+        *(torch.from_numpy(color_forward(a)) for a in (dark + hue * 0.25, dark))
+    ) > chroma_l2(*(torch.from_numpy(color_forward(a)) for a in (bright + hue * 0.25, bright)))
 
 
 def test_the_poster_design_is_reproducible_by_name(views, tmp_path):

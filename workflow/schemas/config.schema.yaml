@@ -142,7 +142,7 @@ properties:
         type: integer
         minimum: 1
         default: 14
-        description: "Epochs of the srd_poster model. Its wider U-Net costs 2.5× more per step than the gated design's, so 14 against 35 gives both the same training time (docs/decisions.md)."
+        description: "Epochs of the srd_poster model. Its wider U-Net costs 2.5× more per step than the gated design's: 14 epochs take longer than the gated design's 20, and the poster's validation loss still falls at 14 (docs/decisions.md, section Run budget)."
       features:
         type: array
         items: {type: string, enum: [color, oidn, chroma_transfer, chroma_transfer_wide, albedo, normal, depth]}
@@ -158,6 +158,7 @@ properties:
           ms_ssim: {type: number, minimum: 0, description: Weight of 1 − MS-SSIM.}
           l1: {type: number, minimum: 0, description: Weight of the L1 of R,G,B.}
           chroma_l1: {type: number, minimum: 0, description: "Weight of the L1 of BT.709 U,V: the part of SRd that Final keeps."}
+          chroma_l2: {type: number, minimum: 0, description: "Weight of the squared error of linear U,V over the output's luminance (held constant; specdenoise.train.chroma_l2): unbiased against noisy training references, weighted as the display-referred tables (default 0)."}
       widths:
         type: array
         items: {type: integer, minimum: 1}
@@ -166,7 +167,7 @@ properties:
         description: "Channels of the U-Net's five encoder levels (default: the design's; the poster's are 32, 43, 57, 76, 101)."
       space_to_depth: {type: integer, minimum: 1, description: "The U-Net runs at 1/f resolution on f×f blocks of the input (pixel-unshuffle; default: the design's, 2 for gated_half, else 1)."}
       kernel_size: {type: integer, minimum: 1, default: 5, description: Side of the kpcn head's per-pixel kernels (odd).}
-      epochs: {type: integer, minimum: 1, default: 35, description: "Training epochs of the configured design (validation and a checkpoint after each). Default 35 × 110 steps: with the poster's 14 (poster_epochs), both models train side by side in about 13 minutes on 2 cores."}
+      epochs: {type: integer, minimum: 1, default: 20, description: "Training epochs of the configured design (validation and a checkpoint after each). Default 20 × 110 steps: the gated design's validation views and unseen rooms score as after 35 (docs/decisions.md, section Run budget)."}
       steps_per_epoch: {type: integer, minimum: 1, default: 110, description: "Optimizer steps per epoch."}
       batch_size: {type: integer, minimum: 1, default: 16, description: Crops per step.}
       crop: {type: integer, minimum: 16, default: 64, description: Side of the square training and validation crops in pixels; sets the MS-SSIM window and scales (see specdenoise.train.ms_ssim_settings).}
