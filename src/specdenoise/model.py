@@ -111,7 +111,9 @@ class UNet(nn.Module):
                 f"the gate head needs its candidates' 3 channels each (candidate_offsets={list(candidate_offsets)})"
             )
         if int(space_to_depth) != space_to_depth or space_to_depth < 1:
-            raise SpecdenoiseError(f"space_to_depth must be a positive integer, got {space_to_depth}")
+            raise SpecdenoiseError(
+                f"space_to_depth must be a positive integer, got {space_to_depth}"
+            )
         if len(widths) != len(ENCODER_CHANNELS):
             raise SpecdenoiseError(f"widths must list {len(ENCODER_CHANNELS)} levels, got {widths}")
         self.head, self.kernel_size, self.guide_offset = head, kernel_size, guide_offset

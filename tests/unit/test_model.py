@@ -103,6 +103,7 @@ def test_a_half_resolution_gate_weighs_each_pixel_and_costs_a_quarter():
     # pixel-shuffle: the four pixels of a 2×2 block get weights of their own
     block = t[0, 0, :2, :2]
     assert block.max() - block.min() > 1e-3
+
     # the convolutions after the first see a quarter of the pixels: count their MACs
     def macs(model, size):
         total = 0
@@ -111,7 +112,9 @@ def test_a_half_resolution_gate_weighs_each_pixel_and_costs_a_quarter():
             nonlocal total
             total += output.numel() * module.in_channels * module.kernel_size[0] ** 2
 
-        handles = [m.register_forward_hook(hook) for m in model.modules() if isinstance(m, torch.nn.Conv2d)]
+        handles = [
+            m.register_forward_hook(hook) for m in model.modules() if isinstance(m, torch.nn.Conv2d)
+        ]
         with torch.no_grad():
             model(torch.rand(1, 9, size, size))
         for h in handles:
