@@ -3,7 +3,11 @@ error, and that of an oracle that picks, per 5×5 neighbourhood, the estimate cl
 to the reference.
 
 Estimates: OIDN's output, the chroma transfer (``specdenoise.chroma_transfer``) at the
-default window and at narrower ones, and the SRd models given as NAME=ONNX. Errors are
+default window, at narrower ones and iterated (each pass's output the next one's range
+guide), and the SRd models given as NAME=ONNX. "transfer of half a" is the transfer
+computed from reference half ``a`` instead of the noisy render (a nearly noise-free
+input, the same guides), scored against half ``b`` minus ``b``'s own variance: what is
+left of the transfer's error without input noise, its bias. Errors are
 dual-reference (``mean((x − a)·(x − b))`` of display U,V against the two reference
 halves). The oracle chooses with half ``a`` and is scored against half ``b`` minus
 ``b``'s own variance (half the halves' mutual error), so its choice does not fit the
@@ -56,6 +60,10 @@ def estimates(view: dict, exposure: float, models: dict) -> dict[str, np.ndarray
     out = {"oidn": oidn, "transfer": chroma_transfer(*args, threads=2)}
     for name, (radius, sigma) in NARROW_TRANSFERS.items():
         out[name] = chroma_transfer(*args, threads=2, radius=radius, sigma_spatial=sigma)
+    guide = out["transfer"]
+    for passes in (2, 3):
+        guide = chroma_transfer(inputs["color"], guide, *args[2:], threads=2)
+        out[f"transfer, {passes} passes"] = guide
     for name, model in models.items():
         out[name], _ = denoise_image(inputs, "srd", model, oidn=oidn)
     return out
@@ -63,9 +71,17 @@ def estimates(view: dict, exposure: float, models: dict) -> dict[str, np.ndarray
 
 def view_errors(view: dict, exposure: float, models: dict) -> dict[str, float]:
     a, b = (display_uv(h, exposure) for h in view["halves"])
-    uv = {k: display_uv(v, exposure) for k, v in estimates(view, exposure, models).items()}
+    images = estimates(view, exposure, models)
+    uv = {k: display_uv(v, exposure) for k, v in images.items()}
     errors = {k: float(np.mean(np.sum((x - a) * (x - b), axis=-1))) for k, x in uv.items()}
     floor = 0.5 * float(np.mean(squared(a, b)))
+    inputs = view["inputs"]
+    of_half_a = chroma_transfer(
+        view["halves"][0], images["oidn"], inputs["albedo"], inputs["normal"], threads=2
+    )
+    errors["transfer of half a"] = (
+        float(np.mean(squared(display_uv(of_half_a, exposure), b))) - floor
+    )
     for names in ORACLES:
         local = np.stack([uniform_filter(squared(uv[n], a), NEIGHBOURHOOD) for n in names])
         pick = np.argmin(local, axis=0)[..., None]
@@ -97,10 +113,11 @@ def main() -> None:
             f"{k} {10 * np.log10(errors['oidn'] / v):+.2f}" for k, v in errors.items()
         )
         print(f"{view_dir} (OIDN {errors['oidn']:.2e}): {gains}", flush=True)
-    print(f"\npooled over {len(rows)} views, dB over OIDN:")
+    print(f"\npooled over {len(rows)} views: dB over OIDN (mean error):")
     oidn = np.mean([r["oidn"] for r in rows])
     for key in rows[0]:
-        print(f"  {key:40s} {10 * np.log10(oidn / np.mean([r[key] for r in rows])):+.2f}")
+        mean = np.mean([r[key] for r in rows])
+        print(f"  {key:40s} {10 * np.log10(oidn / mean):+.2f} ({mean:.3e})")
 
 
 if __name__ == "__main__":
