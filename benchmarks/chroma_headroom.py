@@ -4,8 +4,8 @@ to the reference.
 
 Estimates: OIDN's output, the chroma transfer (``specdenoise.chroma_transfer``) at the
 default window, at narrower ones and iterated (each pass's output the next one's range
-guide), and the SRd models given as NAME=ONNX. "transfer of half a" is the transfer
-computed from reference half ``a`` instead of the noisy render (a nearly noise-free
+guide), and the SRd models given as NAME=ONNX. "… of half a" is a transfer computed
+from reference half ``a`` instead of the noisy render (a nearly noise-free
 input, the same guides), scored against half ``b`` minus ``b``'s own variance: what is
 left of the transfer's error without input noise, its bias. Errors are
 dual-reference (``mean((x − a)·(x − b))`` of display U,V against the two reference
@@ -76,12 +76,14 @@ def view_errors(view: dict, exposure: float, models: dict) -> dict[str, float]:
     errors = {k: float(np.mean(np.sum((x - a) * (x - b), axis=-1))) for k, x in uv.items()}
     floor = 0.5 * float(np.mean(squared(a, b)))
     inputs = view["inputs"]
-    of_half_a = chroma_transfer(
-        view["halves"][0], images["oidn"], inputs["albedo"], inputs["normal"], threads=2
-    )
-    errors["transfer of half a"] = (
-        float(np.mean(squared(display_uv(of_half_a, exposure), b))) - floor
-    )
+    args = (view["halves"][0], images["oidn"], inputs["albedo"], inputs["normal"])
+    windows = {"transfer": {}} | {
+        name: {"radius": radius, "sigma_spatial": sigma}
+        for name, (radius, sigma) in NARROW_TRANSFERS.items()
+    }
+    for name, settings in windows.items():
+        of_half_a = display_uv(chroma_transfer(*args, threads=2, **settings), exposure)
+        errors[f"{name} of half a"] = float(np.mean(squared(of_half_a, b))) - floor
     for names in ORACLES:
         local = np.stack([uniform_filter(squared(uv[n], a), NEIGHBOURHOOD) for n in names])
         pick = np.argmin(local, axis=0)[..., None]
