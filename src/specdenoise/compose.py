@@ -4,9 +4,17 @@ Why BT.709 (:mod:`specdenoise.color`): Mitsuba's RGB output uses the sRGB /
 Rec. 709 primaries, and under those primaries BT.709's luma weights make Y the
 luminance of a linear pixel; U, V then carry only chroma.
 
-Two domains, chosen by ``denoise.compose_domain``:
+Three domains, chosen by ``denoise.compose_domain``:
 
-* ``linear``: YUV of the linear HDR values; ``Y`` is physical luminance.
+* ``linear``: YUV of the linear HDR values; ``Y`` is physical luminance. Its U, V
+  are absolute and scale with the pixel's luminance, so they carry the luminance of
+  the image they come from: a swap "GT.L + X.C" keeps X's luminance error in its
+  chroma (``metrics`` reports the chromaticity swap next to it).
+* ``chromaticity``: SRd's pixel scaled to OIDN's luminance, ``srd · Y_oidn / Y_srd``:
+  Y from OIDN, chromaticity (U/Y, V/Y) from SRd, whatever each one's brightness. Where
+  either luminance is not positive (black, or out-of-gamut light) the pixel is composed
+  as in ``linear``. For a SRd whose luminance is OIDN's (the gated design) it equals
+  ``linear``.
 * ``display``: YUV of display-encoded values, recombined, then decoded back to
   linear, so the output is still a linear EXR. The display encoding is the
   evaluation's tonemap (exposure, then the sRGB OETF) made invertible: the
@@ -46,7 +54,7 @@ from specdenoise.timing import add_timing_option, write_timing
 
 log = logging.getLogger(__name__)
 
-DOMAINS = ("linear", "display")
+DOMAINS = ("linear", "display", "chromaticity")
 DEFAULT_DOMAIN = "linear"
 
 # sRGB OETF: linear toe below TOE, power segment up to 1, then our log shoulder.
@@ -113,12 +121,26 @@ BAND_ROWS = 256
 
 def compose_pixels(srd: np.ndarray, oidn: np.ndarray, domain: str, exposure: float):
     """:func:`compose` of finite arrays, pixel by pixel (so bands give the same bits)."""
+    if domain == "chromaticity":
+        return compose_chromaticity(srd, oidn)
     if domain == "display":
         srd, oidn = display_encode(srd, exposure), display_encode(oidn, exposure)
     yuv = np.concatenate([color.rgb_to_yuv(oidn)[..., :1], color.rgb_to_yuv(srd)[..., 1:]], axis=-1)
     rgb = color.yuv_to_rgb(yuv)
     if domain == "display":
         rgb = display_decode(rgb, exposure)
+    return np.clip(rgb, -MAX_ABS, MAX_ABS).astype(np.float32)
+
+
+def compose_chromaticity(srd: np.ndarray, oidn: np.ndarray) -> np.ndarray:
+    """``srd · Y_oidn / Y_srd`` where both luminances are positive, else linear YUV."""
+    y_srd = color.luminance(srd.astype(np.float64))
+    y_oidn = color.luminance(oidn.astype(np.float64))
+    scalable = (y_srd > 0) & (y_oidn >= 0)
+    ratio = np.divide(y_oidn, y_srd, out=np.zeros_like(y_srd), where=scalable)
+    rgb = np.where(
+        scalable[..., None], srd * ratio[..., None], compose_pixels(srd, oidn, "linear", 1.0)
+    )
     return np.clip(rgb, -MAX_ABS, MAX_ABS).astype(np.float32)
 
 

@@ -253,6 +253,12 @@ def swap_names(method: str) -> tuple[str, str]:
     return f"gt_l+{method}_c", f"gt_c+{method}_l"
 
 
+def chromaticity_swap_name(method: str) -> str:
+    """Name of the reference's luminance with the method's chromaticity (``compose``'s
+    ``chromaticity`` domain): the swap that keeps none of the method's luminance error."""
+    return f"gt_l+{method}_chromaticity"
+
+
 def view_metrics(
     reference: str,
     images: dict[str, str],
@@ -263,7 +269,9 @@ def view_metrics(
 ) -> dict:
     """Metrics of each named image file against ``reference``, plus the swap images of ``swaps``:
     the poster's "GT.L + X.C" (Y from the reference, U,V from X) and "GT.C + X.L", built by the
-    composition stage's own ``compose`` in its ``domain``, as Final is."""
+    composition stage's own ``compose`` in its ``domain``, as Final is; and "GT.L + X.C" in the
+    ``chromaticity`` domain (X scaled to the reference's luminance), whose error is X's
+    chroma alone: in linear YUV, U,V scale with luminance and carry X's luminance error."""
     ref = exr.read_rgb(reference)
     half_images = None
     if halves:
@@ -289,6 +297,9 @@ def view_metrics(
         )
         loaded[gt_chroma] = compose(
             ref, loaded[method], domain, exposure, sources=(reference, images[method])
+        )
+        loaded[chromaticity_swap_name(method)] = compose(
+            loaded[method], ref, "chromaticity", sources=(images[method], reference)
         )
     results = {}
     for name, image in loaded.items():
@@ -325,7 +336,7 @@ def add_parser(sub) -> None:
         nargs="*",
         default=[],
         metavar="NAME",
-        help="also evaluate GT.L + NAME.C and GT.C + NAME.L",
+        help="also evaluate GT.L + NAME.C and GT.C + NAME.L, and GT.L + NAME.C by chromaticity",
     )
     p.add_argument(
         "--halves",

@@ -2,7 +2,9 @@
 the paired comparisons with 95 % intervals; and ``summary.md`` with the headline numbers.
 
 * Table 1 (swaps): the reference's luma or chroma combined with one method's other
-  half ("GT.L + Intel.C" = Y from the reference, U,V from OIDN).
+  half ("GT.L + Intel.C" = Y from the reference, U,V from OIDN), in Final's composition
+  domain; and "GT.L + X.C (chromaticity)", X scaled to the reference's luminance, the
+  swap whose error is X's chroma alone.
 * Table 2: Noisy, SRd, Intel (OIDN), OptiX, Final (each SRd design), and the
   reference's halves against each other, so a reader sees how far the numbers can
   be trusted: the reference (their mean) carries about ¼ of that error.
@@ -28,6 +30,7 @@ from specdenoise.metrics import (
     NOISE_FLOOR,
     load_metrics,
     merge_views,
+    chromaticity_swap_name,
     psnr_from_mse,
     swap_names,
 )
@@ -43,6 +46,9 @@ TABLE1 = [
     ("GT.C + Intel.L", swap_names("oidn")[1]),
     ("GT.C + SRd.L", swap_names("srd")[1]),
     ("GT.C + SRd (poster).L", swap_names("srd_poster")[1]),
+    ("GT.L + Intel.C (chromaticity)", chromaticity_swap_name("oidn")),
+    ("GT.L + SRd.C (chromaticity)", chromaticity_swap_name("srd")),
+    ("GT.L + SRd (poster).C (chromaticity)", chromaticity_swap_name("srd_poster")),
 ]
 
 
@@ -66,6 +72,12 @@ COMPARISONS = [
         "GT.L + SRd.C vs GT.L + Intel.C (display MSE)",
         swap_names("srd")[0],
         swap_names("oidn")[0],
+        "mse",
+    ),
+    (
+        "GT.L + SRd.C vs GT.L + Intel.C, by chromaticity (display MSE)",
+        chromaticity_swap_name("srd"),
+        chromaticity_swap_name("oidn"),
         "mse",
     ),
     ("SRd vs OIDN (display chroma MSE)", "srd", "oidn", "chroma_mse"),

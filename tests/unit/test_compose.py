@@ -99,13 +99,46 @@ def test_display_output_has_oidn_luminance_and_srd_chroma_in_the_display_domain(
     np.testing.assert_allclose(out[..., 1:], expected_uv, rtol=1e-6, atol=atol)
 
 
+@settings(max_examples=80, deadline=None)
+@given(image_pairs)
+def test_chromaticity_output_has_oidn_luminance_and_srd_chromaticity(pair):
+    srd, oidn = pair
+    out = compose(srd, oidn, "chromaticity")
+    y_srd, y_oidn = color.luminance(srd), color.luminance(oidn)
+    np.testing.assert_allclose(
+        color.luminance(out), y_oidn, rtol=1e-5, atol=1e-6 * scale_of(srd, oidn, out)
+    )
+    # Where both luminances are positive the pixel is SRd's, scaled: the same U/Y, V/Y.
+    both = (y_srd > 1e-3 * scale_of(srd)) & (y_oidn > 1e-3 * scale_of(oidn))
+    ratio = (y_oidn / np.where(both, y_srd, 1.0))[..., None]
+    np.testing.assert_allclose(out[both], (srd * ratio)[both], rtol=1e-5, atol=1e-30)
+    # Elsewhere it is composed in linear YUV.
+    rest = ~((y_srd > 0) & (y_oidn >= 0))
+    np.testing.assert_array_equal(out[rest], compose(srd, oidn, "linear")[rest])
+
+
+def test_chromaticity_composition_ignores_the_brightness_of_srd():
+    oidn = np.full((2, 3, 3), [0.2, 0.3, 0.25], np.float32)
+    srd = np.full((2, 3, 3), [0.9, 0.1, 0.05], np.float32)
+    for k in (1e-3, 1.0, 1e3):
+        np.testing.assert_allclose(
+            compose(srd * np.float32(k), oidn, "chromaticity"),
+            compose(srd, oidn, "chromaticity"),
+            rtol=1e-5,
+        )
+    # Linear YUV takes SRd's absolute U,V: its output depends on SRd's brightness.
+    assert not np.allclose(compose(srd * 2, oidn, "linear"), compose(srd, oidn, "linear"))
+    black = np.zeros_like(oidn)
+    np.testing.assert_array_equal(compose(srd, black, "chromaticity"), black)
+
+
 def test_the_two_domains_differ_when_the_inputs_do():
     srd = np.full((2, 2, 3), [0.8, 0.2, 0.1], np.float32)
     oidn = np.full((2, 2, 3), 0.05, np.float32)
     assert not np.allclose(compose(srd, oidn, "linear"), compose(srd, oidn, "display"), rtol=1e-3)
 
 
-@pytest.mark.parametrize("domain", DOMAINS)
+@pytest.mark.parametrize("domain", ["linear", "display"])
 def test_zero_luminance_keeps_srd_chroma_and_its_negative_channels(domain):
     srd = np.full((3, 4, 3), [0.9, 0.1, 0.05], np.float32)
     oidn = np.zeros((3, 4, 3), np.float32)

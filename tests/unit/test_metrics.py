@@ -165,10 +165,13 @@ def test_cli_writes_json_with_swaps(tmp_path):
     )
     assert rc == 0
     data = json.loads(out.read_text())
-    assert set(data["methods"]) == {"x", "gt_l+x_c", "gt_c+x_l"}
+    assert set(data["methods"]) == {"x", "gt_l+x_c", "gt_c+x_l", "gt_l+x_chromaticity"}
     assert set(data["methods"]["x"]) == set(metrics.METRICS) | {"tiles"}
     # x is the reference darkened: its chroma (a ratio-free U,V scaled by 0.8) differs less than its luma.
     assert data["methods"]["gt_c+x_l"]["luma_mse"] > data["methods"]["gt_l+x_c"]["luma_mse"]
+    # Its chromaticity is the reference's: that swap is the reference, the linear one is not.
+    assert data["methods"]["gt_l+x_chromaticity"]["mse"] == pytest.approx(0.0, abs=1e-9)
+    assert data["methods"]["gt_l+x_c"]["mse"] > 0
     assert data["compose_domain"] == compose.DEFAULT_DOMAIN
 
 

@@ -41,6 +41,8 @@ def metric_files(tmp_path):
                         "gt_l+srd_c",
                         "gt_c+oidn_l",
                         "gt_c+srd_l",
+                        "gt_l+oidn_chromaticity",
+                        "gt_l+srd_chromaticity",
                     ),
                     start=1,
                 )
@@ -87,14 +89,17 @@ def test_tables_cli(tmp_path, metric_files):
     )
     assert rc == 0
     t1, t2 = read(out / "t1.csv"), read(out / "t2.csv")
-    assert [r["scope"] for r in t1] == ["a"] * 6 + ["b"] * 6 + ["all"] * 6
-    assert [r["method"] for r in t1[:6]] == [
+    assert [r["scope"] for r in t1] == ["a"] * 9 + ["b"] * 9 + ["all"] * 9
+    assert [r["method"] for r in t1[:9]] == [
         "GT.L + Intel.C",
         "GT.L + SRd.C",
         "GT.L + SRd (poster).C",
         "GT.C + Intel.L",
         "GT.C + SRd.L",
         "GT.C + SRd (poster).L",
+        "GT.L + Intel.C (chromaticity)",
+        "GT.L + SRd.C (chromaticity)",
+        "GT.L + SRd (poster).C (chromaticity)",
     ]
     # no poster model in these files: its rows say so instead of inventing numbers
     assert t1[2]["n_views"] == "0" and t1[2]["note"] == "no metrics"

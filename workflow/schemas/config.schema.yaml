@@ -204,9 +204,9 @@ properties:
         description: Threads of one denoise_oidn job (views are small; jobs run side by side).
       compose_domain:
         type: string
-        enum: [linear, display]
+        enum: [linear, display, chromaticity]
         default: linear
-        description: "YUV of the linear HDR values; or of display-encoded values (the scene's exposure + sRGB OETF, with an invertible log shoulder above 1 and mirrored negatives), decoded back to linear. linear won on validation views and unseen rooms with the gated SRd (docs/decisions.md, Composition domain)."
+        description: "YUV of the linear HDR values; or of display-encoded values (the scene's exposure + sRGB OETF, with an invertible log shoulder above 1 and mirrored negatives), decoded back to linear; or chromaticity: SRd's pixel scaled to OIDN's luminance (equal to linear for the gated SRd, whose luminance is OIDN's). linear won on validation views and unseen rooms with the gated SRd (docs/decisions.md, Composition domain)."
   evaluate:
     # Section owned by the evaluation stage (workflow/rules/evaluate.smk).
     type: object
