@@ -28,9 +28,9 @@ from specdenoise.metrics import (
     DUAL_METRICS,
     METRICS,
     NOISE_FLOOR,
+    chromaticity_swap_name,
     load_metrics,
     merge_views,
-    chromaticity_swap_name,
     psnr_from_mse,
     swap_names,
 )
