@@ -228,7 +228,7 @@ def network_input(
     also returns the color curve's scale, which the output's inverse needs.
     ``threads``: of the derived features' numpy code (bit-identical for any count)."""
     frame = NetworkInput(inputs, features, transform, threads)
-    return frame.rows(0, frame.height), frame.scale
+    return np.ascontiguousarray(frame.rows(0, frame.height)), frame.scale
 
 
 class NetworkInput:
@@ -262,19 +262,25 @@ class NetworkInput:
                     self.transfers[f] = kinds[f](*sources, negatives=negatives)
 
     def rows(self, top: int, bottom: int) -> np.ndarray:
-        """Rows top … bottom−1, (bottom−top)×W×C float32."""
-        parts = []
+        """Rows top … bottom−1, (bottom−top)×W×C float32: an H×W×C view of channel-first
+        memory, so that a tile of it becomes onnxruntime's N×C×H×W input by copying rows
+        (a channel-last concatenation and its transpose cost ≈ 5× as much)."""
+        bottom = min(bottom, self.height)
+        planes = np.empty((input_channels(self.features), bottom - top, self.width), np.float32)
+        first = 0
         for f in self.features:
             if f in self.transfers:
                 a = self.transfers[f].rows(top, bottom, self.threads)
             else:
                 a = self.finite[f][top:bottom]
             if f in COLOR_FEATURES:
-                parts.append(color_forward(a, self.scale))
+                part = color_forward(a, self.scale)
             elif f == "depth":
-                parts.append(depth_forward(a, self.depth_top))
+                part = depth_forward(a, self.depth_top)
             elif f == "albedo":
-                parts.append(albedo_forward(a))
+                part = albedo_forward(a)
             else:
-                parts.append(normal_forward(a))
-        return np.concatenate(parts, axis=-1)
+                part = normal_forward(a)
+            planes[first : first + part.shape[-1]] = np.moveaxis(part, -1, 0)
+            first += part.shape[-1]
+        return planes.transpose(1, 2, 0)
