@@ -27,11 +27,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 from scipy.ndimage import uniform_filter
-from validate_designs import load_validation_view
+from validate_designs import display_uv, load_validation_view
 
-from specdenoise import color
 from specdenoise.chroma_transfer import chroma_transfer
-from specdenoise.compose import display_encode
 from specdenoise.denoise import denoise_image
 from specdenoise.infer import load_srd
 
@@ -43,10 +41,6 @@ ORACLES = (
     ("oidn", "transfer", "transfer 9×9"),
 )
 NEIGHBOURHOOD = 5
-
-
-def display_uv(rgb: np.ndarray, exposure: float) -> np.ndarray:
-    return color.rgb_to_yuv(display_encode(rgb, exposure))[..., 1:]
 
 
 def squared(x: np.ndarray, r: np.ndarray) -> np.ndarray:

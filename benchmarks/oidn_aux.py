@@ -10,35 +10,21 @@ in (linear YUV, as Final). Never run it on test views.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import yaml
-from validate_designs import load_validation_view
+from validate_designs import load_validation_view, training_views
 
 from specdenoise.compose import compose
 from specdenoise.denoise import denoise_image
 from specdenoise.metrics import image_metrics
 from specdenoise.stats import paired_gain
-from specdenoise.train import split_validation
-from specdenoise.views import view_name
 
 CLAIMS = (
     ("image", "aux", "plain"),
     ("GT.L + its chroma", "gt_l+aux_c", "gt_l+plain_c"),
     ("GT.C + its luminance", "gt_c+aux_l", "gt_c+plain_l"),
 )
-
-
-def validation_dirs(config: dict, results: Path) -> list[str]:
-    """The held-out training views, as training and validate_designs.py choose them."""
-    split = json.loads((results / "split.json").read_text())["scenes"]
-    views = {scene: split[scene]["train"] for scene in split}
-    for scene, cfg in config["scenes"].items():
-        if cfg.get("usage") == "training":
-            views[scene] = [view_name(i) for i in range(cfg["views"]["count"])]
-    dirs = [str(results / "renders" / s / v) for s in sorted(views) for v in views[s]]
-    return split_validation(dirs, config.get("train", {}).get("val_views", 1), config["seed"])[1]
 
 
 def score_view(view_dir: str, exposure: float) -> dict:
@@ -62,7 +48,7 @@ def main() -> None:
     p.add_argument("--unseen", nargs="*", default=[], metavar="VIEW_DIR")
     args = p.parse_args()
     config = yaml.safe_load(Path(args.config).read_text())
-    scopes = {"validation": validation_dirs(config, Path(args.results)), "unseen": args.unseen}
+    scopes = {"validation": training_views(config, Path(args.results))[2], "unseen": args.unseen}
     scopes["all"] = scopes["validation"] + scopes["unseen"]
     scored = {}
     for view_dir in scopes["all"]:

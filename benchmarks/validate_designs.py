@@ -58,6 +58,21 @@ def load_validation_view(view_dir: Path, spp: int) -> dict:
     }
 
 
+def training_views(config: dict, results: Path) -> tuple[dict, list[str], list[str]]:
+    """The default run's training views per scene, their folders, and the validation
+    folders among them (held out as training holds them out)."""
+    split = json.loads((results / "split.json").read_text())["scenes"]
+    views = {scene: split[scene]["train"] for scene in split}
+    for scene, cfg in config["scenes"].items():
+        if cfg.get("usage") == "training":  # train-only (procedural) scenes: all their views
+            views[scene] = [view_name(i) for i in range(cfg["views"]["count"])]
+    dirs = [str(results / "renders" / s / v) for s in sorted(views) for v in views[s]]
+    _, val_dirs = split_validation(
+        dirs, config.get("train", {}).get("val_views", 1), config["seed"]
+    )
+    return views, dirs, val_dirs
+
+
 def denoise_view(model, view: dict, exposure: float, domain: str) -> dict:
     """SRd, OIDN, Final and the two GT.L swaps of one view."""
     oidn, _ = denoise_image(view["inputs"], "oidn", exposure=exposure)
@@ -186,18 +201,8 @@ def main() -> None:
     train_cfg = config.get("train", {})
     seed, render = config["seed"], config["render"]
     spp, realizations = render["input_spp"], render["train_realizations"]
-    split = json.loads((Path(args.results) / "split.json").read_text())["scenes"]
-    train_views = {scene: split[scene]["train"] for scene in split}
+    train_views, view_dirs, val_dirs = training_views(config, Path(args.results))
     training_scenes = {s for s, c in config["scenes"].items() if c.get("usage") == "training"}
-    for scene in training_scenes:  # train-only (procedural) scenes: all their views
-        count = config["scenes"][scene]["views"]["count"]
-        train_views[scene] = [view_name(i) for i in range(count)]
-    view_dirs = [
-        str(Path(args.results) / "renders" / scene / view)
-        for scene in sorted(train_views)
-        for view in train_views[scene]
-    ]
-    _, val_dirs = split_validation(view_dirs, train_cfg.get("val_views", 1), seed)
     log.info("validation views: %s", val_dirs)
     views = {
         f"{Path(v).parent.name}/{Path(v).name}": load_validation_view(Path(v), spp)
