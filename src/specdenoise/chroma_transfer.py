@@ -107,12 +107,13 @@ class ChromaTransfer:
         self.spatial_exponent = ((taps[:, None] + taps[None]) / (2.0 * sigma_spatial**2)).astype(
             np.float32
         )
-        self.inv_range = np.float32(1.0 / (2.0 * sigma_range**2))
-        self.inv_aux = np.float32(1.0 / (2.0 * sigma_aux**2))
+        # The range planes are divided by σ·√2, so that a tap's exponent is a plain sum of
+        # squared differences (one fused multiply-add per channel in the kernel).
+        self.aux_scale = np.float32(1.0 / (math.sqrt(2.0) * sigma_aux))
         guide = np.maximum(oidn, 0.0).astype(np.float32)
         # The log offset follows the image's brightness, so the weights are scale-free.
         offset = np.float32(LOG_OFFSET * max(float(guide.mean()), 1e-30))
-        self.log_guide = np.log(guide + offset)
+        self.log_guide = np.log(guide + offset) * np.float32(1.0 / (math.sqrt(2.0) * sigma_range))
         self.guide_luma = guide @ LUMA_WEIGHTS
         del guide
         self.luma = np.asarray(noisy, np.float32) @ LUMA_WEIGHTS
@@ -135,18 +136,18 @@ class ChromaTransfer:
             return out
 
         out = np.empty((bottom - top, self.noisy.shape[1], 3), np.float32)
+        aux = planes(self.albedo, self.normal)
+        aux *= self.aux_scale
         numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
         _transfer_kernel(
             planes(self.noisy),
             np.ascontiguousarray(self.luma[lo:hi]),
             planes(self.log_guide),
-            planes(self.albedo, self.normal),
+            aux,
             np.maximum(self.oidn[top:bottom], 0.0).astype(np.float32),
             np.ascontiguousarray(self.guide_luma[top:bottom]),
             top - lo,
             self.spatial_exponent,
-            self.inv_range,
-            self.inv_aux,
             out,
         )
         return out
@@ -191,12 +192,14 @@ def _exp_negative(z):
     return p * _float32_from_bits((np.int32(127) - n) << np.int32(23))
 
 
-@numba.njit(parallel=True, cache=True, nogil=True, boundscheck=False)
-def _transfer_kernel(
-    color, luma, log_guide, aux, guide, guide_luma, first, spatial, inv_range, inv_aux, out
-):
+# "contract" lets LLVM fuse a·b + c into one multiply-add; nothing is reordered, so a
+# pixel's result still does not depend on its band or thread.
+@numba.njit(parallel=True, cache=True, nogil=True, boundscheck=False, fastmath={"contract"})
+def _transfer_kernel(color, luma, log_guide, aux, guide, guide_luma, first, spatial, out):
     """Rows first … first+len(out)−1 of the band planes (channel-first, with their halo;
-    taps beyond them are beyond the image and count nothing) into ``out``."""
+    taps beyond them are beyond the image and count nothing) into ``out``. The range
+    planes (3 log-guide, 6 aux) come scaled so that a tap's weight is
+    exp(−spatial − Σ_c (plane_c(tap) − plane_c(pixel))²)."""
     h, w = luma.shape
     radius = spatial.shape[0] // 2
     for row in numba.prange(out.shape[0]):
@@ -204,35 +207,58 @@ def _transfer_kernel(
         numerator = np.zeros((3, w), np.float32)
         denominator = np.zeros(w, np.float32)
         absolute = np.zeros(w, np.float32)
-        exponent = np.empty(w, np.float32)
+        g0, g1, g2 = log_guide[0, y], log_guide[1, y], log_guide[2, y]
+        a0, a1, a2 = aux[0, y], aux[1, y], aux[2, y]
+        a3, a4, a5 = aux[3, y], aux[4, y], aux[5, y]
         for ty in range(2 * radius + 1):
             yy = y + ty - radius
             if yy < 0 or yy >= h:
                 continue
             for tx in range(2 * radius + 1):
                 dx = tx - radius
-                # Slices whose loops start at 0: numba's index wraparound then folds away
-                # and the loops vectorize.
+                # One loop per tap over slices that start at 0 (numba's index wraparound
+                # then folds away and the loop vectorizes), everything of a tap fused in it.
                 x0, x1 = max(0, -dx), min(w, w - dx)
                 here, there = slice(x0, x1), slice(x0 + dx, x1 + dx)
-                z = exponent[here]
-                z[:] = spatial[ty, tx]
-                for c in range(log_guide.shape[0]):
-                    a, b = log_guide[c, yy, there], log_guide[c, y, here]
-                    for i in range(x1 - x0):
-                        d = a[i] - b[i]
-                        z[i] += d * d * inv_range
-                for c in range(aux.shape[0]):
-                    a, b = aux[c, yy, there], aux[c, y, here]
-                    for i in range(x1 - x0):
-                        d = a[i] - b[i]
-                        z[i] += d * d * inv_aux
-                r, g, bl = color[0, yy, there], color[1, yy, there], color[2, yy, there]
-                lum = luma[yy, there]
+                t0, t1, t2 = (
+                    log_guide[0, yy, there],
+                    log_guide[1, yy, there],
+                    log_guide[2, yy, there],
+                )
+                u0, u1, u2 = aux[0, yy, there], aux[1, yy, there], aux[2, yy, there]
+                u3, u4, u5 = aux[3, yy, there], aux[4, yy, there], aux[5, yy, there]
+                h0, h1, h2 = g0[here], g1[here], g2[here]
+                b0, b1, b2, b3, b4, b5 = a0[here], a1[here], a2[here], a3[here], a4[here], a5[here]
+                r, g, bl, lum = (
+                    color[0, yy, there],
+                    color[1, yy, there],
+                    color[2, yy, there],
+                    luma[yy, there],
+                )
                 nr, ng, nb = numerator[0, here], numerator[1, here], numerator[2, here]
                 den, ab = denominator[here], absolute[here]
+                s = spatial[ty, tx]
                 for i in range(x1 - x0):
-                    weight = _exp_negative(z[i])
+                    z = s
+                    d = t0[i] - h0[i]
+                    z += d * d
+                    d = t1[i] - h1[i]
+                    z += d * d
+                    d = t2[i] - h2[i]
+                    z += d * d
+                    d = u0[i] - b0[i]
+                    z += d * d
+                    d = u1[i] - b1[i]
+                    z += d * d
+                    d = u2[i] - b2[i]
+                    z += d * d
+                    d = u3[i] - b3[i]
+                    z += d * d
+                    d = u4[i] - b4[i]
+                    z += d * d
+                    d = u5[i] - b5[i]
+                    z += d * d
+                    weight = _exp_negative(z)
                     nr[i] += weight * r[i]
                     ng[i] += weight * g[i]
                     nb[i] += weight * bl[i]

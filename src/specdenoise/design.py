@@ -38,6 +38,7 @@ DESIGNS = {
         "lr": 1e-3,
         "widths": list(ENCODER_CHANNELS),
         "space_to_depth": 1,
+        "full_resolution_convs": 2,
     },
     # OIDN's output as an extra input, an unbounded correction to it as output, and the
     # loss on the chroma that Final keeps. It learned per-scene color shifts that hurt
@@ -50,6 +51,7 @@ DESIGNS = {
         "lr": 3e-4,
         "widths": list(ENCODER_CHANNELS),
         "space_to_depth": 1,
+        "full_resolution_convs": 2,
     },
     # Chosen on validation views and unseen rooms (docs/decisions.md): a per-pixel choice
     # between OIDN's output and the edge-aware chroma transfer of the noisy render
@@ -61,6 +63,7 @@ DESIGNS = {
         "lr": 3e-4,
         "widths": [16, 24, 32, 48, 64],
         "space_to_depth": 1,
+        "full_resolution_convs": 2,
     },
 }
 # The gated design with a second candidate: the transfer over a window twice as wide, at
@@ -84,6 +87,7 @@ DEFAULTS = {
     "exposure": 1.0,
     "autoexposure": True,
     "oidn_quality": "high",
+    "replicate": 0,
 }
 TRAINING_KEYS = (
     "epochs",
@@ -94,9 +98,18 @@ TRAINING_KEYS = (
     "grad_clip",
     "val_views",
     "loss",
+    "replicate",
 )
 # The config keys a design sets; the config may override each.
-DESIGN_KEYS = ("features", "head", "loss", "lr", "widths", "space_to_depth")
+DESIGN_KEYS = (
+    "features",
+    "head",
+    "loss",
+    "lr",
+    "widths",
+    "space_to_depth",
+    "full_resolution_convs",
+)
 
 
 def resolve_design(train_cfg: dict) -> dict:

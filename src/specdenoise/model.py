@@ -27,7 +27,9 @@ training code is: every op maps to one ONNX op at opset 17.
 blocks become channels (pixel-unshuffle) and the last convolution's f² outputs per
 block become the block's pixels (pixel-shuffle). The heads still blend the
 full-resolution guide and candidates, so only the blend weights come from the coarse
-grid; the network costs ≈ 1/f² per pixel.
+grid; the network costs ≈ 1/f² per pixel. ``full_resolution_convs`` 1 keeps one
+convolution (not two) in the first encoder and the last decoder level, OIDN's
+budget at full resolution.
 """
 
 from __future__ import annotations
@@ -87,6 +89,7 @@ class UNet(nn.Module):
         widths: tuple[int, ...] = ENCODER_CHANNELS,
         candidate_offsets: tuple[int, ...] = (),
         space_to_depth: int = 1,
+        full_resolution_convs: int = 2,
     ):
         super().__init__()
         if head not in HEADS:
@@ -114,13 +117,19 @@ class UNet(nn.Module):
             raise SpecdenoiseError(
                 f"space_to_depth must be a positive integer, got {space_to_depth}"
             )
+        if full_resolution_convs not in (1, 2):
+            raise SpecdenoiseError(
+                f"full_resolution_convs must be 1 or 2, got {full_resolution_convs}"
+            )
         if len(widths) != len(ENCODER_CHANNELS):
             raise SpecdenoiseError(f"widths must list {len(ENCODER_CHANNELS)} levels, got {widths}")
         self.head, self.kernel_size, self.guide_offset = head, kernel_size, guide_offset
         self.candidate_offsets = candidate_offsets
         self.space_to_depth = f = int(space_to_depth)
         c0, c1, c2, c3, c4 = widths
-        self.enc0 = nn.Sequential(Conv(in_channels * f * f, c0), Conv(c0, c0))
+        # The first level's convolutions cost about half of the network per pixel.
+        lean = full_resolution_convs == 1
+        self.enc0 = nn.Sequential(Conv(in_channels * f * f, c0), *([] if lean else [Conv(c0, c0)]))
         self.enc1 = nn.Sequential(Conv(c0, c1), Conv(c1, c1))
         self.enc2 = nn.Sequential(Conv(c1, c2), Conv(c2, c2))
         self.enc3 = nn.Sequential(Conv(c2, c3), Conv(c3, c3))
@@ -128,7 +137,7 @@ class UNet(nn.Module):
         self.dec3 = nn.Sequential(Conv(c4 + c3, c3), Conv(c3, c3))
         self.dec2 = nn.Sequential(Conv(c3 + c2, c2), Conv(c2, c2))
         self.dec1 = nn.Sequential(Conv(c2 + c1, c1), Conv(c1, c1))
-        self.dec0 = nn.Sequential(Conv(c1 + c0, c0), Conv(c0, c0))
+        self.dec0 = nn.Sequential(Conv(c1 + c0, c0), *([] if lean else [Conv(c0, c0)]))
         out_channels = {"kpcn": kernel_size * kernel_size, "gate": len(candidate_offsets)}.get(
             head, 3
         )
@@ -185,6 +194,7 @@ def build_model(architecture: dict) -> UNet:
         tuple(architecture.get("widths", ENCODER_CHANNELS)),
         candidate_offsets(architecture),
         architecture.get("space_to_depth", 1),
+        architecture.get("full_resolution_convs", 2),
     )
 
 

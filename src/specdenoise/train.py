@@ -11,7 +11,9 @@ resumed but trained over.
 Randomness: the weights' initialization and every batch derive from the config's
 root seed through :func:`specdenoise.seeds.seed_for` (batch ``s`` from
 ``seed_for(root, "train", "batch", s)``), so a resumed run draws the same batches
-as an uninterrupted one and ends with the same weights.
+as an uninterrupted one and ends with the same weights. ``train.replicate`` r > 0
+draws other weights and batches (the same validation split): r independent training
+runs of one design measure how much its scores vary from run to run.
 """
 
 from __future__ import annotations
@@ -177,6 +179,8 @@ def run_config(train_cfg: dict, seed: int, spp: int, realizations: int, views: l
     # Recorded only where it is not 1, so that full-resolution models keep their record.
     if cfg["space_to_depth"] != 1:
         architecture["space_to_depth"] = int(cfg["space_to_depth"])
+    if cfg["full_resolution_convs"] != 2:
+        architecture["full_resolution_convs"] = int(cfg["full_resolution_convs"])
     if cfg["head"] in ("residual", "gate"):
         architecture["guide_offset"] = channel_offset(features, "oidn")
     if cfg["head"] == "gate":
@@ -290,7 +294,7 @@ def start_or_resume(cfg: dict, seed: int, device: torch.device, checkpoint: Path
     """A new run (weights from the seed), or the one ``checkpoint`` holds if it is
     unfinished and has the same settings."""
     tcfg = cfg["training"]
-    torch.manual_seed(seed_for(seed, "train", "init"))
+    torch.manual_seed(seed_for(seed, "train", "init", *replicate_key(tcfg)))
     model = build_model(cfg["architecture"]).to(device)
     total = tcfg["epochs"] * tcfg["steps_per_epoch"]
     optimizer = torch.optim.Adam(model.parameters(), lr=tcfg["lr"])
@@ -321,10 +325,17 @@ def start_or_resume(cfg: dict, seed: int, device: torch.device, checkpoint: Path
     return run
 
 
+def replicate_key(training: dict) -> tuple:
+    """Extra seed parts of a replicate; none for replicate 0, whose seeds are those of
+    the runs made before replicates existed."""
+    replicate = int(training.get("replicate", 0))
+    return () if replicate == 0 else ("replicate", replicate)
+
+
 def train_step(run: Run, views, seed: int, device, ms_ssim_setting) -> float:
     """One optimizer step on a batch drawn from the step's own seed; returns its loss."""
     tcfg = run.cfg["training"]
-    rng = np.random.default_rng(seed_for(seed, "train", "batch", run.step))
+    rng = np.random.default_rng(seed_for(seed, "train", "batch", run.step, *replicate_key(tcfg)))
     x, y = sample_batch(views, run.cfg["features"], tcfg["batch_size"], tcfg["crop"], rng)
     x, y = x.to(device), y.to(device)
     loss = srd_loss(run.model(x), y, *ms_ssim_setting, tcfg["loss"])

@@ -104,21 +104,41 @@ def test_a_half_resolution_gate_weighs_each_pixel_and_costs_a_quarter():
     block = t[0, 0, :2, :2]
     assert block.max() - block.min() > 1e-3
 
-    # the convolutions after the first see a quarter of the pixels: count their MACs
-    def macs(model, size):
-        total = 0
+    # the convolutions after the first see a quarter of the pixels
+    assert macs(half, 9, 64) < 0.4 * macs(full, 9, 64)
 
-        def hook(module, inputs, output):
-            nonlocal total
+
+def macs(model, channels: int, size: int, full_resolution_only: bool = False) -> int:
+    """Multiply-adds of the model's convolutions on one size×size input (of those at the
+    input's resolution only, if asked)."""
+    total = 0
+
+    def hook(module, inputs, output):
+        nonlocal total
+        if not full_resolution_only or output.shape[-1] == size:
             total += output.numel() * module.in_channels * module.kernel_size[0] ** 2
 
-        handles = [
-            m.register_forward_hook(hook) for m in model.modules() if isinstance(m, torch.nn.Conv2d)
-        ]
-        with torch.no_grad():
-            model(torch.rand(1, 9, size, size))
-        for h in handles:
-            h.remove()
-        return total
+    handles = [
+        m.register_forward_hook(hook) for m in model.modules() if isinstance(m, torch.nn.Conv2d)
+    ]
+    with torch.no_grad():
+        model(torch.rand(1, channels, size, size))
+    for h in handles:
+        h.remove()
+    return total
 
-    assert macs(half, 64) < 0.4 * macs(full, 64)
+
+@pytest.mark.parametrize("size", [(1, 1), (18, 30)])
+def test_a_lean_full_resolution_keeps_the_gate_and_one_conv_per_end(size):
+    kwargs = {"guide_offset": 3, "candidate_offsets": (6,), "widths": (16, 16, 24, 32, 48)}
+    full, lean = UNet(9, "gate", **kwargs), UNet(9, "gate", full_resolution_convs=1, **kwargs)
+    assert len(full.enc0) == len(full.dec0) == 2 and len(lean.enc0) == len(lean.dec0) == 1
+    x = torch.rand(1, 9, *size)
+    with torch.no_grad():
+        start = x[:, 3:6] + torch.sigmoid(torch.tensor(-3.0)) * (x[:, 6:9] - x[:, 3:6])
+        torch.testing.assert_close(lean(x), start)
+    # enc0's and dec0's second 16→16 convolutions: 2·9·16·16 multiply-adds per pixel
+    saved = macs(full, 9, 64, True) - macs(lean, 9, 64, True)
+    assert saved == 2 * 9 * 16 * 16 * 64 * 64
+    with pytest.raises(SpecdenoiseError):
+        UNet(9, "gate", full_resolution_convs=3, **kwargs)

@@ -194,6 +194,18 @@ def test_different_seed_gives_different_weights(views, tmp_path):
     assert not all(torch.equal(a[k], b[k]) for k in a)
 
 
+def test_a_replicate_draws_other_weights_and_replicate_0_is_the_default_run(views, tmp_path):
+    cfg = {**CONFIG, "epochs": 1, "steps_per_epoch": 2}
+    run(views, tmp_path / "default", cfg=cfg)
+    run(views, tmp_path / "r0", cfg={**cfg, "replicate": 0})
+    run(views, tmp_path / "r1", cfg={**cfg, "replicate": 1})
+    default, r0, r1 = (weights(tmp_path / n) for n in ("default", "r0", "r1"))
+    assert all(torch.equal(default[k], r0[k]) for k in default)
+    assert not all(torch.equal(default[k], r1[k]) for k in default)
+    recorded = json.loads((tmp_path / "r1" / "config.json").read_text())["training"]
+    assert recorded["replicate"] == 1
+
+
 def test_resume_with_another_feature_set_is_refused(views, tmp_path):
     run(views, tmp_path, max_steps=1)
     with pytest.raises(SpecdenoiseError, match="features"):
@@ -230,6 +242,15 @@ def test_the_half_resolution_design_trains_and_records_its_factor(views, tmp_pat
     assert summary["architecture"]["space_to_depth"] == 2
     model, _ = load_trained(tmp_path)
     assert model.space_to_depth == 2 and model.enc0[0][0].in_channels == 4 * 16
+
+
+def test_a_lean_full_resolution_is_recorded_and_reloaded(views, tmp_path):
+    summary = run(views, tmp_path, cfg={**CONFIG, "full_resolution_convs": 1, "epochs": 1})
+    assert summary["architecture"]["full_resolution_convs"] == 1
+    model, _ = load_trained(tmp_path)
+    assert len(model.enc0) == len(model.dec0) == 1
+    # the default keeps the record of the models trained before the option existed
+    assert "full_resolution_convs" not in run(views, tmp_path / "d", cfg=CONFIG)["architecture"]
 
 
 def test_bad_inputs_are_named(views, tmp_path):

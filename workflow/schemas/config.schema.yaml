@@ -133,7 +133,7 @@ properties:
         type: string
         enum: [gated, gated_half, gated_wide, guided, poster]
         default: gated
-        description: "SRd's design (specdenoise.design). gated (chosen on validation views and unseen rooms): a per-pixel blend of OIDN's output and the noisy render's edge-aware chroma transfer, loss with a chroma term; gated_half: the same with the U-Net at half resolution (space_to_depth 2); gated_wide: the same with a second candidate, the transfer over a window twice as wide; guided: also fed OIDN's output, predicts an unbounded correction to it; poster: the published design (noisy color + albedo + normal + depth, full RGB out, 0.8·(1−MS-SSIM)+0.2·L1). features, head, loss, lr, widths and space_to_depth override parts of it."
+        description: "SRd's design (specdenoise.design). gated (chosen on validation views and unseen rooms): a per-pixel blend of OIDN's output and the noisy render's edge-aware chroma transfer, loss with a chroma term; gated_half: the same with the U-Net at half resolution (space_to_depth 2); gated_wide: the same with a second candidate, the transfer over a window twice as wide; guided: also fed OIDN's output, predicts an unbounded correction to it; poster: the published design (noisy color + albedo + normal + depth, full RGB out, 0.8·(1−MS-SSIM)+0.2·L1). features, head, loss, lr, widths, space_to_depth and full_resolution_convs override parts of it."
       poster_baseline:
         type: boolean
         default: true
@@ -165,6 +165,7 @@ properties:
         minItems: 5
         maxItems: 5
         description: "Channels of the U-Net's five encoder levels (default: the design's; the poster's are 32, 43, 57, 76, 101)."
+      full_resolution_convs: {type: integer, enum: [1, 2], description: "Convolutions of the U-Net's first encoder and last decoder level (the full-resolution ones, ≈ half of its cost per pixel): 2 as Chaitanya et al.; 1 as OIDN (default: the design's)."}
       space_to_depth: {type: integer, minimum: 1, description: "The U-Net runs at 1/f resolution on f×f blocks of the input (pixel-unshuffle; default: the design's, 2 for gated_half, else 1)."}
       kernel_size: {type: integer, minimum: 1, default: 5, description: Side of the kpcn head's per-pixel kernels (odd).}
       epochs: {type: integer, minimum: 1, default: 20, description: "Training epochs of the configured design (validation and a checkpoint after each). Default 20 × 110 steps: the gated design's validation views and unseen rooms score as after 35 (docs/decisions.md, section Run budget)."}
@@ -173,6 +174,7 @@ properties:
       crop: {type: integer, minimum: 16, default: 64, description: Side of the square training and validation crops in pixels; sets the MS-SSIM window and scales (see specdenoise.train.ms_ssim_settings).}
       lr: {type: number, exclusiveMinimum: 0, description: "Peak learning rate of Adam's one-cycle schedule (default: the design's; guided 3e-4, poster 1e-3)."}
       grad_clip: {type: number, minimum: 0, default: 1.0, description: "Largest gradient norm of a step (torch clip_grad_norm_); 0 turns clipping off. Without it the guided design diverged at the one-cycle peak of the default run (docs/decisions.md)."}
+      replicate: {type: integer, minimum: 0, default: 0, description: "Which of independent training runs of one design: r > 0 draws other initial weights and batches from the root seed (same validation split), so that design comparisons can be set against the run-to-run spread (docs/decisions.md). 0: the default run's seeds."}
       val_views: {type: integer, minimum: 1, default: 1, description: "Training views per train_test scene held out (seeded) for per-epoch validation and for choosing designs (benchmarks/validate_designs.py); never test views."}
       exposure: {type: number, exclusiveMinimum: 0, default: 1.0, description: "Fixed factor of the color transform sign(x)·log1p(|x|·s), s = exposure × autoexposure; stored with the model."}
       autoexposure: {type: boolean, default: true, description: "Scale each image by OIDN's autoexposure (0.18 / geometric mean of 16-px block luminances) before the color curve, so that SRd does not depend on the render's absolute brightness; false: the fixed exposure alone."}
