@@ -194,6 +194,14 @@ def main() -> None:
         help="view folders of scenes the models never train on (e.g. procedural rooms that "
         "the config leaves out), scored as '<scene> (unseen)' and kept out of 'all'",
     )
+    p.add_argument(
+        "--extra-training",
+        nargs="*",
+        default=[],
+        metavar="VIEW_DIR",
+        help="more training views (e.g. more procedural rooms); a folder's parent names its "
+        "group, so put them under a new name to keep each scene's validation view",
+    )
     args = p.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
 
@@ -226,7 +234,8 @@ def main() -> None:
         cfg["epochs"] = max(1, args.steps // steps_per_epoch)
         model_dir = Path(args.out) / name
         if not (args.reuse and (model_dir / "srd.onnx").is_file()):
-            train(view_dirs, model_dir, cfg, seed, spp, realizations, args.threads, progress=False)
+            dirs = view_dirs + list(args.extra_training)
+            train(dirs, model_dir, cfg, seed, spp, realizations, args.threads, progress=False)
             export(model_dir, model_dir / "srd.onnx")
         model = load_srd(model_dir / "srd.onnx", threads=args.threads)
         denoised = {
