@@ -8,6 +8,11 @@ A better than design B" directly, on the tiles of the same views, for:
 * Final (display MSE, and its dual-reference form without the reference's noise);
 * SRd's dual-reference display chroma MSE.
 
+Pooled gains weigh views by their error; a second table gives the per-view gains'
+mean, median and the views won, so that one hard view cannot carry a scope unnoticed.
+Run-to-run spread of training (``train.replicate``, docs/decisions.md) is not in the
+intervals: compare a design's gain with that of a replicate of the same design.
+
 Views are folders with ``noisy_<spp>spp.exr``, ``aux.exr``, ``reference.exr`` and its
 halves; scenes whose name is in ``--unseen-from`` at view index ≥ N are scored as
 "<scene> (unseen)" (procedural rooms no model trained on). Validation views only:
@@ -42,6 +47,11 @@ def scene_key(view_dir: Path, unseen_from: dict[str, int]) -> str:
     first = unseen_from.get(scene)
     unseen = first is not None and int(view_dir.name[1:]) >= first
     return f"{scene} (unseen)" if unseen else scene
+
+
+def view_gains(metrics: dict) -> list[float]:
+    """Model A's gain over model B on one view, in dB, for each claim."""
+    return [10 * np.log10(metrics["B"][m][k] / metrics["A"][m][k]) for _, m, k in CLAIMS]
 
 
 def main() -> None:
@@ -80,7 +90,7 @@ def main() -> None:
                 for method in ("srd", "final", "gt_l+srd_c")
             }
         scored.setdefault(scene_key(view_dir, unseen_from), []).append(metrics)
-        gains = [10 * np.log10(metrics["B"][m][k] / metrics["A"][m][k]) for _, m, k in CLAIMS]
+        gains = view_gains(metrics)
         print(f"| {view_dir} | " + " | ".join(f"{g:+.2f}" for g in gains) + " |", flush=True)
 
     hand_made = [v for key, views in scored.items() if "(unseen)" not in key for v in views]
@@ -92,6 +102,22 @@ def main() -> None:
             tiles_a = [v["A"][method]["tiles"][metric] for v in views]
             tiles_b = [v["B"][method]["tiles"][metric] for v in views]
             cells.append(paired_gain(tiles_a, tiles_b).text())
+        print(f"| {scope} | {len(views)} | " + " | ".join(cells) + " |")
+
+    # Pooled gains weigh views by their error, so one hard view can carry a scope: the
+    # per-view figures beside them say whether it does.
+    print(
+        "\n| scope | views | "
+        + " | ".join(f"{label}: per-view mean / median, won" for label, _, _ in CLAIMS)
+        + " |"
+    )
+    print("|---|---|" + "---|" * len(CLAIMS))
+    for scope, views in [*sorted(scored.items()), ("all but unseen", hand_made)]:
+        per_view = np.array([view_gains(v) for v in views])
+        cells = [
+            f"{np.mean(g):+.2f} / {np.median(g):+.2f}, {np.sum(g > 0)} of {len(g)}"
+            for g in per_view.T
+        ]
         print(f"| {scope} | {len(views)} | " + " | ".join(cells) + " |")
 
 
