@@ -238,6 +238,10 @@ def _transfer_kernel(color, luma, log_guide, aux, guide, guide_luma, first, spat
                 nr, ng, nb = numerator[0, here], numerator[1, here], numerator[2, here]
                 den, ab = denominator[here], absolute[here]
                 s = spatial[ty, tx]
+                # The nine range channels are written out: the same loop over one
+                # 9-channel plane (2-D slices, `for c in range(9)` inside) is bit-identical
+                # but ran 6× slower here (0.95 s against 0.165 s at 1280×720): numba does
+                # not vectorize it.
                 for i in range(x1 - x0):
                     z = s
                     d = t0[i] - h0[i]
