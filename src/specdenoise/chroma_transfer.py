@@ -22,7 +22,9 @@ The 225-tap loop is one compiled numba kernel, cached beside this file
 
 from __future__ import annotations
 
+import contextlib
 import math
+import sys
 
 import llvmlite.ir
 import numba
@@ -72,7 +74,25 @@ def chroma_transfer(
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernel, on a 2×2 frame."""
     ones = np.ones((2, 2, 3), np.float32)
-    chroma_transfer(ones, ones, ones, ones)
+    with _without_scipy_linalg():
+        chroma_transfer(ones, ones, ones, ones)
+
+
+@contextlib.contextmanager
+def _without_scipy_linalg():
+    """Numba's first compile or cache load imports ``numba.np.arraymath``, which
+    imports ``scipy.linalg`` only to find out whether np.linalg can be compiled (0.16 s
+    of a 0.8-s small-image ``specdenoise denoise``); no kernel here uses it. Inside, the
+    import fails fast (numba then leaves np.linalg out); afterwards it works again."""
+    if "scipy.linalg" in sys.modules:
+        yield
+        return
+    sys.modules["scipy.linalg"] = None  # the import system's "not importable" mark
+    try:
+        yield
+    finally:
+        if sys.modules.get("scipy.linalg", 0) is None:
+            del sys.modules["scipy.linalg"]
 
 
 class ChromaTransfer:

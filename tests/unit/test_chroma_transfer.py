@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import itertools
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -191,3 +193,22 @@ def test_the_wide_transfer_of_black_or_one_pixel_images_is_finite():
     np.testing.assert_array_equal(black, aux)
     one = WideChromaTransfer(*(np.ones((1, 1, 3), np.float32),) * 4).rows(0, 1)
     assert one.shape == (1, 1, 3) and np.isfinite(one).all()
+
+
+def test_warm_up_skips_numbas_scipy_probe_and_scipy_still_imports(venv_env):
+    # A fresh process: in this one, other tests may have imported scipy.linalg already.
+    code = (
+        "import sys; from specdenoise import chroma_transfer as ct; ct.warm_up(); "
+        "print('scipy.linalg' in sys.modules); import scipy.linalg; "
+        "print(scipy.linalg.det([[2.0, 0.0], [0.0, 3.0]]))"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        check=False,
+        capture_output=True,
+        text=True,
+        env=venv_env,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ["False", "6.0"]

@@ -11,7 +11,8 @@ from specdenoise.scenes import SCENES, get_scene
 from specdenoise.variant import mitsuba
 from specdenoise.views import scene_cameras
 
-LIBRARY = ("cornell_lamp", "dispersion", "metals", "random_rooms", "thin_film")
+LIBRARY = ("cornell_lamp", "dispersion", "glass_rooms", "metals", "random_rooms", "thin_film")
+HERO_PATH = {"dispersion", "glass_rooms"}  # the scenes with dispersive glass
 
 
 @pytest.mark.parametrize("name", LIBRARY)
@@ -24,9 +25,9 @@ def test_scene_is_registered_with_its_own_orbit(name):
 
 def test_each_scene_shows_a_different_phenomenon():
     assert len({get_scene(n).description for n in LIBRARY}) == len(LIBRARY)
-    # Only dispersion needs the hero collapse.
-    assert get_scene("dispersion").integrator["type"] == "hero_path"
-    assert all(get_scene(n).integrator["type"] == "path" for n in LIBRARY if n != "dispersion")
+    # Only the scenes with dispersive glass need the hero collapse.
+    for name in LIBRARY:
+        assert get_scene(name).integrator["type"] == ("hero_path" if name in HERO_PATH else "path")
 
 
 @pytest.mark.parametrize("name", LIBRARY)
@@ -53,11 +54,8 @@ def test_one_pixel_render_of_a_plugin_scene():
 def test_plugin_bsdfs_are_swapped_for_builtins_in_aux_mode():
     mitsuba("llvm_ad_rgb")
     for name in ("dispersion", "thin_film"):
-        types = {
-            v["bsdf"]["type"]
-            for v in get_scene(name).build("aux").values()
-            if isinstance(v, dict) and "bsdf" in v
-        }
+        types = set(_summary(get_scene(name).build("aux")).values())
+        types = {b for _, b in types}
         assert not types & {"dispersive_dielectric", "thin_film"}, name
 
 
@@ -180,3 +178,40 @@ def test_a_variation_of_a_hand_made_scene_is_refused():
     cam = scene_cameras(get_scene("metals").camera, {"count": 1})[0]
     with pytest.raises(SpecdenoiseError, match="not procedural"):
         render("metals", cam, 4, 4, 1, seed=1, role="aux", variation=3)
+
+
+# A prism is a Mesh object already loaded (its BSDF class printed), a sphere a dict.
+_LOADED_BSDF = {"DispersiveDielectric": "dispersive_dielectric", "SmoothDielectric": "dielectric"}
+
+
+def _glass_bsdfs(content: dict) -> list[str]:
+    return [
+        v["bsdf"]["type"] if isinstance(v, dict) else _LOADED_BSDF[str(v.bsdf()).split("[")[0]]
+        for k, v in content.items()
+        if k.startswith("glass_")
+    ]
+
+
+def test_glass_rooms_are_random_rooms_with_glass_added():
+    mitsuba("llvm_ad_spectral")
+    rooms, glass = get_scene("random_rooms").build, get_scene("glass_rooms").build
+    spots = 0
+    for variation in range(8):
+        content = glass("spectral", variation)
+        added = {k for k in content if k.startswith("glass_") or k == "spot"}
+        # The room itself is drawn first, from the same seed: its random_rooms twin.
+        without = {k: v for k, v in content.items() if k not in added}
+        assert repr(without) == repr(rooms("spectral", variation))
+        assert 1 <= len(_glass_bsdfs(content)) <= 2
+        spots += "spot" in content
+    assert 0 < spots < 8  # about half of the rooms have a small light for caustics
+
+
+def test_glass_rooms_glass_is_dispersive_and_a_plain_dielectric_in_aux_mode():
+    build = get_scene("glass_rooms").build
+    mitsuba("llvm_ad_spectral")
+    assert {b for v in range(8) for b in _glass_bsdfs(build("spectral", v))} == {
+        "dispersive_dielectric"
+    }
+    mitsuba("llvm_ad_rgb")
+    assert {b for v in range(8) for b in _glass_bsdfs(build("aux", v))} == {"dielectric"}

@@ -16,10 +16,16 @@ objects (3–5 of)          diffuse boxes, rough-plastic spheres, measured
                           a metameric pair (equal under D65, not under it)
 ========================  ====================================================
 
-Dispersive glass is left out on purpose: ``dispersion`` stays a scene that SRd
-never trains on. In ``aux`` mode (RGB variant) the materials become their RGB
+``glass_rooms`` is the same family with dispersive glass added (one or two prisms
+or spheres of a random Cauchy glass, from crown to dense flint) and, in half of the
+rooms, a small bright light whose caustics the glass splits. It renders with the
+``hero_path`` integrator: each path through glass collapses to one wavelength, the
+color noise of ``dispersion``. ``random_rooms`` has no glass, so a model trained on
+it alone never sees that noise; the hand-made ``dispersion`` scene is a different
+arrangement (a flint prism and a crown sphere before a checkered wall) and stays out
+of training either way. In ``aux`` mode (RGB variant) the materials become their RGB
 counterparts, as in the hand-made scenes (bubbles: ``thindielectric``; spectral
-paints: their D65 sRGB color).
+paints: their D65 sRGB color; glass: ``dielectric`` at its sodium-D index).
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ import numpy as np
 
 from specdenoise import plugins
 from specdenoise.scenes import register
+from specdenoise.scenes.dispersion import glass
 from specdenoise.scenes.materials import (
     GRID_NM,
     blackbody_spectrum,
@@ -39,15 +46,17 @@ from specdenoise.scenes.materials import (
     room,
     spectral_paint,
     transform,
+    triangular_prism,
 )
 
 METALS = ("Au", "Cu", "Ag", "Al", "Cr")
 SOAP_IOR = 1.33
 
 
-def random_light(rng: np.random.Generator) -> tuple[dict, dict | None]:
-    """(area emitter, its line spectrum or None): line lamp, blackbody or D65."""
-    power = float(np.exp(rng.uniform(np.log(0.5), np.log(5.0))))
+def random_light(rng: np.random.Generator, gain: float = 1.0) -> tuple[dict, dict | None]:
+    """(area emitter, its line spectrum or None): line lamp, blackbody or D65, its
+    radiance spanning a decade, times ``gain``."""
+    power = gain * float(np.exp(rng.uniform(np.log(0.5), np.log(5.0))))
     kind = rng.choice(["lines", "blackbody", "d65"], p=[0.45, 0.35, 0.2])
     if kind == "lines":
         # One line in each of the blue, green and red bands (a tri-phosphor-like,
@@ -130,23 +139,17 @@ def random_object(kind: str, rng: np.random.Generator, mode: str) -> dict:
     raise ValueError(f"unknown object kind {kind!r}")
 
 
-@register(
-    "random_rooms",
-    "Procedural training rooms: each view its own lights, paints, metals and thin films",
-    integrator={"type": "path", "max_depth": 10},
-    camera={
-        "target": [0.0, -0.3, 0.0],
-        "radius": 3.5,
-        "azimuth": [-25.0, 25.0],
-        "elevation": [0.0, 25.0],
-        "fov": 44.0,
-    },
-    procedural=True,
-)
-def build(mode: str, variation: int = 0) -> dict:
-    if mode != "aux":
-        plugins.register()
-    rng = np.random.default_rng(variation)
+ROOM_CAMERA = {
+    "target": [0.0, -0.3, 0.0],
+    "radius": 3.5,
+    "azimuth": [-25.0, 25.0],
+    "elevation": [0.0, 25.0],
+    "fov": 44.0,
+}
+
+
+def random_room(rng: np.random.Generator, mode: str) -> dict:
+    """Walls, one light, 3–5 objects and (under a line lamp) a metameric pair."""
     scene = room(
         left=tuple(rng.uniform(0.05, 0.8, 3)),
         right=tuple(rng.uniform(0.05, 0.8, 3)),
@@ -177,4 +180,68 @@ def build(mode: str, variation: int = 0) -> dict:
                 transform().translate([x, 0.4, -0.99]).scale([0.22, 0.22, 1]),
                 spectral_paint(reflectance, mode),
             )
+    return scene
+
+
+def random_glass(rng: np.random.Generator, mode: str) -> dict:
+    """A prism or a sphere of Cauchy glass between crown (BK7) and dense flint."""
+    cauchy = {
+        "cauchy_a": float(rng.uniform(1.50, 1.73)),
+        "cauchy_b": float(rng.uniform(4000.0, 14000.0)),
+    }
+    x, z = float(rng.uniform(-0.6, 0.6)), float(rng.uniform(-0.6, 0.4))
+    if rng.random() < 0.5:
+        side, length = float(rng.uniform(0.35, 0.7)), float(rng.uniform(0.5, 1.0))
+        to_world = transform().translate([x, -1.0, z]).rotate([0, 1, 0], float(rng.uniform(0, 360)))
+        return triangular_prism(side, length, glass(cauchy, mode), to_world)
+    radius = float(rng.uniform(0.15, 0.35))
+    return {
+        "type": "sphere",
+        "center": [x, -1.0 + radius, z],
+        "radius": radius,
+        "bsdf": glass(cauchy, mode),
+    }
+
+
+ROOM_DESCRIPTION = "each view its own lights, paints, metals and thin films"
+
+
+@register(
+    "random_rooms",
+    f"Procedural training rooms: {ROOM_DESCRIPTION}",
+    integrator={"type": "path", "max_depth": 10},
+    camera=ROOM_CAMERA,
+    procedural=True,
+)
+def build(mode: str, variation: int = 0) -> dict:
+    if mode != "aux":
+        plugins.register()
+    return random_room(np.random.default_rng(variation), mode)
+
+
+@register(
+    "glass_rooms",
+    f"Procedural training rooms with dispersive glass: {ROOM_DESCRIPTION}, prisms and spheres (hero wavelength)",
+    integrator={"type": "hero_path", "max_depth": 10},
+    camera=ROOM_CAMERA,
+    procedural=True,
+)
+def build_glass(mode: str, variation: int = 0) -> dict:
+    if mode != "aux":
+        plugins.register()
+    rng = np.random.default_rng(variation)
+    scene = random_room(rng, mode)
+    for i in range(int(rng.integers(1, 3))):
+        scene[f"glass_{i}"] = random_glass(rng, mode)
+    if rng.random() < 0.5:
+        # A small bright light high on one side: sharp caustics through the glass.
+        emitter, _ = random_light(rng, gain=8.0)
+        side = float(rng.choice([-1.0, 1.0]))
+        scene["spot"] = {
+            "type": "sphere",
+            "center": [0.75 * side, float(rng.uniform(0.4, 0.8)), float(rng.uniform(-0.5, 0.5))],
+            "radius": float(rng.uniform(0.08, 0.15)),
+            "bsdf": diffuse((0, 0, 0)),
+            "emitter": emitter,
+        }
     return scene
