@@ -30,6 +30,7 @@ import numpy as np
 import yaml
 from validate_designs import denoise_view, load_validation_view
 
+from specdenoise import exr
 from specdenoise.infer import load_srd
 from specdenoise.metrics import image_metrics
 from specdenoise.stats import paired_gain
@@ -71,6 +72,12 @@ def main() -> None:
         metavar="SCENE=INDEX",
         help="views of SCENE from INDEX on are unseen (kept out of 'all hand-made')",
     )
+    p.add_argument(
+        "--aux-b",
+        metavar="FROM=TO",
+        help="model B reads each view's aux.exr from the path with prefix FROM replaced "
+        "by TO (for a model trained on other aux features, e.g. render.aux_features)",
+    )
     args = p.parse_args()
     config = yaml.safe_load(Path(args.config).read_text())
     unseen_from = {k: int(v) for k, v in (s.split("=") for s in args.unseen_from)}
@@ -82,9 +89,15 @@ def main() -> None:
     for view_dir in map(Path, args.views):
         exposure = config["scenes"].get(view_dir.parent.name, {}).get("exposure", 1.0)
         view = load_validation_view(view_dir, args.spp)
+        views_of = {"A": view, "B": view}
+        if args.aux_b:
+            old, new = args.aux_b.split("=", 1)
+            aux_path = Path(str(view_dir / "aux.exr").replace(old, new, 1))
+            aux = exr.read_features(aux_path, ("albedo", "normal", "depth"))
+            views_of["B"] = {**view, "inputs": {**view["inputs"], **aux}}
         metrics = {}
         for name, model in models.items():
-            images = denoise_view(model, view, exposure, "display")
+            images = denoise_view(model, views_of[name], exposure, "display")
             metrics[name] = {
                 method: image_metrics(images[method], view["reference"], exposure, view["halves"])
                 for method in ("srd", "final", "gt_l+srd_c")

@@ -4,7 +4,9 @@
   (spectral by default), output channels ``R,G,B``. A reference is the mean of two
   independent halves (``specdenoise reference-mean``), so that its own noise can be
   measured on every view and removed from linear error estimates.
-* ``aux``: an AOV-only integrator in ``llvm_ad_rgb``. In spectral variants
+* ``aux``: an AOV-only integrator in ``llvm_ad_rgb``: Mitsuba's ``aov`` (features of
+  the first hit, ``--aux-features first_hit``) or :mod:`specdenoise.plugins.delta_aux`
+  (of the first non-delta hit, seen through glass and mirrors: ``through_delta``). In spectral variants
   Mitsuba's albedo AOV is a noisy estimate without the D65 white normalization
   (a white wall comes out tinted ≈ ×(1.205, 0.948, 0.909)); in RGB mode it is
   the exact reflectance, so features are rendered there. Output channels
@@ -25,7 +27,7 @@ import time
 
 import numpy as np
 
-from specdenoise import exr
+from specdenoise import exr, plugins
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.scenes import get_scene
 from specdenoise.timing import add_timing_option, write_timing
@@ -37,6 +39,7 @@ log = logging.getLogger(__name__)
 ROLES = ("noisy", "reference_a", "reference_b", "aux")
 AUX_VARIANT = "llvm_ad_rgb"
 AUX_AOVS = "albedo:albedo,nn:sh_normal,dd:depth"
+AUX_FEATURES = ("first_hit", "through_delta")
 # Mitsuba's samplers; all but ``independent`` stratify each 1-D dimension (the
 # wavelength included) per pixel. Mitsuba silently rounds a sample count the sampler
 # cannot take: ``stratified`` up to a square, ``orthogonal`` to a prime squared,
@@ -82,6 +85,7 @@ def build_scene_dict(
     role: str,
     sampler: str = "independent",
     variation: int = 0,
+    aux_features: str = "first_hit",
 ) -> dict:
     """The full Mitsuba scene dict (scene content + sensor + integrator) for one render;
     ``variation`` picks the scene of a procedural family (0 for the others)."""
@@ -106,7 +110,13 @@ def build_scene_dict(
         },
         "sampler": {"type": sampler, "sample_count": spp, "seed": seed},
     }
-    integrator = {"type": "aov", "aovs": AUX_AOVS} if role == "aux" else dict(scene.integrator)
+    if role != "aux":
+        integrator = dict(scene.integrator)
+    elif aux_features == "through_delta":
+        plugins.register_aux()
+        integrator = {"type": "delta_aux"}
+    else:
+        integrator = {"type": "aov", "aovs": AUX_AOVS}
     return {"type": "scene", "integrator": integrator, "sensor": sensor, **content}
 
 
@@ -121,6 +131,7 @@ def render(
     threads: int = 0,
     sampler: str = "independent",
     variation: int = 0,
+    aux_features: str = "first_hit",
 ):
     """Render and return ``(channels, seconds, variant)``. ``seconds``: ``scene_load``
     (building the scene), ``render`` (``mi.render`` and the read-back) and ``jit``, the
@@ -130,11 +141,15 @@ def render(
         raise SpecdenoiseError(f"unknown render role {role!r}; expected one of {ROLES}")
     if sampler not in SAMPLERS:
         raise SpecdenoiseError(f"unknown sampler {sampler!r}; expected one of {SAMPLERS}")
+    if aux_features not in AUX_FEATURES:
+        raise SpecdenoiseError(
+            f"unknown aux features {aux_features!r}; expected one of {AUX_FEATURES}"
+        )
     check_sample_count(sampler, spp)
     if spp < 1 or width < 1 or height < 1:
         raise SpecdenoiseError(f"spp, width and height must be >= 1 (got {spp}, {width}, {height})")
     scene_dict = build_scene_dict(
-        scene_name, camera, width, height, spp, seed, role, sampler, variation
+        scene_name, camera, width, height, spp, seed, role, sampler, variation, aux_features
     )
     import drjit as dr
     import mitsuba as mi
@@ -158,7 +173,8 @@ def render(
     compiling = sum(k.get("codegen_time", 0.0) + k.get("backend_time", 0.0) for k in kernels)
     seconds["jit"] = min(compiling / 1e3, seconds["render"])
     if role == "aux":
-        channels = exr.unstack(image, exr.AUX)
+        # delta_aux is a sampling integrator: its (zero) R, G, B come first.
+        channels = exr.unstack(image[..., -len(exr.AUX) :], exr.AUX)
     else:
         channels = exr.unstack(image[..., :3], exr.COLOR)
     return channels, seconds, mi.variant()
@@ -214,6 +230,13 @@ def add_parser(sub) -> None:
         default=0,
         help="seed of a procedural scene's variation (each view its own scene; default 0)",
     )
+    p.add_argument(
+        "--aux-features",
+        choices=AUX_FEATURES,
+        default="first_hit",
+        help="aux role: features of the first hit, or of the first non-delta hit seen "
+        "through glass and mirrors (default: first_hit)",
+    )
     p.add_argument("--threads", type=int, default=0, help="render threads (0: all cores)")
     p.add_argument("--out", required=True, help="output EXR path")
     add_timing_option(p)
@@ -236,6 +259,7 @@ def run(args: argparse.Namespace) -> None:
         args.threads,
         args.sampler,
         args.variation,
+        args.aux_features,
     )
     # No timings in the header: the same config must give byte-identical files
     # (run times are in the log, the --timing JSON and Snakemake's benchmark TSVs).
@@ -249,6 +273,8 @@ def run(args: argparse.Namespace) -> None:
     }
     if args.variation:
         meta["variation"] = args.variation
+    if args.role == "aux":
+        meta["aux_features"] = args.aux_features
     exr.write_exr(args.out, channels, meta)
     write_timing(args.timing, "render", seconds["render"] - seconds["jit"], **seconds)
     log.info(

@@ -173,3 +173,60 @@ def test_reference_mean_is_the_mean_of_its_halves(tmp_path):
     argv = ["reference-mean", "--halves", str(tmp_path / "a.exr"), str(tmp_path / "small.exr")]
     assert main([*argv, "--out", str(tmp_path / "bad.exr")]) == 2
     assert not (tmp_path / "bad.exr").exists()
+
+
+# --- Aux features seen through delta surfaces (plugins.delta_aux) -------------------
+
+SHEETS = {"glass": {"type": "dielectric"}, "bubble": {"type": "thindielectric"}}
+for _name, _bsdf in SHEETS.items():
+    if f"test_{_name}_before_plane" not in SCENES:
+
+        @register(f"test_{_name}_before_plane", "a sheet before a known plane (tests only)")
+        def _sheet(mode, bsdf=_bsdf):
+            return {
+                "plane": {"type": "rectangle", "bsdf": diffuse(PLANE_RGB)},
+                # A slab 0.1 thick at z = 1 (its faces at 1 ± 0.05): rays through it stay parallel.
+                "sheet": {
+                    "type": "cube",
+                    "to_world": mi_transform().translate([0, 0, 1]).scale([2, 2, 0.05]),
+                    "bsdf": bsdf,
+                },
+            }
+
+
+def mi_transform():
+    from specdenoise.scenes.materials import transform
+
+    return transform()
+
+
+@pytest.mark.parametrize("sheet", sorted(SHEETS))
+def test_aux_through_delta_sees_the_plane_behind_glass_but_not_behind_a_bubble(sheet):
+    cam = Camera(origin=(0.0, 0.0, 3.0), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov=20.0)
+    scene = f"test_{sheet}_before_plane"
+    first = render(scene, cam, 8, 8, 4, seed=1, role="aux")[0]
+    through = render(scene, cam, 8, 8, 4, seed=1, role="aux", aux_features="through_delta")[0]
+    albedo = {
+        k: exr.stack(c, exr.ALBEDO, "aux") for k, c in (("first", first), ("through", through))
+    }
+    # Depth is the first hit's either way: the slab's front face at z = 1.05 (the
+    # central pixels' rays are nearly along z).
+    for channels in (first, through):
+        np.testing.assert_allclose(channels["Z"][3:5, 3:5], 3.0 - 1.05, rtol=0.005)
+    if sheet == "glass":
+        # Through the slab: the plane's albedo (times the slab's transmission, which the
+        # importance-mode weights leave at 1) and its normal.
+        np.testing.assert_allclose(
+            albedo["through"], np.broadcast_to(PLANE_RGB, (8, 8, 3)), atol=1e-4
+        )
+        assert not np.allclose(albedo["first"], albedo["through"], atol=0.05)
+    else:
+        # A thin sheet keeps its own features.
+        np.testing.assert_array_equal(albedo["through"], albedo["first"])
+    normal = exr.stack(through, exr.NORMAL, "aux")
+    np.testing.assert_allclose(normal, np.broadcast_to((0.0, 0.0, 1.0), normal.shape), atol=1e-5)
+
+
+def test_unknown_aux_features_are_refused():
+    with pytest.raises(SpecdenoiseError, match="aux features"):
+        render("test_plane", FRONT, 4, 4, 1, seed=1, role="aux", aux_features="second_hit")

@@ -1,5 +1,6 @@
-# Spectral rendering with Mitsuba 3: noisy ladder, references, aux features. The four
-# render rules are one command (render_noisy's) with their own outputs and params.
+# Spectral rendering with Mitsuba 3: noisy ladder, references, aux features. The three
+# color render rules are one command (render_noisy's) with their own outputs and params;
+# render_aux has its own (the aux render's options).
 
 
 rule render_noisy:
@@ -88,7 +89,7 @@ rule reference_mean:
         "specdenoise reference-mean --halves {input.a} {input.b} --out {output} > {log} 2>&1"
 
 
-use rule render_noisy as render_aux with:
+rule render_aux:
     output:
         exr=aux(),
         timing=f"{TIMINGS}/render_aux/{{scene}}/{{view}}.json",
@@ -96,15 +97,22 @@ use rule render_noisy as render_aux with:
         f"{LOGS}/render_aux/{{scene}}/{{view}}.log",
     benchmark:
         f"{BENCHMARKS}/render_aux/{{scene}}/{{view}}.tsv"
+    conda:
+        "../../envs/render.yaml"
+    threads: 1
     resources:
         mem_mb=1000,
         runtime=10,
     params:
-        role="aux",
         spp=config["render"]["aux_spp"],
-        sampler="independent",
+        features=config["render"]["aux_features"],
         camera=camera_json,
         seed=aux_seed,
         variation=scene_variation,
         width=config["image"]["width"],
         height=config["image"]["height"],
+    shell:
+        "specdenoise render --role aux --aux-features {params.features} --scene {wildcards.scene}"
+        " --camera '{params.camera}' --width {params.width} --height {params.height}"
+        " --spp {params.spp} --sampler independent --seed {params.seed} {params.variation}"
+        " --threads {threads} --out {output.exr} --timing {output.timing} > {log} 2>&1"

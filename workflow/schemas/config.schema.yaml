@@ -50,6 +50,11 @@ properties:
         minimum: 1
         default: 32
         description: Samples per pixel of the aux-feature render (RGB AOVs; only anti-aliasing needs more than one).
+      aux_features:
+        type: string
+        enum: [first_hit, through_delta]
+        default: first_hit
+        description: "What the aux render's albedo and normal describe: the first surface hit (Mitsuba's aov integrator), or the first non-delta surface, seen through glass and smooth mirrors (specdenoise.plugins.delta_aux, as Open Image Denoise recommends for specular surfaces). Depth is the first hit's either way."
       train_realizations:
         type: integer
         minimum: 1

@@ -9,6 +9,9 @@
 * ``thin_film`` (:mod:`.thin_film`): a thin dielectric film (soap bubble, or a
   film on a dark substrate) with Airy interference reflectance per wavelength.
 
+* ``delta_aux`` (:mod:`.delta_aux`, RGB variants): the aux features (albedo, normal,
+  depth) of the first non-delta surface, seen through glass and mirrors.
+
 Registration is per Mitsuba variant and must happen after the variant is set
 and before ``mi.load_dict``; :func:`register` does it once per variant. The
 plugins are spectral-only: scenes substitute built-in BSDFs in RGB (aux) mode.
@@ -19,6 +22,25 @@ from __future__ import annotations
 _registered: set[str] = set()
 
 SPECTRAL_VARIANTS = ("llvm_ad_spectral", "scalar_spectral")
+RGB_VARIANTS = ("llvm_ad_rgb", "scalar_rgb")
+_aux_registered: set[str] = set()
+
+
+def register_aux() -> None:
+    """Register ``delta_aux`` in the active (RGB) Mitsuba variant; idempotent."""
+    import mitsuba as mi
+
+    from specdenoise.errors import SpecdenoiseError
+
+    variant = mi.variant()
+    if variant in _aux_registered:
+        return
+    if variant not in RGB_VARIANTS:
+        raise SpecdenoiseError(f"delta_aux needs an RGB variant {RGB_VARIANTS}, not {variant!r}")
+    from specdenoise.plugins import delta_aux
+
+    mi.register_integrator("delta_aux", lambda props: delta_aux.DeltaAuxIntegrator(props))
+    _aux_registered.add(variant)
 
 
 def register() -> None:
