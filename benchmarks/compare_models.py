@@ -74,9 +74,12 @@ def main() -> None:
     )
     p.add_argument(
         "--aux-b",
+        nargs="*",
+        default=[],
         metavar="FROM=TO",
         help="model B reads each view's aux.exr from the path with prefix FROM replaced "
-        "by TO (for a model trained on other aux features, e.g. render.aux_features)",
+        "by TO (the first that matches; for a model trained on other aux features, "
+        "render.aux_features)",
     )
     args = p.parse_args()
     config = yaml.safe_load(Path(args.config).read_text())
@@ -90,11 +93,12 @@ def main() -> None:
         exposure = config["scenes"].get(view_dir.parent.name, {}).get("exposure", 1.0)
         view = load_validation_view(view_dir, args.spp)
         views_of = {"A": view, "B": view}
-        if args.aux_b:
-            old, new = args.aux_b.split("=", 1)
-            aux_path = Path(str(view_dir / "aux.exr").replace(old, new, 1))
-            aux = exr.read_features(aux_path, ("albedo", "normal", "depth"))
-            views_of["B"] = {**view, "inputs": {**view["inputs"], **aux}}
+        for old, new in (m.split("=", 1) for m in args.aux_b):
+            if str(view_dir).startswith(old):
+                aux_path = new + str(view_dir / "aux.exr")[len(old) :]
+                aux = exr.read_features(aux_path, ("albedo", "normal", "depth"))
+                views_of["B"] = {**view, "inputs": {**view["inputs"], **aux}}
+                break
         metrics = {}
         for name, model in models.items():
             images = denoise_view(model, views_of[name], exposure, "display")
