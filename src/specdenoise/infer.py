@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -174,6 +175,12 @@ def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> No
         fail(f"guide {guide!r}; expected null or an OIDN guide with a quality in {QUALITIES}")
 
 
+def _warm_up_transfer() -> None:
+    from specdenoise.chroma_transfer import warm_up
+
+    warm_up()
+
+
 class SRd:
     """A loaded SRd ONNX model (see the module docstring)."""
 
@@ -197,12 +204,21 @@ class SRd:
         self.features = tuple(parsed["features"])
         self.transform, self.architecture = parsed["transform"], parsed["architecture"]
         self.input_name = session.get_inputs()[0].name
+        self._transfer_ready = None
         if any(f in CANDIDATE_FEATURES for f in self.features):
-            # Compile (or load from numba's cache) the chroma transfer now: loading
-            # belongs to the model's set-up, not to the first frame's compute.
-            from specdenoise.chroma_transfer import warm_up
+            # Import numba and load the chroma transfer's compiled kernel (≈ 0.35 s) in
+            # the background, while the caller reads its input and runs OIDN (C code
+            # that releases the GIL); denoise() waits for it. Loading belongs to the
+            # model's set-up, not to the first frame's compute.
+            pool = ThreadPoolExecutor(1, "chroma-transfer-warm-up")
+            self._transfer_ready = pool.submit(_warm_up_transfer)
+            pool.shutdown(wait=False)  # its one thread ends with the task
 
-            warm_up()
+    def wait_until_ready(self) -> None:
+        """Wait for the set-up begun in the background (re-raising its error)."""
+        if self._transfer_ready is not None:
+            self._transfer_ready.result()
+            self._transfer_ready = None
 
     def run_network(self, x: np.ndarray) -> np.ndarray:
         """Transformed h×w×C input → transformed h×w×3 output."""
@@ -220,6 +236,7 @@ class SRd:
         tile: int = DEFAULT_TILE,
         overlap: int = DEFAULT_OVERLAP,
     ) -> np.ndarray:
+        self.wait_until_ready()
         frame = NetworkInput(inputs, self.features, self.transform, self.threads)
         y = tiled(self.run_network, frame, tile, overlap)
         scale = frame.scale
