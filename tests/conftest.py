@@ -62,21 +62,31 @@ def run_snakemake(venv_env):
 
 
 @pytest.fixture(scope="session")
-def cli_loads_torch(venv_env):
-    """Run `specdenoise ARGV...` in a fresh Python; return (exit code, whether torch got loaded)."""
+def fresh_python(venv_env):
+    """Run Python ``code`` in a fresh interpreter (nothing imported yet); return its
+    CompletedProcess (stdout, stderr, returncode)."""
 
-    def run(argv: list[str]) -> tuple[int, bool]:
-        code = (
-            "import sys; from specdenoise.__main__ import main; "
-            f"rc = main({argv!r}); print('TORCH' if 'torch' in sys.modules else 'NO-TORCH', rc)"
-        )
-        done = subprocess.run(
+    def run(code: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
             [sys.executable, "-c", code],
             check=False,
             capture_output=True,
             text=True,
             env=venv_env,
             timeout=300,
+        )
+
+    return run
+
+
+@pytest.fixture(scope="session")
+def cli_loads_torch(fresh_python):
+    """Run `specdenoise ARGV...` in a fresh Python; return (exit code, whether torch got loaded)."""
+
+    def run(argv: list[str]) -> tuple[int, bool]:
+        done = fresh_python(
+            "import sys; from specdenoise.__main__ import main; "
+            f"rc = main({argv!r}); print('TORCH' if 'torch' in sys.modules else 'NO-TORCH', rc)"
         )
         words = done.stdout.split()
         assert len(words) >= 2, done.stderr[-2000:]

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import itertools
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -195,20 +193,12 @@ def test_the_wide_transfer_of_black_or_one_pixel_images_is_finite():
     assert one.shape == (1, 1, 3) and np.isfinite(one).all()
 
 
-def test_warm_up_skips_numbas_scipy_probe_and_scipy_still_imports(venv_env):
+def test_warm_up_skips_numbas_scipy_probe_and_scipy_still_imports(fresh_python):
     # A fresh process: in this one, other tests may have imported scipy.linalg already.
-    code = (
+    done = fresh_python(
         "import sys; from specdenoise import chroma_transfer as ct; ct.warm_up(); "
         "print('scipy.linalg' in sys.modules); import scipy.linalg; "
         "print(scipy.linalg.det([[2.0, 0.0], [0.0, 3.0]]))"
-    )
-    done = subprocess.run(
-        [sys.executable, "-c", code],
-        check=False,
-        capture_output=True,
-        text=True,
-        env=venv_env,
-        timeout=300,
     )
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.split() == ["False", "6.0"]

@@ -1,8 +1,8 @@
 """Aux features seen through delta surfaces: ``delta_aux`` (RGB variants).
 
 Mitsuba's ``aov`` integrator writes the first hit's albedo and normal. Behind glass or
-in a mirror the first hit is the delta surface itself (a dielectric's albedo is 1 and
-its normal varies smoothly), so the features show none of the edges of what the
+in a mirror the first hit is the delta surface itself (a dielectric's albedo AOV is 0
+and its normal varies smoothly), so the features show none of the edges of what the
 pixel actually shows. This integrator follows delta reflections and refractions
 and writes the first non-delta hit's albedo times the delta path's throughput (a gold
 mirror tints what it reflects) and that hit's shading normal, as Open Image Denoise
