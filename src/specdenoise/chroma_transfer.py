@@ -51,6 +51,10 @@ UPSAMPLING_MIN_WEIGHT = 1e-3
 # Its range σ are the transfer's × 0.25: a binned pixel across an edge has mixed values,
 # and only narrow weights reject it (validation views and unseen rooms, docs/decisions.md).
 UPSAMPLING_SIGMA_SCALE = 0.25
+# What stops the windows besides albedo and normal: OIDN's log color (its three channels,
+# the default) or its log luminance alone. Behind dispersive glass OIDN's output keeps
+# blotches of chroma noise, which split the color-guided windows (docs/decisions.md).
+RANGE_GUIDES = ("color", "luminance")
 
 
 def chroma_transfer(
@@ -65,7 +69,8 @@ def chroma_transfer(
 
     Inputs are finite H×W×3 arrays (linear noisy and OIDN colors, albedo, normal);
     ``settings``: ``radius``, ``sigma_spatial``, ``sigma_range``, ``sigma_aux``,
-    ``negatives`` (one of :data:`specdenoise.features.TRANSFER_NEGATIVES`).
+    ``negatives`` (one of :data:`specdenoise.features.TRANSFER_NEGATIVES`),
+    ``range_guide`` (one of :data:`RANGE_GUIDES`).
     Scale-equivariant: k·noisy with k·oidn gives k·out (the range term compares
     log colors, which a scale shifts alike; the offset is relative to the image)."""
     return ChromaTransfer(noisy, oidn, albedo, normal, **settings).rows(0, noisy.shape[0], threads)
@@ -114,9 +119,12 @@ class ChromaTransfer:
         sigma_range: float = SIGMA_RANGE,
         sigma_aux: float = SIGMA_AUX,
         negatives: str = "keep",
+        range_guide: str = "color",
     ):
         if negatives not in TRANSFER_NEGATIVES:
             raise ValueError(f"negatives={negatives!r}; expected one of {TRANSFER_NEGATIVES}")
+        if range_guide not in RANGE_GUIDES:
+            raise ValueError(f"range_guide={range_guide!r}; expected one of {RANGE_GUIDES}")
         # Clamped per pixel, the noisy color's negative channels (spectral renders have
         # them) bias each window's mean chroma; models trained before this keep "clamp".
         if negatives == "clamp":
@@ -133,8 +141,15 @@ class ChromaTransfer:
         guide = np.maximum(oidn, 0.0).astype(np.float32)
         # The log offset follows the image's brightness, so the weights are scale-free.
         offset = np.float32(LOG_OFFSET * max(float(guide.mean()), 1e-30))
-        self.log_guide = np.log(guide + offset) * np.float32(1.0 / (math.sqrt(2.0) * sigma_range))
         self.guide_luma = guide @ LUMA_WEIGHTS
+        range_scale = np.float32(1.0 / (math.sqrt(2.0) * sigma_range))
+        if range_guide == "color":
+            self.log_guide = np.log(guide + offset) * range_scale
+        else:
+            # Log luminance in the kernel's first range plane, zeros in the other two
+            # (they add nothing to any tap's exponent): OIDN's chroma stops no window.
+            self.log_guide = np.zeros_like(guide)
+            self.log_guide[..., 0] = np.log(self.guide_luma + offset) * range_scale
         del guide
         self.luma = np.asarray(noisy, np.float32) @ LUMA_WEIGHTS
 

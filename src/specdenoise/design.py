@@ -10,6 +10,7 @@ from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
     CANDIDATE_FEATURES,
     GATED_FEATURES,
+    GATED_LUMA_FEATURES,
     GATED_WIDE_FEATURES,
     GUIDED_FEATURES,
     POSTER_FEATURES,
@@ -70,6 +71,9 @@ DESIGNS = {
 # half resolution (specdenoise.chroma_transfer.WideChromaTransfer). Measured, not the
 # default: it lost on 9 of 12 unseen rooms (docs/decisions.md).
 DESIGNS["gated_wide"] = {**DESIGNS["gated"], "features": list(GATED_WIDE_FEATURES)}
+# The gated design with a second candidate: the transfer whose windows OIDN's luminance
+# stops, not its color (specdenoise.chroma_transfer, range_guide "luminance").
+DESIGNS["gated_luma"] = {**DESIGNS["gated"], "features": list(GATED_LUMA_FEATURES)}
 # The gated design with its U-Net at half resolution (specdenoise.model, space_to_depth):
 # the blend weights come per 2×2 block, the network costs ≈ ¼ per pixel.
 DESIGNS["gated_half"] = {**DESIGNS["gated"], "space_to_depth": 2}

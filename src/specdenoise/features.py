@@ -25,6 +25,10 @@ L1/MS-SSIM loss on linear values would be dominated by the few brightest pixels.
 * **chroma_transfer_wide** → :class:`specdenoise.chroma_transfer.WideChromaTransfer`:
   the same transfer over a window twice as wide (computed at half resolution), the
   gate's second candidate in the ``gated_wide`` design.
+* **chroma_transfer_luma** → the same transfer with OIDN's log *luminance* as its
+  range guide instead of its log color (``range_guide="luminance"``), so that OIDN's
+  own chroma noise (blotches behind dispersive glass) stops no window; the gate's
+  second candidate in the ``gated_luma`` design.
 * **albedo** → clamped to [0, 1] (a spectral albedo AOV is a noisy estimate and
   can leave that range).
 * **normal** → ``(n + 1) / 2`` in [0, 1]. Background pixels (n = 0) map to 0.5 in
@@ -55,6 +59,7 @@ FEATURE_SIZES = {
     "oidn": 3,
     "chroma_transfer": 3,
     "chroma_transfer_wide": 3,
+    "chroma_transfer_luma": 3,
     "albedo": 3,
     "normal": 3,
     "depth": 1,
@@ -71,8 +76,17 @@ GATED_WIDE_FEATURES = (
     "normal",
     "depth",
 )
+GATED_LUMA_FEATURES = (
+    "color",
+    "oidn",
+    "chroma_transfer",
+    "chroma_transfer_luma",
+    "albedo",
+    "normal",
+    "depth",
+)
 # The gate head's candidates (blended with OIDN's output), in input order.
-CANDIDATE_FEATURES = ("chroma_transfer", "chroma_transfer_wide")
+CANDIDATE_FEATURES = ("chroma_transfer", "chroma_transfer_wide", "chroma_transfer_luma")
 # Features that are colors: the same curve and scale, and the same R,G,B permutation
 # in training augmentation.
 COLOR_FEATURES = ("color", "oidn", *CANDIDATE_FEATURES)
@@ -254,12 +268,17 @@ class NetworkInput:
         if any(f in CANDIDATE_FEATURES for f in self.features):
             from specdenoise.chroma_transfer import ChromaTransfer, WideChromaTransfer
 
-            kinds = {"chroma_transfer": ChromaTransfer, "chroma_transfer_wide": WideChromaTransfer}
+            kinds = {
+                "chroma_transfer": (ChromaTransfer, {}),
+                "chroma_transfer_wide": (WideChromaTransfer, {}),
+                "chroma_transfer_luma": (ChromaTransfer, {"range_guide": "luminance"}),
+            }
             for f in CANDIDATE_FEATURES:
                 if f in self.features:
+                    kind, settings = kinds[f]
                     sources = (self.finite[s] for s in DERIVED_FEATURES[f])
                     negatives = transfer_negatives(transform)
-                    self.transfers[f] = kinds[f](*sources, negatives=negatives)
+                    self.transfers[f] = kind(*sources, negatives=negatives, **settings)
 
     def rows(self, top: int, bottom: int) -> np.ndarray:
         """Rows top … bottom−1, (bottom−top)×W×C float32: an H×W×C view of channel-first

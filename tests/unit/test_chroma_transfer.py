@@ -50,6 +50,34 @@ def test_no_chroma_bleeds_across_an_albedo_edge():
     assert (out[:, w // 2, 2] > out[:, w // 2, 0]).all()
 
 
+def test_the_luminance_guide_lets_windows_cross_oidns_chroma_noise_but_not_its_light_edges():
+    """Behind dispersive glass OIDN's output keeps chroma noise: a color guide splits
+    the windows at it (few samples each, a noisy ratio), a luminance guide does not."""
+    h, w = 24, 32
+    rng = np.random.default_rng(3)
+    truth = np.full((h, w, 3), 0.5, np.float32)
+    truth[:, w // 2 :] = (2.4, 1.8, 0.3)  # brighter and orange: an edge of luminance
+    noisy = (truth * rng.exponential(1.0, truth.shape)).astype(np.float32)
+    # OIDN: the right luminance, per-pixel chroma noise (log-normal, σ 0.5 per channel).
+    tint = np.exp(0.5 * rng.standard_normal(truth.shape)).astype(np.float32)
+    oidn = truth * tint * ((truth @ LUMA_WEIGHTS) / ((truth * tint) @ LUMA_WEIGHTS))[..., None]
+    albedo = np.full((h, w, 3), 0.5, np.float32)
+    normal = np.zeros((h, w, 3), np.float32)
+    normal[..., 2] = 1
+    by_color = chroma_transfer(noisy, oidn, albedo, normal)
+    by_luma = chroma_transfer(noisy, oidn, albedo, normal, range_guide="luminance")
+    np.testing.assert_allclose(by_luma @ LUMA_WEIGHTS, oidn @ LUMA_WEIGHTS, rtol=1e-5)
+    gray = slice(0, w // 2)
+    assert chroma_error(by_luma[:, gray], truth[:, gray]) < 0.5 * chroma_error(
+        by_color[:, gray], truth[:, gray]
+    )
+    # The luminance edge still stops the windows: no orange on the gray side's last column.
+    edge = by_luma[:, w // 2 - 1]
+    assert (np.abs(edge[:, 0] / edge[:, 2] - 1) < 0.3).all()
+    with pytest.raises(ValueError, match="range_guide"):
+        chroma_transfer(noisy, oidn, albedo, normal, range_guide="albedo")
+
+
 @settings(max_examples=20, deadline=None)
 @given(k=st.floats(1e-3, 1e3))
 def test_scale_equivariant(k):

@@ -120,17 +120,19 @@ def test_a_gated_model_stays_between_oidn_and_the_chroma_transfer(tmp_path, desi
     assert t.std() > 0.01  # the random weights do move it
 
 
-def test_a_gated_wide_model_stays_inside_the_hull_of_oidn_and_both_transfers(tmp_path):
-    from specdenoise.chroma_transfer import WideChromaTransfer, chroma_transfer
+@pytest.mark.parametrize("design", ["gated_wide", "gated_luma"])
+def test_a_model_with_two_candidates_stays_inside_the_hull_of_oidn_and_both(tmp_path, design):
+    from specdenoise.chroma_transfer import ChromaTransfer, WideChromaTransfer, chroma_transfer
     from specdenoise.features import color_forward, input_scale
 
-    folder = make_model_dir(tmp_path, design="gated_wide")
+    folder = make_model_dir(tmp_path, design=design)
     state = torch.load(folder / "model.pt", weights_only=True)
     state["model"]["output.weight"] = 30 * torch.randn_like(state["model"]["output.weight"])
     torch.save(state, folder / "model.pt")
     export(folder, folder / "srd.onnx")  # the exported (ONNX) softmax gate
     model = load_srd(folder / "srd.onnx", threads=1)
-    assert model.features[2:4] == ("chroma_transfer", "chroma_transfer_wide")
+    second = {"gated_wide": "chroma_transfer_wide", "gated_luma": "chroma_transfer_luma"}[design]
+    assert model.features[2:4] == ("chroma_transfer", second)
     inputs = scene(21, 34)
     inputs["oidn"] = np.abs(inputs["color"] * 0.5 + 0.1).astype(np.float32)
     scale = input_scale(inputs["color"])
@@ -141,7 +143,11 @@ def test_a_gated_wide_model_stays_inside_the_hull_of_oidn_and_both_transfers(tmp
         for e in (
             inputs["oidn"],
             chroma_transfer(*sources),
-            WideChromaTransfer(*sources).rows(0, 21),
+            (
+                WideChromaTransfer(*sources)
+                if design == "gated_wide"
+                else ChromaTransfer(*sources, range_guide="luminance")
+            ).rows(0, 21),
         )
     ]
     lo, hi = np.minimum.reduce(estimates), np.maximum.reduce(estimates)

@@ -136,9 +136,9 @@ properties:
     properties:
       design:
         type: string
-        enum: [gated, gated_half, gated_wide, guided, poster]
+        enum: [gated, gated_half, gated_luma, gated_wide, guided, poster]
         default: gated
-        description: "SRd's design (specdenoise.design). gated (chosen on validation views and unseen rooms): a per-pixel blend of OIDN's output and the noisy render's edge-aware chroma transfer, loss with a chroma term; gated_half: the same with the U-Net at half resolution (space_to_depth 2); gated_wide: the same with a second candidate, the transfer over a window twice as wide; guided: also fed OIDN's output, predicts an unbounded correction to it; poster: the published design (noisy color + albedo + normal + depth, full RGB out, 0.8·(1−MS-SSIM)+0.2·L1). features, head, loss, lr, widths, space_to_depth and full_resolution_convs override parts of it."
+        description: "SRd's design (specdenoise.design). gated (chosen on validation views and unseen rooms): a per-pixel blend of OIDN's output and the noisy render's edge-aware chroma transfer, loss with a chroma term; gated_half: the same with the U-Net at half resolution (space_to_depth 2); gated_wide: the same with a second candidate, the transfer over a window twice as wide; gated_luma: the same with a second candidate, the transfer whose windows only OIDN's luminance (not its color), albedo and normal stop; guided: also fed OIDN's output, predicts an unbounded correction to it; poster: the published design (noisy color + albedo + normal + depth, full RGB out, 0.8·(1−MS-SSIM)+0.2·L1). features, head, loss, lr, widths, space_to_depth and full_resolution_convs override parts of it."
       poster_baseline:
         type: boolean
         default: true
