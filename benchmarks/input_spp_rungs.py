@@ -10,7 +10,13 @@ validation views (``validate_designs.py``), never to choose.
 
 Prints, per rung and per scene, PSNR of Final / OIDN and GT.L + SRd.C / GT.L + OIDN.C
 with the paired gains (95 % bootstrap intervals over views and 16-px tiles), and
-writes the table to ``results/tables/input_spp_rungs.md``.
+writes the table to ``results/tables/input_spp_rungs.md``. With ``--views`` it scores
+those view folders instead (validation views, unseen rooms: any folder with the rungs'
+``noisy_<spp>spp.exr`` and the reference halves) and writes a table only with ``--out``:
+
+    .venv/bin/python benchmarks/input_spp_rungs.py --spp 16 64 256 --config /work/rr/config36.yaml \
+        --views /work/rr/results/renders/{cornell_lamp/v003,metals/v002,thin_film/v003} \
+        /work/rr/results/renders/random_rooms/v0{19,24,25,26,27,28,29,30,31,32,33,34,35}
 """
 
 from __future__ import annotations
@@ -53,24 +59,27 @@ def main() -> None:
     p.add_argument("--results", default="results")
     p.add_argument("--model", default="results/models/srd/srd.onnx")
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--views", nargs="+", metavar="VIEW_DIR", help="score these views")
+    p.add_argument("--out", help="the table's path (default: results/tables/…, or none with --views)")
     args = p.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     config = yaml.safe_load(Path(args.config).read_text())
     domain = config.get("denoise", {}).get("compose_domain", "display")
     model = load_srd(args.model, threads=args.threads)
-    dirs = test_view_dirs(Path(args.results), config)
+    dirs = [Path(d) for d in args.views] if args.views else test_view_dirs(Path(args.results), config)
     lines = [
         (
             "| input spp | scene | views | PSNR Final / OIDN | Final vs OIDN "
-            "| PSNR GT.L+SRd.C / GT.L+OIDN.C | GT.L+SRd.C vs GT.L+OIDN.C | SRd vs OIDN chroma MSE |"
+            "| PSNR GT.L+SRd.C / GT.L+OIDN.C | GT.L+SRd.C vs GT.L+OIDN.C | SRd vs OIDN chroma MSE "
+            "| SRd vs OIDN chroma MSE, dual |"
         ),
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for spp in args.spp:
         scored = {}
         for view_dir in dirs:
             scene = view_dir.parent.name
-            exposure = config["scenes"][scene].get("exposure", 1.0)
+            exposure = config["scenes"].get(scene, {}).get("exposure", 1.0)
             view = load_validation_view(view_dir, spp)
             images = denoise_view(model, view, exposure, domain)
             scored[f"{scene}/{view_dir.name}"] = {
@@ -87,12 +96,14 @@ def main() -> None:
                 f"| {scope_gain(views, 'final', 'oidn')} "
                 f"| {psnr['gt_l+srd_c']:.2f} / {psnr['gt_l+oidn_c']:.2f} "
                 f"| {scope_gain(views, 'gt_l+srd_c', 'gt_l+oidn_c')} "
-                f"| {scope_gain(views, 'srd', 'oidn', 'chroma_mse')} |"
+                f"| {scope_gain(views, 'srd', 'oidn', 'chroma_mse')} "
+                f"| {scope_gain(views, 'srd', 'oidn', 'chroma_mse_dual')} |"
             )
         print("\n".join(lines), flush=True)
-    out = Path(args.results) / "tables" / "input_spp_rungs.md"
-    write_text_atomic(out, "\n".join(lines) + "\n")
-    log.info("wrote %s", out)
+    out = args.out or (None if args.views else Path(args.results) / "tables" / "input_spp_rungs.md")
+    if out:
+        write_text_atomic(Path(out), "\n".join(lines) + "\n")
+        log.info("wrote %s", out)
 
 
 if __name__ == "__main__":
