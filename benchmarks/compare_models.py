@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from validate_designs import denoise_view, load_validation_view
+from validate_designs import compose_domain, denoise_view, load_validation_view
 
 from specdenoise import exr
 from specdenoise.infer import load_srd
@@ -62,7 +62,9 @@ def main() -> None:
     p.add_argument("model_a")
     p.add_argument("model_b")
     p.add_argument("views", nargs="+", metavar="VIEW_DIR")
-    p.add_argument("--config", default="config/config.yaml", help="for scene exposures")
+    p.add_argument(
+        "--config", default="config/config.yaml", help="scene exposures, composition domain"
+    )
     p.add_argument("--spp", type=int, default=64, help="the noisy input's spp")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument(
@@ -101,7 +103,7 @@ def main() -> None:
                 break
         metrics = {}
         for name, model in models.items():
-            images = denoise_view(model, views_of[name], exposure, "display")
+            images = denoise_view(model, views_of[name], exposure, compose_domain(config))
             metrics[name] = {
                 method: image_metrics(images[method], view["reference"], exposure, view["halves"])
                 for method in ("srd", "final", "gt_l+srd_c")

@@ -27,7 +27,13 @@ import logging
 from pathlib import Path
 
 import yaml
-from validate_designs import denoise_view, load_validation_view, scope_gain, scope_mean
+from validate_designs import (
+    compose_domain,
+    denoise_view,
+    load_validation_view,
+    scope_gain,
+    scope_mean,
+)
 
 from specdenoise.files import write_text_atomic
 from specdenoise.infer import load_srd
@@ -64,7 +70,7 @@ def main() -> None:
     args = p.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     config = yaml.safe_load(Path(args.config).read_text())
-    domain = config.get("denoise", {}).get("compose_domain", "display")
+    domain = compose_domain(config)
     model = load_srd(args.model, threads=args.threads)
     dirs = [Path(d) for d in args.views] if args.views else test_view_dirs(Path(args.results), config)
     lines = [

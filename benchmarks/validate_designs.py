@@ -33,7 +33,7 @@ import numpy as np
 import yaml
 
 from specdenoise import color, exr
-from specdenoise.compose import compose, display_decode, display_encode
+from specdenoise.compose import DEFAULT_DOMAIN, compose, display_decode, display_encode
 from specdenoise.denoise import denoise_image
 from specdenoise.export import export
 from specdenoise.infer import load_srd
@@ -43,6 +43,12 @@ from specdenoise.train import split_validation, train
 from specdenoise.views import view_name
 
 log = logging.getLogger("validate_designs")
+
+
+def compose_domain(config: dict) -> str:
+    """Final's composition domain as the workflow resolves it: the config's
+    ``denoise.compose_domain``, else the schema's default (the raw YAML lacks defaults)."""
+    return config.get("denoise", {}).get("compose_domain", DEFAULT_DOMAIN)
 
 
 def load_validation_view(view_dir: Path, spp: int) -> dict:
@@ -224,7 +230,7 @@ def main() -> None:
     for v in args.unseen:
         scene = Path(v).parent.name
         exposures[f"{scene} (unseen)"] = config["scenes"].get(scene, {}).get("exposure", 1.0)
-    domain = config.get("denoise", {}).get("compose_domain", "display")
+    domain = compose_domain(config)
 
     lines = list(HEADER)
     for spec in args.designs:

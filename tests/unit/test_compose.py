@@ -5,13 +5,14 @@ import logging
 
 import numpy as np
 import pytest
+import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from specdenoise import color, exr
 from specdenoise.__main__ import main
-from specdenoise.compose import DOMAINS, compose, display_decode, display_encode
+from specdenoise.compose import DEFAULT_DOMAIN, DOMAINS, compose, display_decode, display_encode
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.sanitize import MAX_ABS
 
@@ -231,3 +232,12 @@ def test_bands_of_rows_give_the_whole_frames_bits(domain):
     )
     oidn = (srd * rng.uniform(0.5, 1.5, shape)).astype(np.float32)
     assert np.array_equal(compose(srd, oidn, domain, 0.7), compose_pixels(srd, oidn, domain, 0.7))
+
+
+def test_the_default_domain_is_the_schemas(repo):
+    """Code that reads the raw config YAML (the benchmarks) falls back to DEFAULT_DOMAIN
+    where the config leaves ``denoise.compose_domain`` out, as the workflow falls back to
+    the schema's default: the two must be one value."""
+    schema = yaml.safe_load((repo / "workflow/schemas/config.schema.yaml").read_text())
+    denoise = schema["properties"]["denoise"]["properties"]
+    assert denoise["compose_domain"]["default"] == DEFAULT_DOMAIN
