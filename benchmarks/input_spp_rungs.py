@@ -66,13 +66,17 @@ def main() -> None:
     p.add_argument("--model", default="results/models/srd/srd.onnx")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--views", nargs="+", metavar="VIEW_DIR", help="score these views")
-    p.add_argument("--out", help="the table's path (default: results/tables/…, or none with --views)")
+    p.add_argument(
+        "--out", help="the table's path (default: results/tables/…, or none with --views)"
+    )
     args = p.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     config = yaml.safe_load(Path(args.config).read_text())
     domain = compose_domain(config)
     model = load_srd(args.model, threads=args.threads)
-    dirs = [Path(d) for d in args.views] if args.views else test_view_dirs(Path(args.results), config)
+    dirs = (
+        [Path(d) for d in args.views] if args.views else test_view_dirs(Path(args.results), config)
+    )
     lines = [
         (
             "| input spp | scene | views | PSNR Final / OIDN | Final vs OIDN "

@@ -72,7 +72,9 @@ DESIGNS = {
 # default: it lost on 9 of 12 unseen rooms (docs/decisions.md).
 DESIGNS["gated_wide"] = {**DESIGNS["gated"], "features": list(GATED_WIDE_FEATURES)}
 # The gated design with a second candidate: the transfer whose windows OIDN's luminance
-# stops, not its color (specdenoise.chroma_transfer, range_guide "luminance").
+# stops, not its color (specdenoise.chroma_transfer, range_guide "luminance"). Measured,
+# not the default: its oracle gains, the trained gate lost on validation views and unseen
+# rooms (docs/decisions.md).
 DESIGNS["gated_luma"] = {**DESIGNS["gated"], "features": list(GATED_LUMA_FEATURES)}
 # The gated design with its U-Net at half resolution (specdenoise.model, space_to_depth):
 # the blend weights come per 2×2 block, the network costs ≈ ¼ per pixel.

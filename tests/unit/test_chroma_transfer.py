@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from specdenoise.chroma_transfer import LUMA_WEIGHTS, chroma_transfer
+from specdenoise.chroma_transfer import LUMA_WEIGHTS, RANGE_GUIDES, chroma_transfer
 from specdenoise.color import rgb_to_yuv
 
 
@@ -79,11 +79,13 @@ def test_the_luminance_guide_lets_windows_cross_oidns_chroma_noise_but_not_its_l
 
 
 @settings(max_examples=20, deadline=None)
-@given(k=st.floats(1e-3, 1e3))
-def test_scale_equivariant(k):
+@given(k=st.floats(1e-3, 1e3), range_guide=st.sampled_from(RANGE_GUIDES))
+def test_scale_equivariant(k, range_guide):
     _, noisy, oidn, albedo, normal = flat_scene(12, 12, seed=1)
-    out = chroma_transfer(noisy, oidn, albedo, normal)
-    scaled = chroma_transfer(np.float32(k) * noisy, np.float32(k) * oidn, albedo, normal)
+    out = chroma_transfer(noisy, oidn, albedo, normal, range_guide=range_guide)
+    scaled = chroma_transfer(
+        np.float32(k) * noisy, np.float32(k) * oidn, albedo, normal, range_guide=range_guide
+    )
     np.testing.assert_allclose(scaled, np.float32(k) * out, rtol=1e-4, atol=1e-30)
 
 
