@@ -14,9 +14,12 @@ writes the table to ``results/tables/input_spp_rungs.md``. With ``--views`` it s
 those view folders instead (validation views, unseen rooms: any folder with the rungs'
 ``noisy_<spp>spp.exr`` and the reference halves) and writes a table only with ``--out``:
 
-    .venv/bin/python benchmarks/input_spp_rungs.py --spp 16 64 256 --config /work/rr/config36.yaml \
-        --views /work/rr/results/renders/{cornell_lamp/v003,metals/v002,thin_film/v003} \
-        /work/rr/results/renders/random_rooms/v0{19,24,25,26,27,28,29,30,31,32,33,34,35}
+    .venv/bin/python benchmarks/input_spp_rungs.py --spp 16 64 256 \
+        --views results/renders/{cornell_lamp/v003,metals/v002,thin_film/v003}
+
+(the rungs of such views come from the workflow's ``render_noisy`` rule, e.g.
+``snakemake … results/renders/metals/v002/noisy_16spp.exr``; docs/decisions.md, "Other
+input sample counts", has the views and rooms it was run on).
 """
 
 from __future__ import annotations
