@@ -40,5 +40,11 @@ scenes:
   random_rooms:
     views: {count: 24}
     usage: training
+  # Rooms with dispersive glass, for SRd's glass expert only (a fine-tune of srd used
+  # inside the glass mask; docs/decisions.md: +0.8 dB of chroma on unseen glass rooms,
+  # ±0.05 elsewhere). ≈ 2.5 min of renders and ≈ 3 min of fine-tune.
+  glass_rooms:
+    views: {count: 24}
+    usage: glass_expert
 split:
   test_fraction: 0.3

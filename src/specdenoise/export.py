@@ -4,6 +4,14 @@ The ``.onnx`` file alone is enough to run the model: its metadata_props carry th
 feature list, the transform parameters and the architecture (JSON strings under
 ``specdenoise:*`` keys). Export checks torch against onnxruntime on a random input
 and refuses to write a file whose outputs differ by more than ``PARITY_TOLERANCE``.
+
+``--expert DIR`` adds a glass expert (a model folder with the same features, transform
+and architecture, e.g. ``specdenoise train --init``'s fine-tune) and its record under
+``specdenoise:expert``. The graph is then one ``If`` node: a boolean input,
+``use_expert``, picks the expert's subgraph or the model's, and onnxruntime runs only
+the one picked (in a graph with one output per network, it would run both whatever
+output is asked for: measured). Inference takes the expert inside the glass mask
+(:mod:`specdenoise.infer`).
 """
 
 from __future__ import annotations
@@ -17,19 +25,23 @@ from pathlib import Path
 
 import numpy as np
 import onnx
+import onnx.compose
 import onnxruntime as ort
 import torch
 
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.files import atomic_path
+from specdenoise.infer import OUTPUT, USE_EXPERT
 from specdenoise.train import load_trained
 
 log = logging.getLogger(__name__)
 
 OPSET = 17
 PARITY_TOLERANCE = 1e-4
-INPUT, OUTPUT = "input", "output"
+INPUT = "input"
 META_KEYS = ("features", "transform", "architecture", "guide")
+# What a model and its expert must share: the expert sees the same input tensor.
+SHARED_KEYS = ("features", "transform", "architecture", "guide")
 
 
 def to_onnx_bytes(model: torch.nn.Module, in_channels: int) -> bytes:
@@ -52,26 +64,81 @@ def to_onnx_bytes(model: torch.nn.Module, in_channels: int) -> bytes:
     return buffer.getvalue()
 
 
-def parity(model: torch.nn.Module, onnx_bytes: bytes, x: np.ndarray) -> float:
-    """Max abs difference between torch and onnxruntime outputs on ``x`` (N×C×H×W)."""
+def branch(model: onnx.ModelProto, name: str) -> onnx.GraphProto:
+    """``model``'s graph as an ``If`` branch: its names prefixed (branches must not
+    shadow the outer graph's), reading the outer graph's input, with no inputs of its own."""
+    graph = onnx.compose.add_prefix(model, f"{name}/").graph
+    for node in graph.node:
+        node.input[:] = [INPUT if i == f"{name}/{INPUT}" else i for i in node.input]
+    del graph.input[:]
+    graph.name = name
+    return graph
+
+
+def with_expert(model: onnx.ModelProto, expert: onnx.ModelProto) -> onnx.ModelProto:
+    """One graph of two exported models: ``If(use_expert)`` runs the expert's or the model's."""
+    pick = onnx.helper.make_node(
+        "If",
+        [USE_EXPERT],
+        [OUTPUT],
+        then_branch=branch(expert, "expert"),
+        else_branch=branch(model, "model"),
+    )
+    flag = onnx.helper.make_tensor_value_info(USE_EXPERT, onnx.TensorProto.BOOL, [])
+    graph = onnx.helper.make_graph(
+        [pick], "srd_with_glass_expert", [model.graph.input[0], flag], [model.graph.output[0]]
+    )
+    return onnx.helper.make_model(graph, opset_imports=model.opset_import)
+
+
+def parity(models: list[torch.nn.Module], onnx_bytes: bytes, x: np.ndarray) -> float:
+    """Max abs difference between torch and onnxruntime outputs on ``x`` (N×C×H×W):
+    of the model, and of its expert where ``models`` has two."""
     session = ort.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
-    with torch.no_grad():
-        expected = model(torch.from_numpy(x)).numpy()
-    return float(np.abs(session.run(None, {INPUT: x})[0] - expected).max())
+    diff = 0.0
+    for use_expert, model in enumerate(models):
+        with torch.no_grad():
+            expected = model(torch.from_numpy(x)).numpy()
+        feed = {INPUT: x} | ({USE_EXPERT: np.array(bool(use_expert))} if len(models) > 1 else {})
+        diff = max(diff, float(np.abs(session.run(None, feed)[0] - expected).max()))
+    return diff
 
 
-def export(model_dir: str | Path, out_path: str | Path, seed: int = 0) -> float:
-    """Write ``out_path`` from the model folder; returns the parity max abs difference."""
+def load_expert(expert_dir: str | Path, cfg: dict, model_dir: str | Path):
+    """The expert model and its ``specdenoise:expert`` record; it must share the main
+    model's input and output conventions."""
+    expert, expert_cfg = load_trained(expert_dir)
+    differing = [k for k in SHARED_KEYS if expert_cfg.get(k) != cfg.get(k)]
+    if differing:
+        raise SpecdenoiseError(
+            f"{expert_dir}: the expert differs from {model_dir} in {', '.join(differing)}; "
+            "an expert must see the same input (train it with --init from that model)"
+        )
+    record = {"mask": "glass", **{k: expert_cfg.get(k) for k in ("training", "data", "init")}}
+    return expert, record
+
+
+def export(
+    model_dir: str | Path, out_path: str | Path, seed: int = 0, expert_dir=None
+) -> float:
+    """Write ``out_path`` from the model folder (and the glass expert's, if given);
+    returns the parity max abs difference."""
     model, cfg = load_trained(model_dir)
     in_channels = cfg["architecture"]["in_channels"]
+    meta = {key: cfg.get(key) for key in META_KEYS}
+    models = [model]
     proto = onnx.load_from_string(to_onnx_bytes(model, in_channels))
-    for key in META_KEYS:
+    if expert_dir is not None:
+        expert, meta["expert"] = load_expert(expert_dir, cfg, model_dir)
+        models.append(expert)
+        proto = with_expert(proto, onnx.load_from_string(to_onnx_bytes(expert, in_channels)))
+    for key, value in meta.items():
         entry = proto.metadata_props.add()
-        entry.key, entry.value = f"specdenoise:{key}", json.dumps(cfg.get(key))
+        entry.key, entry.value = f"specdenoise:{key}", json.dumps(value)
     onnx_bytes = proto.SerializeToString()
     # An odd size on purpose: it exercises the pad-and-crop path.
     x = np.random.default_rng(seed).uniform(0.0, 1.0, (1, in_channels, 45, 70)).astype(np.float32)
-    diff = parity(model, onnx_bytes, x)
+    diff = parity(models, onnx_bytes, x)
     if diff > PARITY_TOLERANCE:
         raise SpecdenoiseError(
             f"{out_path}: onnxruntime differs from torch by {diff:.3g} (> {PARITY_TOLERANCE})"
@@ -85,9 +152,12 @@ def export(model_dir: str | Path, out_path: str | Path, seed: int = 0) -> float:
 def add_parser(sub) -> None:
     p = sub.add_parser("export", help="export a trained SRd model folder to ONNX")
     p.add_argument("--model-dir", required=True, help="folder written by specdenoise train")
+    p.add_argument(
+        "--expert", default=None, help="a glass expert's model folder (same input as the model)"
+    )
     p.add_argument("--out", required=True, help="the .onnx file")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> None:
-    export(args.model_dir, args.out)
+    export(args.model_dir, args.out, expert_dir=args.expert)

@@ -38,6 +38,9 @@ L1/MS-SSIM loss on linear values would be dominated by the few brightest pixels.
   same relative depth whatever the scene's units (a log would not be scale-free);
   background (z = 0) is 0.
 
+* **the glass mask** (:func:`glass_mask`, not a network input): where a model with a
+  glass expert (:mod:`specdenoise.infer`) takes the expert's output instead of its own.
+
 NaN/±Inf in any input are made finite by :func:`specdenoise.sanitize.sanitize`
 (the rule every denoiser input follows: 3×3 neighbourhood median, one warning
 line that counts them).
@@ -303,3 +306,34 @@ class NetworkInput:
             planes[first : first + part.shape[-1]] = np.moveaxis(part, -1, 0)
             first += part.shape[-1]
         return planes.transpose(1, 2, 0)
+
+
+# The glass mask (docs/decisions.md, "A glass expert confined to glass pixels"): the
+# neighbourhood in which out-of-gamut light is looked for, and the dilation of the mask.
+GLASS_MASK_RADIUS = 2  # a 5×5 window
+GLASS_MASK_DILATION = 2
+
+
+def box_sum(a: np.ndarray, radius: int) -> np.ndarray:
+    """Sum of a 2-D array over each pixel's (2·radius + 1)² window, zero outside the image
+    (summed-area table; no scipy import on the inference path)."""
+    padded = np.pad(np.asarray(a, dtype=np.float64), radius + 1)[:-1, :-1]
+    table = padded.cumsum(0).cumsum(1)
+    d = 2 * radius + 1
+    return table[d:, d:] - table[:-d, d:] - table[d:, :-d] + table[:-d, :-d]
+
+
+def glass_mask(color: np.ndarray, albedo: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """H×W bool: pixels seen through dispersive glass, from inputs every SRd model has.
+
+    A pixel is in it when its first hit is a delta surface (albedo 0 with a normal:
+    glass, mirrors, smooth metals, soap films) and its 5×5 neighbourhood in the noisy
+    render holds out-of-gamut (negative) light, the signature of single-wavelength
+    samples that dispersion leaves (smooth metals reflect full spectra; a line lamp's
+    negative light falls on surfaces with an albedo); then dilated by 2 px, so that the
+    glass's edges (mixed albedo) belong to it. Scale-free: ``color`` only enters through
+    the sign of its channels. Inputs must be finite (sanitized)."""
+    delta = np.all(albedo <= 0.0, axis=-1) & np.any(normal != 0.0, axis=-1)
+    negative = np.minimum(color, 0.0).sum(axis=-1) < 0.0
+    seen = delta & (box_sum(negative, GLASS_MASK_RADIUS) > 0.5)
+    return box_sum(seen, GLASS_MASK_DILATION) > 0.5

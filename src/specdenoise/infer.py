@@ -15,6 +15,12 @@ the image border), so a 4K frame needs only one tile's activations at a time.
 The transforms (incl. depth's per-image normalization) run on the whole frame
 first, so tiling changes nothing but the network's view of its context.
 
+A model may carry a **glass expert** (``specdenoise export --expert``): a second
+network in the same file (picked by the graph's boolean input ``use_expert``) whose
+output replaces the model's own inside :func:`specdenoise.features.glass_mask`; it runs
+only on the tiles that hold mask pixels, so its cost scales with the glass on screen.
+``model.expert`` is its metadata (None without one).
+
 Files in, files out: ``specdenoise denoise --method srd`` (:mod:`specdenoise.denoise`).
 """
 
@@ -37,6 +43,7 @@ from specdenoise.features import (
     TRANSFER_NEGATIVES,
     NetworkInput,
     color_inverse,
+    glass_mask,
     input_channels,
     transfer_negatives,
 )
@@ -81,7 +88,10 @@ def blend_weights(length: int, overlap: int, first: bool, last: bool) -> np.ndar
 
 
 def tiled(fn, image, tile: int, overlap: int) -> np.ndarray:
-    """Apply ``fn`` (h×w×C → h×w×K) to overlapping tiles of ``image`` and blend the results.
+    """Apply ``fn`` to overlapping tiles of ``image`` and blend the results.
+
+    ``fn(patch, top, left)``: an h×w×C tile whose first pixel is the image's
+    (``top``, ``left``) → h×w×K.
 
     ``image``: an H×W×C array, or a :class:`specdenoise.features.NetworkInput` (anything
     with ``height``, ``width`` and ``rows(top, bottom)``), whose rows are then made one
@@ -105,7 +115,7 @@ def tiled(fn, image, tile: int, overlap: int) -> np.ndarray:
         band = rows(y0, y0 + tile_h)
         for j, x0 in enumerate(xs):
             patch = band[:, x0 : x0 + tile_w]
-            out = fn(patch)
+            out = fn(patch, y0, x0)
             th, tw = patch.shape[:2]
             wy = blend_weights(th, overlap, i == 0, i == len(ys) - 1)
             wx = blend_weights(tw, overlap, j == 0, j == len(xs) - 1)
@@ -131,12 +141,18 @@ ORT_LOAD_ERRORS = (
 )
 # Outputs with more non-finite values than this fraction are an error, not a warning.
 MAX_NONFINITE_OUTPUT = 1e-3
+# The graph's output, and the boolean input that picks the glass expert where it has one.
+OUTPUT, USE_EXPERT = "output", "use_expert"
+# What an expert's metadata may name as the pixels it replaces, and the features that
+# mask needs (specdenoise.features.glass_mask).
+EXPERT_MASKS = {"glass": ("color", "albedo", "normal")}
 
 
 def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> None:
     """The model's graph and metadata agree with what inference will feed and expect:
-    one N×C×H×W input with C the features' channels and free H, W; one 3-channel output;
-    a color transform this code implements. Each problem is one error naming the file."""
+    one N×C×H×W input with C the features' channels and free H, W (and the boolean
+    ``use_expert`` with a glass expert); one 3-channel output; a color transform this
+    code implements. Each problem is one error naming the file."""
 
     def fail(problem: str):
         raise SpecdenoiseError(f"{source}: not a usable SRd model: {problem}")
@@ -146,8 +162,21 @@ def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> No
     except SpecdenoiseError as exc:
         fail(str(exc))
     inputs, outputs = session.get_inputs(), session.get_outputs()
-    if len(inputs) != 1 or len(outputs) != 1:
-        fail(f"expected 1 input and 1 output, graph has {len(inputs)} and {len(outputs)}")
+    expert = meta["expert"]
+    wanted = 1 if expert is None else 2
+    if len(inputs) != wanted or len(outputs) != 1:
+        fail(
+            f"expected {wanted} input(s) and 1 output, graph has {len(inputs)} and {len(outputs)}"
+        )
+    if expert is not None and (inputs[1].name, inputs[1].shape) != (USE_EXPERT, []):
+        fail(f"a model with an expert needs a scalar input {USE_EXPERT!r}, not {inputs[1].name!r}")
+    if expert is not None:
+        mask = expert.get("mask") if isinstance(expert, dict) else None
+        if mask not in EXPERT_MASKS:
+            fail(f"expert {expert!r}; expected a mask in {list(EXPERT_MASKS)}")
+        missing = [f for f in EXPERT_MASKS[mask] if f not in meta["features"]]
+        if missing:
+            fail(f"the {mask} expert's mask needs the feature(s) {missing}")
     shape = inputs[0].shape
     if len(shape) != 4 or shape[1] != channels:
         fail(f"input shape {shape}; its features {meta['features']} need N×{channels}×H×W")
@@ -195,15 +224,17 @@ class SRd:
                 for key in ("features", "transform", "architecture")
             }
             parsed["guide"] = json.loads(meta.get("specdenoise:guide", "null"))
+            parsed["expert"] = json.loads(meta.get("specdenoise:expert", "null"))
         except (KeyError, json.JSONDecodeError) as exc:
             raise SpecdenoiseError(
                 f"{source}: not an SRd model (metadata {exc} missing or broken)"
             ) from None
         check_contract(session, parsed, source)
-        self.guide = parsed["guide"]
+        self.guide, self.expert = parsed["guide"], parsed["expert"]
         self.features = tuple(parsed["features"])
         self.transform, self.architecture = parsed["transform"], parsed["architecture"]
         self.input_name = session.get_inputs()[0].name
+        self.expert_tiles = 0  # tiles of the last frame that ran the glass expert
         self._transfer_ready = None
         if any(f in CANDIDATE_FEATURES for f in self.features):
             # Import numba and load the chroma transfer's compiled kernel (≈ 0.35 s) in
@@ -220,10 +251,14 @@ class SRd:
             self._transfer_ready.result()
             self._transfer_ready = None
 
-    def run_network(self, x: np.ndarray) -> np.ndarray:
-        """Transformed h×w×C input → transformed h×w×3 output."""
+    def run_network(self, x: np.ndarray, use_expert: bool = False) -> np.ndarray:
+        """Transformed h×w×C input → transformed h×w×3 output (the glass expert's with
+        ``use_expert``)."""
         batch = np.ascontiguousarray(x.transpose(2, 0, 1)[None], dtype=np.float32)
-        out = self.session.run(None, {self.input_name: batch})[0]
+        feed = {self.input_name: batch}
+        if self.expert is not None:
+            feed[USE_EXPERT] = np.array(use_expert)
+        out = self.session.run(None, feed)[0]
         if out.ndim != 4 or out.shape[1] != 3:
             raise SpecdenoiseError(
                 f"{self.source}: the network returned shape {out.shape}, expected 1×3×H×W"
@@ -238,7 +273,20 @@ class SRd:
     ) -> np.ndarray:
         self.wait_until_ready()
         frame = NetworkInput(inputs, self.features, self.transform, self.threads)
-        y = tiled(self.run_network, frame, tile, overlap)
+        mask = None
+        if self.expert is not None:
+            mask = glass_mask(*(frame.finite[f] for f in EXPERT_MASKS[self.expert["mask"]]))
+        self.expert_tiles = 0
+
+        def network(patch, top, left):
+            y = self.run_network(patch)
+            inside = None if mask is None else mask[top : top + len(y), left : left + y.shape[1]]
+            if inside is not None and inside.any():
+                self.expert_tiles += 1
+                y = np.where(inside[..., None], self.run_network(patch, use_expert=True), y)
+            return y
+
+        y = tiled(network, frame, tile, overlap)
         scale = frame.scale
         del frame
         bad = np.count_nonzero(~np.isfinite(y))

@@ -14,11 +14,18 @@ root seed through :func:`specdenoise.seeds.seed_for` (batch ``s`` from
 as an uninterrupted one and ends with the same weights. ``train.replicate`` r > 0
 draws other weights and batches (the same validation split): r independent training
 runs of one design measure how much its scores vary from run to run.
+
+``--init DIR`` fine-tunes: the weights start from another trained model folder (same
+architecture and features; the glass expert starts from the default model), and the
+batches get their own seeds (a ``finetune`` seed part). The run's record names the
+folder and its weights' SHA-256, so a checkpoint of a fine-tune from other weights is
+not resumed.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import logging
 import math
@@ -166,7 +173,22 @@ def srd_loss(
     return loss
 
 
-def run_config(train_cfg: dict, seed: int, spp: int, realizations: int, views: list[str]) -> dict:
+def init_record(init) -> dict | None:
+    """The ``init`` entry of a run's record: the model folder it starts from and the
+    SHA-256 of its weights (None: weights from the seed)."""
+    if init is None:
+        return None
+    weights = Path(init) / "model.pt"
+    try:
+        digest = hashlib.sha256(weights.read_bytes()).hexdigest()
+    except OSError as exc:
+        raise SpecdenoiseError(f"{init}: no trained model to start from ({exc})") from None
+    return {"model": str(init), "sha256": digest}
+
+
+def run_config(
+    train_cfg: dict, seed: int, spp: int, realizations: int, views: list[str], init=None
+) -> dict:
     """Everything that determines the result of a training run (resume must match it)."""
     cfg = resolve_design(train_cfg)
     features = list(check_features(cfg["features"]))
@@ -203,6 +225,7 @@ def run_config(train_cfg: dict, seed: int, spp: int, realizations: int, views: l
         "training": {k: cfg[k] for k in TRAINING_KEYS},
         "seed": int(seed),
         "data": {"spp": int(spp), "realizations": int(realizations), "views": sorted(views)},
+        "init": init_record(init),
     }
 
 
@@ -295,7 +318,19 @@ def start_or_resume(cfg: dict, seed: int, device: torch.device, checkpoint: Path
     unfinished and has the same settings."""
     tcfg = cfg["training"]
     torch.manual_seed(seed_for(seed, "train", "init", *replicate_key(tcfg)))
-    model = build_model(cfg["architecture"]).to(device)
+    model = build_model(cfg["architecture"])
+    if cfg["init"] is not None:
+        start, start_cfg = load_trained(cfg["init"]["model"])
+        if (start_cfg["architecture"], start_cfg["features"]) != (
+            cfg["architecture"],
+            cfg["features"],
+        ):
+            raise SpecdenoiseError(
+                f"{cfg['init']['model']}: its architecture or features differ from this "
+                "run's; a fine-tune starts from a model of the same design"
+            )
+        model.load_state_dict(start.state_dict())
+    model = model.to(device)
     total = tcfg["epochs"] * tcfg["steps_per_epoch"]
     optimizer = torch.optim.Adam(model.parameters(), lr=tcfg["lr"])
     scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=tcfg["lr"], total_steps=total)
@@ -332,10 +367,15 @@ def replicate_key(training: dict) -> tuple:
     return () if replicate == 0 else ("replicate", replicate)
 
 
+def batch_key(cfg: dict) -> tuple:
+    """Extra seed parts of a run's batches: a fine-tune's are not its start's."""
+    return ("finetune",) * (cfg.get("init") is not None) + replicate_key(cfg["training"])
+
+
 def train_step(run: Run, views, seed: int, device, ms_ssim_setting) -> float:
     """One optimizer step on a batch drawn from the step's own seed; returns its loss."""
     tcfg = run.cfg["training"]
-    rng = np.random.default_rng(seed_for(seed, "train", "batch", run.step, *replicate_key(tcfg)))
+    rng = np.random.default_rng(seed_for(seed, "train", "batch", run.step, *batch_key(run.cfg)))
     x, y = sample_batch(views, run.cfg["features"], tcfg["batch_size"], tcfg["crop"], rng)
     x, y = x.to(device), y.to(device)
     loss = srd_loss(run.model(x), y, *ms_ssim_setting, tcfg["loss"])
@@ -389,15 +429,17 @@ def train(
     max_steps: int | None = None,
     progress: bool = True,
     device: str = "cpu",
+    init=None,
 ) -> dict:
     """Train (or resume) into ``out_dir``; returns the run summary. ``max_steps`` stops
     early after that many steps in total (the run is then resumable, not finished).
-    ``device``: ``cpu``, ``cuda`` or ``auto`` (:func:`training_device`)."""
+    ``device``: ``cpu``, ``cuda`` or ``auto`` (:func:`training_device`). ``init``: a
+    trained model folder to fine-tune (its weights, not the seed's, start the run)."""
     torch.set_num_threads(max(1, threads))
     device = training_device(device)
     out_dir = Path(out_dir)
     view_dirs = [str(v) for v in view_dirs]
-    cfg = run_config(train_cfg, seed, spp, realizations, view_dirs)
+    cfg = run_config(train_cfg, seed, spp, realizations, view_dirs, init)
     tcfg = cfg["training"]
     train_views, val_views, val_dirs = load_views(cfg, view_dirs, seed)
     setting = ms_ssim_settings(tcfg["crop"])
@@ -523,6 +565,9 @@ def add_parser(sub) -> None:
         help="stop after this many steps in total (resumable)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--init", default=None, help="fine-tune: start from this trained model folder's weights"
+    )
     p.add_argument("--out", required=True, help="model folder")
     p.set_defaults(func=run)
 
@@ -541,4 +586,5 @@ def run(args: argparse.Namespace) -> None:
         max_steps=args.max_steps,
         progress=not args.no_progress,
         device=args.device,
+        init=args.init,
     )

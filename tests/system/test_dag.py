@@ -165,3 +165,22 @@ def test_paper_config_submission_count_is_the_documented_one(repo):
     )
     assert f"**{total}**" in (repo / "docs" / "cluster.md").read_text()
     assert f"**{total} SLURM submissions**" in (repo / "README.md").read_text()
+
+
+def test_a_glass_expert_scene_adds_the_fine_tune_and_nothing_else(run_snakemake, tmp_path):
+    base = BASE | {"train": {"poster_baseline": False}}
+    scenes = {"cornell_lamp": {"views": {"count": 3}}}
+    without = dry_run_jobs(run_snakemake, tmp_path, base | {"scenes": scenes})
+    assert not [r for r, _ in without if r == "train_glass_expert"]
+
+    scenes = scenes | {"glass_rooms": {"views": {"count": 2}, "usage": "glass_expert"}}
+    jobs = dry_run_jobs(run_snakemake, tmp_path, base | {"scenes": scenes})
+    glass = per_scene(jobs, "glass_rooms")
+    # Rendered as training views (input rung, all realizations, aux, two halves) ...
+    assert glass["render_noisy"] == 2 and glass["render_noisy_realization"] == 4
+    assert glass["render_reference"] == 4 and glass["render_aux"] == 2
+    # ... trained on by the expert alone, never evaluated.
+    assert [r for r, _ in jobs].count("train_glass_expert") == 1
+    assert [r for r, _ in jobs].count("train_srd") == 1
+    for rule in ("denoise_oidn", "denoise_srd", "metrics_denoised", "runtime"):
+        assert glass[rule] == 0, rule

@@ -10,12 +10,15 @@ from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
     DEFAULT_TRANSFORM,
     POSTER_FEATURES,
+    GLASS_MASK_DILATION,
     autoexposure,
+    box_sum,
     channel_offset,
     check_features,
     color_forward,
     color_inverse,
     depth_forward,
+    glass_mask,
     input_channels,
     network_input,
     normal_forward,
@@ -150,3 +153,64 @@ def test_autoexposure_of_black_or_broken_images_is_one():
     assert autoexposure(np.zeros((5, 5, 3), np.float32)) == 1.0
     assert autoexposure(np.full((5, 5, 3), np.nan, np.float32)) == 1.0
     assert autoexposure(-np.ones((5, 5, 3), np.float32)) == 1.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    arrays(np.float64, st.tuples(st.integers(1, 9), st.integers(1, 9)), elements=st.floats(-5, 5)),
+    st.integers(0, 3),
+)
+def test_box_sum_is_the_windows_sum(a, radius):
+    h, w = a.shape
+    brute = np.array(
+        [
+            [a[max(0, y - radius) : y + radius + 1, max(0, x - radius) : x + radius + 1].sum()
+             for x in range(w)]
+            for y in range(h)
+        ]
+    )
+    np.testing.assert_allclose(box_sum(a, radius), brute, atol=1e-9)
+
+
+def glass_scene(h=24, w=32):
+    """Diffuse walls (albedo 0.5) around a 6×6 delta block (albedo 0, a normal) at rows
+    and columns 9–14; the background (no hit: albedo 0, normal 0) in the last two columns."""
+    color = np.full((h, w, 3), 0.4, np.float32)
+    albedo = np.full((h, w, 3), 0.5, np.float32)
+    normal = np.zeros((h, w, 3), np.float32)
+    normal[..., 2] = 1.0
+    albedo[9:15, 9:15] = 0.0
+    albedo[:, -2:], normal[:, -2:] = 0.0, 0.0
+    return color, albedo, normal
+
+
+def test_the_glass_mask_is_delta_surfaces_with_out_of_gamut_light_dilated():
+    color, albedo, normal = glass_scene()
+    # A smooth metal or mirror: albedo 0 but full-spectrum light, so not glass.
+    assert not glass_mask(color, albedo, normal).any()
+    # One single-wavelength sample (negative green) inside the block.
+    color[11, 11] = (0.9, -0.05, 0.1)
+    mask = glass_mask(color, albedo, normal)
+    d = GLASS_MASK_DILATION
+    # Delta pixels within the 5×5 window of it, then dilated by 2 px: rows/cols 9–13 ± 2.
+    expected = np.zeros(mask.shape, bool)
+    expected[9 - d : 14 + d, 9 - d : 14 + d] = True
+    assert np.array_equal(mask, expected)
+
+
+def test_out_of_gamut_light_on_diffuse_or_empty_pixels_is_not_glass():
+    color, albedo, normal = glass_scene()
+    color[3, 3] = (0.9, -0.05, 0.1)  # a line lamp's light on a painted wall
+    color[5, -1] = (0.9, -0.05, 0.1)  # the background
+    assert not glass_mask(color, albedo, normal).any()
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.floats(1e-3, 1e3), st.integers(0, 2**16))
+def test_the_glass_mask_does_not_depend_on_brightness(k, seed):
+    color, albedo, normal = glass_scene()
+    rng = np.random.default_rng(seed)
+    color = (color + rng.normal(0.0, 0.3, color.shape)).astype(np.float32)
+    assert np.array_equal(
+        glass_mask(np.float32(k) * color, albedo, normal), glass_mask(color, albedo, normal)
+    )

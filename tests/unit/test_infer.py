@@ -12,15 +12,15 @@ from specdenoise.__main__ import main
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.export import PARITY_TOLERANCE, export
 from specdenoise.exr import read_rgb, write_exr
-from specdenoise.features import POSTER_FEATURES, color_forward, network_input
+from specdenoise.features import POSTER_FEATURES, color_forward, glass_mask, network_input
 from specdenoise.infer import blend_weights, load_srd, tile_layout, tiled
 from specdenoise.model import build_model
 from specdenoise.train import load_trained, run_config, save_model
 
 
-def make_model_dir(folder, **train_cfg):
+def make_model_dir(folder, weight_seed=0, **train_cfg):
     cfg = run_config({"design": "poster"} | train_cfg, seed=0, spp=1, realizations=1, views=[])
-    torch.manual_seed(0)
+    torch.manual_seed(weight_seed)
     save_model(folder, build_model(cfg["architecture"]), cfg)
     return folder
 
@@ -233,7 +233,7 @@ def test_blend_weights_ramp_only_toward_neighbours():
 
 def test_tiling_is_exact_for_a_pointwise_function():
     image = np.random.default_rng(0).random((45, 70, 4)).astype(np.float32)
-    out = tiled(lambda t: t[..., :3] * 2.0 + 1.0, image, tile=16, overlap=4)
+    out = tiled(lambda t, top, left: t[..., :3] * 2.0 + 1.0, image, tile=16, overlap=4)
     np.testing.assert_allclose(out, image[..., :3] * 2.0 + 1.0, rtol=1e-6)
 
 
@@ -310,12 +310,12 @@ def test_tiles_fed_band_by_band_are_the_whole_frames_input():
     assert frame.scale == scale
     seen = []
 
-    def network(patch):
+    def network(patch, top, left):
         seen.append(patch.copy())
         return patch[..., :3]
 
     banded = tiled(network, frame, tile=16, overlap=4)
-    assert np.array_equal(banded, tiled(lambda t: t[..., :3], whole, tile=16, overlap=4))
+    assert np.array_equal(banded, tiled(lambda t, *_: t[..., :3], whole, tile=16, overlap=4))
     assert len(seen) == 4 * 6 and all(p.shape[-1] == whole.shape[-1] for p in seen)
 
 
@@ -338,3 +338,68 @@ def test_the_background_warm_up_is_awaited_and_its_error_raised(untrained_srd, m
     assert calls == ["warm-up"]
     monkeypatch.undo()
     assert np.isfinite(load_srd(untrained_srd, threads=1).denoise(inputs)).all()
+
+
+@pytest.fixture(scope="module")
+def expert_pair(tmp_path_factory):
+    """(model with a glass expert, the model alone, the expert alone): three ONNX files
+    of one poster-design model and another one's weights as its expert."""
+    root = tmp_path_factory.mktemp("expert")
+    main_dir = make_model_dir(root / "main")
+    expert_dir = make_model_dir(root / "expert", weight_seed=1)
+    export(main_dir, root / "main.onnx")
+    export(expert_dir, root / "expert.onnx")
+    export(main_dir, root / "pair.onnx", expert_dir=expert_dir)
+    return root / "pair.onnx", root / "main.onnx", root / "expert.onnx"
+
+
+def glass_block_scene(h, w, block):
+    """scene() with a delta-surface block (albedo 0) carrying out-of-gamut light."""
+    frame = scene(h, w)
+    (y0, y1), (x0, x1) = block
+    frame["albedo"][y0:y1, x0:x1] = 0.0
+    frame["color"][y0:y1, x0:x1, 1] -= 0.05
+    return frame
+
+
+def test_the_glass_expert_replaces_the_model_inside_the_mask_only(expert_pair):
+    pair, main_only, expert_only = (load_srd(p, threads=1) for p in expert_pair)
+    assert pair.expert["mask"] == "glass" and main_only.expert is None
+    frame = glass_block_scene(40, 56, ((10, 20), (30, 42)))
+    mask = glass_mask(frame["color"], frame["albedo"], frame["normal"])
+    assert 0 < mask.mean() < 0.5
+    # Tiles with overlap: the selection is per pixel, so the blend keeps it exact.
+    out = pair.denoise(frame, tile=32, overlap=8)
+    inside, outside = mask[..., None], ~mask[..., None]
+    expected = np.where(inside, expert_only.denoise(frame, 32, 8), main_only.denoise(frame, 32, 8))
+    np.testing.assert_allclose(out, expected, rtol=1e-5, atol=1e-6)
+    assert not np.allclose(out[mask], main_only.denoise(frame, 32, 8)[mask], rtol=1e-3)
+
+
+def test_tiles_without_glass_do_not_run_the_expert(expert_pair):
+    pair = load_srd(expert_pair[0], threads=1)
+    frame = glass_block_scene(64, 64, ((2, 8), (2, 8)))  # in the first tile only
+    pair.denoise(frame, tile=32, overlap=8)
+    assert pair.expert_tiles == 1  # of 3 × 3
+    plain = scene(64, 64)
+    out = pair.denoise(plain, tile=32, overlap=8)
+    assert pair.expert_tiles == 0
+    assert np.array_equal(out, load_srd(expert_pair[1], threads=1).denoise(plain, 32, 8))
+
+
+def test_an_expert_of_another_design_is_refused(tmp_path):
+    main_dir = make_model_dir(tmp_path / "main")
+    other = make_model_dir(tmp_path / "other", design="poster", widths=[8, 8, 8, 8, 8])
+    with pytest.raises(SpecdenoiseError, match="same input"):
+        export(main_dir, tmp_path / "pair.onnx", expert_dir=other)
+    assert not (tmp_path / "pair.onnx").exists()
+
+
+def test_expert_metadata_without_the_experts_switch_is_refused(onnx_path, tmp_path):
+    proto = onnx.load(str(onnx_path))
+    entry = proto.metadata_props.add()
+    entry.key, entry.value = "specdenoise:expert", '{"mask": "glass"}'
+    broken = tmp_path / "broken.onnx"
+    onnx.save(proto, str(broken))
+    with pytest.raises(SpecdenoiseError, match="expected 2 input"):
+        load_srd(broken)

@@ -366,3 +366,34 @@ def test_our_ms_ssim_is_pytorch_msssims_where_that_one_applies():
     assert (win, len(weights)) == (11, len(MS_SSIM_WEIGHTS))
     theirs = pytorch_msssim.ms_ssim(x, y, data_range=SSIM_DATA_RANGE, win_size=11, weights=weights)
     assert float(ms_ssim(x, y, win, weights)) == pytest.approx(float(theirs), rel=1e-5)
+
+
+def test_a_fine_tune_starts_from_its_init_and_records_it(views, tmp_path):
+    cfg = {**CONFIG, "epochs": 1, "steps_per_epoch": 2}
+    run(views, tmp_path / "start", cfg=cfg)
+    # A learning rate too small to move a weight: the fine-tune ends where it started.
+    run(views, tmp_path / "still", cfg={**cfg, "lr": 1e-30}, init=tmp_path / "start")
+    start, still = weights(tmp_path / "start"), weights(tmp_path / "still")
+    assert all(torch.allclose(start[k], still[k], atol=1e-12) for k in start)
+    # From scratch at that rate, the weights are the seed's, not the start's.
+    run(views, tmp_path / "scratch", cfg={**cfg, "lr": 1e-30})
+    scratch = weights(tmp_path / "scratch")
+    assert not all(torch.allclose(start[k], scratch[k]) for k in start)
+    record = json.loads((tmp_path / "still" / "config.json").read_text())["init"]
+    assert record["model"] == str(tmp_path / "start") and len(record["sha256"]) == 64
+    assert json.loads((tmp_path / "start" / "config.json").read_text())["init"] is None
+
+
+def test_a_fine_tune_draws_its_own_batches_and_refuses_other_starts(views, tmp_path):
+    cfg = {**CONFIG, "epochs": 1, "steps_per_epoch": 2}
+    run(views, tmp_path / "a", cfg=cfg)
+    run(views, tmp_path / "b", cfg={**cfg, "replicate": 1})
+    run(views, tmp_path / "ft", cfg=cfg, init=tmp_path / "a", max_steps=1)
+    # Resuming the fine-tune from other weights would mix two runs: refused.
+    with pytest.raises(SpecdenoiseError, match="init"):
+        run(views, tmp_path / "ft", cfg=cfg, init=tmp_path / "b")
+    with pytest.raises(SpecdenoiseError, match="no trained model to start from"):
+        run(views, tmp_path / "c", cfg=cfg, init=tmp_path / "missing")
+    poster = {**cfg, "design": "poster"}
+    with pytest.raises(SpecdenoiseError, match="same design"):
+        run(views, tmp_path / "d", cfg=poster, init=tmp_path / "a")

@@ -73,7 +73,7 @@ def reference_spp_of(scene, view=None):
     """
     cfg, render = scene_config(scene), config["render"]
     test_spp = cfg.get("reference_spp", render["reference_spp"])
-    if view is None or view not in train_views(scene):
+    if view is None or view not in train_views(scene) + expert_views(scene):
         return test_spp
     return cfg.get("train_reference_spp", render.get("train_reference_spp", test_spp))
 
@@ -88,7 +88,8 @@ def reference_spp_settings(scene):
     """(config key, spp) of the scene's test references and of its training views'."""
     settings = {("reference_spp", reference_spp_of(scene))}
     settings |= {
-        ("train_reference_spp", reference_spp_of(scene, v)) for v in train_views(scene)
+        ("train_reference_spp", reference_spp_of(scene, v))
+        for v in train_views(scene) + expert_views(scene)
     }
     return sorted(settings)
 
@@ -127,8 +128,12 @@ def _check_reference_spp(scene, key, spp):
 
 
 SCENES = sorted(config["scenes"])
+# Scenes whose views are only trained on: by SRd ("training") or by its glass expert.
+TRAINING_USAGES = ("training", "glass_expert")
 # Scenes with test views (training scenes have none): tables, plots and figures.
-EVALUATED_SCENES = [s for s in SCENES if config["scenes"][s]["usage"] != "training"]
+EVALUATED_SCENES = [
+    s for s in SCENES if config["scenes"][s]["usage"] not in TRAINING_USAGES
+]
 
 
 def cameras(scene):
@@ -151,7 +156,7 @@ def spp_ladder_of(scene):
     """Convergence scenes get the full ladder; the others only the denoisers' input."""
     if (
         scene_config(scene)["convergence"]
-        and scene_config(scene)["usage"] != "training"
+        and scene_config(scene)["usage"] not in TRAINING_USAGES
     ):
         return sorted(config["render"]["spp_ladder"])
     return [config["render"]["input_spp"]]
@@ -237,6 +242,7 @@ def srd_models():
 def srd_train_config(model):
     """The train section a model is trained with (its loss, features, head by design)."""
     cfg = dict(config["train"], oidn_quality=config["denoise"]["oidn_quality"])
+    cfg.pop("glass_expert", None)  # the expert's own settings (glass_expert_config_json)
     if model == "srd_poster":
         cfg = {k: v for k, v in cfg.items() if k not in DESIGN_KEYS}
         cfg["design"] = "poster"
@@ -277,7 +283,11 @@ def train_view_renders(scene, view):
 def get_renders(scene):
     """Every render a scene needs, and no other: targets of `rule all`, so that a deleted
     render is rebuilt even when the results downstream of it are up to date."""
-    files = [f for view in train_views(scene) for f in train_view_renders(scene, view)]
+    files = [
+        f
+        for view in train_views(scene) + expert_views(scene)
+        for f in train_view_renders(scene, view)
+    ]
     files += [
         f
         for view in test_views(scene)
@@ -292,18 +302,23 @@ def test_views(scene):
     usage = scene_config(scene)["usage"]
     if usage == "evaluation":
         return views_of(scene)
-    if usage == "training":
+    if usage in TRAINING_USAGES:
         return []
     return split_of(scene)["test"]
 
 
 def train_views(scene):
     usage = scene_config(scene)["usage"]
-    if usage == "evaluation":
+    if usage in ("evaluation", "glass_expert"):
         return []
     if usage == "training":
         return views_of(scene)
     return split_of(scene)["train"]
+
+
+def expert_views(scene):
+    """Views only the glass expert trains on (besides SRd's training views)."""
+    return views_of(scene) if scene_config(scene)["usage"] == "glass_expert" else []
 
 
 def split_of(scene):
@@ -329,6 +344,14 @@ SRD_MODEL_FILES = [
 ]
 SRD_ONNX = f"{SRD_MODEL}/srd.onnx"
 INPUT_SPP = config["render"]["input_spp"]
+# The glass expert: SRd ("srd") fine-tuned on its training views plus the glass_expert
+# scenes' views, exported into srd.onnx beside the model (specdenoise.infer). Only in the
+# DAG when a scene has usage glass_expert.
+GLASS_EXPERT = f"{RESULTS}/models/srd_glass_expert"
+GLASS_EXPERT_FILES = [
+    f"{GLASS_EXPERT}/{os.path.basename(f)}" for f in SRD_MODEL_FILES
+]
+HAS_GLASS_EXPERT = any(scene_config(s)["usage"] == "glass_expert" for s in SCENES)
 
 
 def srd_train_view_dirs():
@@ -361,6 +384,39 @@ def srd_input_options(wildcards, input):
     )
 
 
+def glass_expert_view_dirs():
+    """SRd's training views and the glass_expert scenes' views."""
+    expert = [render_dir(s, v) for s in SCENES for v in expert_views(s)]
+    return srd_train_view_dirs() + expert
+
+
+def get_glass_expert_inputs(wildcards):
+    """The model it starts from, SRd's training renders and the glass scenes' renders."""
+    files = [f.format(model="srd") for f in SRD_MODEL_FILES]
+    files += get_srd_training_inputs(wildcards)
+    return files + [
+        f for s in SCENES for v in expert_views(s) for f in train_view_renders(s, v)
+    ]
+
+
+def glass_expert_config_json(wildcards):
+    """SRd's train section with the fine-tune's epochs and peak learning rate."""
+    cfg = {**srd_train_config("srd"), **config["train"]["glass_expert"]}
+    return json.dumps(cfg, sort_keys=True)
+
+
+def get_export_inputs(wildcards):
+    """The model folder's files, and the glass expert's for "srd" when there is one."""
+    files = [f.format(model=wildcards.model) for f in SRD_MODEL_FILES]
+    if wildcards.model == "srd" and HAS_GLASS_EXPERT:
+        files += GLASS_EXPERT_FILES
+    return files
+
+
+def export_expert_option(wildcards, input):
+    return f"--expert {GLASS_EXPERT}" if GLASS_EXPERT_FILES[0] in input else ""
+
+
 def srd_model_dir(wildcards, output):
     """The model folder: the one holding the rule's first output."""
     return os.path.dirname(output[0])
@@ -375,7 +431,7 @@ def srd_outputs():
     for model in srd_models():
         files += [f.format(model=model) for f in SRD_MODEL_FILES + [SRD_ONNX]]
         files += [denoised(s, v, model) for s in SCENES for v in test_views(s)]
-    return files
+    return files + (GLASS_EXPERT_FILES if HAS_GLASS_EXPERT else [])
 
 
 # --- OIDN + composition stage (denoise.smk): input functions below this line --

@@ -1,6 +1,7 @@
 # Stage rules: see workflow/rules/common.smk for input functions.
 # SRd: train the U-Net on the training views and export it to ONNX (denoise.smk runs it).
-# {model} is "srd" (the configured train.design) or "srd_poster" (the poster's design).
+# {model} is "srd" (the configured train.design) or "srd_poster" (the poster's design);
+# a scene with usage glass_expert adds the glass expert to "srd".
 
 
 rule train_srd:
@@ -32,9 +33,41 @@ rule train_srd:
         " --threads {threads} --device {params.device} --out {params.model_dir} > {log} 2>&1"
 
 
+# The glass expert: "srd" fine-tuned on its training views plus the glass_expert scenes'
+# (common.smk); export_srd puts it into srd.onnx.
+rule train_glass_expert:
+    input:
+        get_glass_expert_inputs,
+    output:
+        GLASS_EXPERT_FILES,
+    log:
+        f"{LOGS}/train_glass_expert/srd.log",
+    benchmark:
+        f"{BENCHMARKS}/train_glass_expert/srd.tsv"
+    conda:
+        "../../envs/train.yaml"
+    threads: config["train"]["threads"]
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    params:
+        views=glass_expert_view_dirs(),
+        init=SRD_MODEL.format(model="srd"),
+        spp=config["render"]["input_spp"],
+        realizations=config["render"]["train_realizations"],
+        seed=config["seed"],
+        train=glass_expert_config_json,
+        device=config["train"]["device"],
+        model_dir=GLASS_EXPERT,
+    shell:
+        "specdenoise train --views {params.views} --init {params.init} --spp {params.spp}"
+        " --realizations {params.realizations} --config '{params.train}' --seed {params.seed}"
+        " --threads {threads} --device {params.device} --out {params.model_dir} > {log} 2>&1"
+
+
 rule export_srd:
     input:
-        SRD_MODEL_FILES,
+        get_export_inputs,
     output:
         SRD_ONNX,
     log:
@@ -47,5 +80,7 @@ rule export_srd:
         runtime=10,
     params:
         model_dir=srd_model_dir,
+        expert=export_expert_option,
     shell:
-        "specdenoise export --model-dir {params.model_dir} --out {output} > {log} 2>&1"
+        "specdenoise export --model-dir {params.model_dir} {params.expert} --out {output}"
+        " > {log} 2>&1"

@@ -112,9 +112,9 @@ properties:
           description: Render the full spp_ladder for the error-vs-run-time study; false renders only input_spp.
         usage:
           type: string
-          enum: [train_test, evaluation, training]
+          enum: [train_test, evaluation, training, glass_expert]
           default: train_test
-          description: train_test scenes are split by view into train and test; evaluation scenes are test-only (never trained on); training scenes are train-only (e.g. the procedural random_rooms; no convergence ladder).
+          description: "train_test scenes are split by view into train and test; evaluation scenes are test-only (never trained on); training scenes are train-only (e.g. the procedural random_rooms; no convergence ladder); glass_expert scenes are trained on only by SRd's glass expert (e.g. glass_rooms): a fine-tune of the srd model on its training views plus these, which srd.onnx carries and inference uses inside the glass mask (specdenoise.features.glass_mask; docs/decisions.md)."
         exposure:
           type: number
           exclusiveMinimum: 0
@@ -150,7 +150,7 @@ properties:
         description: "Epochs of the srd_poster model. Its wider U-Net costs 2.5× more per step than the gated design's: 14 epochs take longer than the gated design's 20, and the poster's validation loss still falls at 14 (docs/decisions.md, section Run budget)."
       features:
         type: array
-        items: {type: string, enum: [color, oidn, chroma_transfer, chroma_transfer_wide, albedo, normal, depth]}
+        items: {type: string, enum: [color, oidn, chroma_transfer, chroma_transfer_wide, chroma_transfer_luma, albedo, normal, depth]}
         minItems: 1
         uniqueItems: true
         description: "Network input features, in order; must start with color (default: the design's). oidn is OIDN's output of the same noisy color; chroma_transfer the noisy color's local chromaticity on OIDN's luminance (needs oidn, albedo, normal); chroma_transfer_wide the same over a window twice as wide, at half resolution. Recorded in the model (config.json and ONNX metadata); resuming with another set is refused."
@@ -183,6 +183,14 @@ properties:
       val_views: {type: integer, minimum: 1, default: 1, description: "Training views per train_test scene held out (seeded) for per-epoch validation and for choosing designs (benchmarks/validate_designs.py); never test views."}
       exposure: {type: number, exclusiveMinimum: 0, default: 1.0, description: "Fixed factor of the color transform sign(x)·log1p(|x|·s), s = exposure × autoexposure; stored with the model."}
       autoexposure: {type: boolean, default: true, description: "Scale each image by OIDN's autoexposure (0.18 / geometric mean of 16-px block luminances) before the color curve, so that SRd does not depend on the render's absolute brightness; false: the fixed exposure alone."}
+      glass_expert:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: "The glass expert's fine-tune of the srd model (only where a scene has usage glass_expert): its epochs (of steps_per_epoch steps) and one-cycle peak learning rate; the other training settings are srd's."
+        properties:
+          epochs: {type: integer, minimum: 1, default: 7, description: "Fine-tune epochs (7 × 110 = 770 steps, ≈ 3 min on one thread here)."}
+          lr: {type: number, exclusiveMinimum: 0, default: 1.0e-4, description: "Peak learning rate (a tenth of what training from scratch needs: the fine-tune starts from srd's weights)."}
       device: {type: string, enum: [cpu, cuda, auto], default: cpu, description: "Training device: cpu; cuda (fails clearly where torch sees no CUDA device); auto: cuda where there is one. On a cluster, ask for a GPU in the SLURM profile's train_srd resources."}
       threads: {type: integer, minimum: 1, default: 1, description: "Torch threads of one training job. The default run trains two models (srd, srd_poster) side by side on one thread each: torch's thread pool spin-waits, and two threads on a core shared with another job ran over 5× slower here (docs/decisions.md)."}
       infer_threads: {type: integer, minimum: 1, default: 1, description: onnxruntime threads of one per-view SRd denoising job.}
