@@ -133,6 +133,8 @@ def denoise_image(
         features = {f: oidn if f == "oidn" else finite[f] for f in source_features(model.features)}
         srd = model.denoise(features, **(tiling or {}))
         seconds["srd_seconds"] = time.perf_counter() - start
+        if model.expert is not None:
+            log.info("%s: the glass expert ran on %d tile(s)", source, model.expert_tiles)
     if method == "oidn":
         return oidn, seconds
     if method == "srd":

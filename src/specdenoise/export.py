@@ -118,9 +118,7 @@ def load_expert(expert_dir: str | Path, cfg: dict, model_dir: str | Path):
     return expert, record
 
 
-def export(
-    model_dir: str | Path, out_path: str | Path, seed: int = 0, expert_dir=None
-) -> float:
+def export(model_dir: str | Path, out_path: str | Path, seed: int = 0, expert_dir=None) -> float:
     """Write ``out_path`` from the model folder (and the glass expert's, if given);
     returns the parity max abs difference."""
     model, cfg = load_trained(model_dir)

@@ -165,9 +165,7 @@ def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> No
     expert = meta["expert"]
     wanted = 1 if expert is None else 2
     if len(inputs) != wanted or len(outputs) != 1:
-        fail(
-            f"expected {wanted} input(s) and 1 output, graph has {len(inputs)} and {len(outputs)}"
-        )
+        fail(f"expected {wanted} input(s) and 1 output, graph has {len(inputs)} and {len(outputs)}")
     if expert is not None and (inputs[1].name, inputs[1].shape) != (USE_EXPERT, []):
         fail(f"a model with an expert needs a scalar input {USE_EXPERT!r}, not {inputs[1].name!r}")
     if expert is not None:

@@ -9,8 +9,8 @@ from hypothesis.extra.numpy import arrays
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
     DEFAULT_TRANSFORM,
-    POSTER_FEATURES,
     GLASS_MASK_DILATION,
+    POSTER_FEATURES,
     autoexposure,
     box_sum,
     channel_offset,
@@ -164,8 +164,10 @@ def test_box_sum_is_the_windows_sum(a, radius):
     h, w = a.shape
     brute = np.array(
         [
-            [a[max(0, y - radius) : y + radius + 1, max(0, x - radius) : x + radius + 1].sum()
-             for x in range(w)]
+            [
+                a[max(0, y - radius) : y + radius + 1, max(0, x - radius) : x + radius + 1].sum()
+                for x in range(w)
+            ]
             for y in range(h)
         ]
     )

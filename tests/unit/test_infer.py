@@ -370,7 +370,7 @@ def test_the_glass_expert_replaces_the_model_inside_the_mask_only(expert_pair):
     assert 0 < mask.mean() < 0.5
     # Tiles with overlap: the selection is per pixel, so the blend keeps it exact.
     out = pair.denoise(frame, tile=32, overlap=8)
-    inside, outside = mask[..., None], ~mask[..., None]
+    inside = mask[..., None]
     expected = np.where(inside, expert_only.denoise(frame, 32, 8), main_only.denoise(frame, 32, 8))
     np.testing.assert_allclose(out, expected, rtol=1e-5, atol=1e-6)
     assert not np.allclose(out[mask], main_only.denoise(frame, 32, 8)[mask], rtol=1e-3)

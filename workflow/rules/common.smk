@@ -242,7 +242,9 @@ def srd_models():
 def srd_train_config(model):
     """The train section a model is trained with (its loss, features, head by design)."""
     cfg = dict(config["train"], oidn_quality=config["denoise"]["oidn_quality"])
-    cfg.pop("glass_expert", None)  # the expert's own settings (glass_expert_config_json)
+    cfg.pop(
+        "glass_expert", None
+    )  # the expert's own settings (glass_expert_config_json)
     if model == "srd_poster":
         cfg = {k: v for k, v in cfg.items() if k not in DESIGN_KEYS}
         cfg["design"] = "poster"
@@ -348,9 +350,7 @@ INPUT_SPP = config["render"]["input_spp"]
 # scenes' views, exported into srd.onnx beside the model (specdenoise.infer). Only in the
 # DAG when a scene has usage glass_expert.
 GLASS_EXPERT = f"{RESULTS}/models/srd_glass_expert"
-GLASS_EXPERT_FILES = [
-    f"{GLASS_EXPERT}/{os.path.basename(f)}" for f in SRD_MODEL_FILES
-]
+GLASS_EXPERT_FILES = [f"{GLASS_EXPERT}/{os.path.basename(f)}" for f in SRD_MODEL_FILES]
 HAS_GLASS_EXPERT = any(scene_config(s)["usage"] == "glass_expert" for s in SCENES)
 
 
