@@ -390,11 +390,9 @@ def glass_expert_view_dirs():
     return srd_train_view_dirs() + expert
 
 
-def get_glass_expert_inputs(wildcards):
-    """The model it starts from, SRd's training renders and the glass scenes' renders."""
-    files = [f.format(model="srd") for f in SRD_MODEL_FILES]
-    files += get_srd_training_inputs(wildcards)
-    return files + [
+def get_glass_expert_renders(wildcards):
+    """SRd's training renders and the glass scenes' renders."""
+    return get_srd_training_inputs(wildcards) + [
         f for s in SCENES for v in expert_views(s) for f in train_view_renders(s, v)
     ]
 
@@ -407,14 +405,23 @@ def glass_expert_config_json(wildcards):
 
 def get_export_inputs(wildcards):
     """The model folder's files, and the glass expert's for "srd" when there is one."""
-    files = [f.format(model=wildcards.model) for f in SRD_MODEL_FILES]
+    files = {"model": [f.format(model=wildcards.model) for f in SRD_MODEL_FILES]}
     if wildcards.model == "srd" and HAS_GLASS_EXPERT:
-        files += GLASS_EXPERT_FILES
+        files["expert"] = GLASS_EXPERT_FILES
     return files
 
 
+def folder_of(name):
+    """A param: the folder of the rule's input ``name`` (a model folder's files)."""
+    return lambda wildcards, input: os.path.dirname(input[name][0])
+
+
 def export_expert_option(wildcards, input):
-    return f"--expert {GLASS_EXPERT}" if GLASS_EXPERT_FILES[0] in input else ""
+    return (
+        f"--expert {os.path.dirname(input.expert[0])}"
+        if "expert" in input.keys()
+        else ""
+    )
 
 
 def srd_model_dir(wildcards, output):

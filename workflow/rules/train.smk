@@ -37,7 +37,8 @@ rule train_srd:
 # (common.smk); export_srd puts it into srd.onnx.
 rule train_glass_expert:
     input:
-        get_glass_expert_inputs,
+        start=[f.format(model="srd") for f in SRD_MODEL_FILES],
+        renders=get_glass_expert_renders,
     output:
         GLASS_EXPERT_FILES,
     log:
@@ -52,13 +53,13 @@ rule train_glass_expert:
         runtime=30,
     params:
         views=glass_expert_view_dirs(),
-        init=SRD_MODEL.format(model="srd"),
+        init=folder_of("start"),
         spp=config["render"]["input_spp"],
         realizations=config["render"]["train_realizations"],
         seed=config["seed"],
         train=glass_expert_config_json,
         device=config["train"]["device"],
-        model_dir=GLASS_EXPERT,
+        model_dir=srd_model_dir,
     shell:
         "specdenoise train --views {params.views} --init {params.init} --spp {params.spp}"
         " --realizations {params.realizations} --config '{params.train}' --seed {params.seed}"
@@ -67,7 +68,7 @@ rule train_glass_expert:
 
 rule export_srd:
     input:
-        get_export_inputs,
+        unpack(get_export_inputs),
     output:
         SRD_ONNX,
     log:
