@@ -64,6 +64,9 @@ set-resources:
     # gpu_model: "a100"
     # slurm_partition: "<gpu partition>"
     # slurm_extra: "'--gres=gpu:1'"
+  # The glass expert's fine-tune (7 epochs, a third of train_srd's 20): the same lines apply.
+  train_glass_expert:
+    runtime: 240
 
 # Grouping: many small jobs go to SLURM in batches rather than one sbatch each.
 # A group job asks for the widest layer of its jobs (at most `cores` CPUs, their
