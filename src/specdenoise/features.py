@@ -314,11 +314,12 @@ GLASS_MASK_RADIUS = 2  # a 5×5 window
 GLASS_MASK_DILATION = 2
 
 
-def box_sum(a: np.ndarray, radius: int) -> np.ndarray:
-    """Sum of a 2-D array over each pixel's (2·radius + 1)² window, zero outside the image
-    (summed-area table; no scipy import on the inference path)."""
-    padded = np.pad(np.asarray(a, dtype=np.float64), radius + 1)[:-1, :-1]
-    table = padded.cumsum(0).cumsum(1)
+def window_count(mask: np.ndarray, radius: int) -> np.ndarray:
+    """How many pixels of a 2-D bool array are set in each pixel's (2·radius + 1)²
+    window (outside the image: none). A summed-area table in int32: exact, and 4 bytes
+    a pixel, so a 4K frame's mask stays small (no scipy import on the inference path)."""
+    padded = np.pad(np.asarray(mask, dtype=np.int32), radius + 1)[:-1, :-1]
+    table = padded.cumsum(0, dtype=np.int32).cumsum(1, dtype=np.int32)
     d = 2 * radius + 1
     return table[d:, d:] - table[:-d, d:] - table[d:, :-d] + table[:-d, :-d]
 
@@ -335,5 +336,5 @@ def glass_mask(color: np.ndarray, albedo: np.ndarray, normal: np.ndarray) -> np.
     the sign of its channels. Inputs must be finite (sanitized)."""
     delta = np.all(albedo <= 0.0, axis=-1) & np.any(normal != 0.0, axis=-1)
     negative = np.minimum(color, 0.0).sum(axis=-1) < 0.0
-    seen = delta & (box_sum(negative, GLASS_MASK_RADIUS) > 0.5)
-    return box_sum(seen, GLASS_MASK_DILATION) > 0.5
+    seen = delta & (window_count(negative, GLASS_MASK_RADIUS) > 0)
+    return window_count(seen, GLASS_MASK_DILATION) > 0

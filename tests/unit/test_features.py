@@ -12,7 +12,6 @@ from specdenoise.features import (
     GLASS_MASK_DILATION,
     POSTER_FEATURES,
     autoexposure,
-    box_sum,
     channel_offset,
     check_features,
     color_forward,
@@ -22,6 +21,7 @@ from specdenoise.features import (
     input_channels,
     network_input,
     normal_forward,
+    window_count,
 )
 
 EXTREMES = np.array([0.0, 1e-8, 1e-3, 1.0, 1e3, 1e6, -1e-8, -0.2, -1e6], dtype=np.float32)
@@ -157,21 +157,21 @@ def test_autoexposure_of_black_or_broken_images_is_one():
 
 @settings(max_examples=40, deadline=None)
 @given(
-    arrays(np.float64, st.tuples(st.integers(1, 9), st.integers(1, 9)), elements=st.floats(-5, 5)),
+    arrays(np.bool_, st.tuples(st.integers(1, 9), st.integers(1, 9))),
     st.integers(0, 3),
 )
-def test_box_sum_is_the_windows_sum(a, radius):
-    h, w = a.shape
+def test_window_count_counts_each_windows_set_pixels(mask, radius):
+    h, w = mask.shape
     brute = np.array(
         [
             [
-                a[max(0, y - radius) : y + radius + 1, max(0, x - radius) : x + radius + 1].sum()
+                mask[max(0, y - radius) : y + radius + 1, max(0, x - radius) : x + radius + 1].sum()
                 for x in range(w)
             ]
             for y in range(h)
         ]
     )
-    np.testing.assert_allclose(box_sum(a, radius), brute, atol=1e-9)
+    assert np.array_equal(window_count(mask, radius), brute)
 
 
 def glass_scene(h=24, w=32):
