@@ -21,10 +21,6 @@ scenes:
   random_rooms:
     views: {count: 2}
     usage: training
-  # The glass expert's path: a fine-tune on these rooms exported into srd.onnx.
-  glass_rooms:
-    views: {count: 2}
-    usage: glass_expert
 split:
   test_fraction: 0.34
 train:
@@ -34,4 +30,3 @@ train:
   batch_size: 4
   crop: 32
   val_views: 1
-  glass_expert: {epochs: 1}

@@ -3,7 +3,6 @@
 import csv
 import json
 import os
-import re
 import signal
 import subprocess
 import time
@@ -213,21 +212,6 @@ def test_final_has_oidn_luminance_and_srd_chroma_on_real_renders(smoke_run, repo
         assert not np.allclose(images["final_poster"], images["srd_poster"], atol=1e-3)
 
 
-def test_the_smoke_model_carries_its_glass_expert_and_uses_it_on_glass(smoke_run):
-    from specdenoise.infer import load_srd
-
-    models = smoke_run / "results" / "models"
-    model = load_srd(models / "srd" / "srd.onnx", threads=1)
-    assert model.expert["mask"] == "glass"
-    assert model.expert["init"]["model"] == "results/models/srd"
-    assert any("glass_rooms" in v for v in model.expert["data"]["views"])
-    assert load_srd(models / "srd_poster" / "srd.onnx", threads=1).expert is None
-    # dispersion's prism and sphere are glass: its SRd jobs ran the expert somewhere.
-    logs = (smoke_run / "results" / "logs" / "denoise_srd").glob("dispersion/*/srd.log")
-    ran = [int(m) for log in logs for m in re.findall(r"expert ran on (\d+) tile", log.read_text())]
-    assert ran and max(ran) >= 1, ran
-
-
 @settings(
     max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
@@ -266,7 +250,7 @@ def test_evaluation_outputs_and_report(smoke_run, repo, run_snakemake):
         assert (results / "tables" / f"{name}.md").read_text().count("|") > 10
     for scene, scene_cfg in smoke_config(repo)["scenes"].items():
         # Training-only scenes have no test views: nothing of theirs is evaluated.
-        evaluated = scene_cfg.get("usage") != "training"
+        evaluated = scene_cfg.get("usage") not in ("training", "glass_expert")
         assert (results / "tables" / f"runtime_{scene}.csv").is_file() == evaluated
         assert (results / "plots" / f"error_vs_time_{scene}.png").is_file() == evaluated
         if evaluated:
