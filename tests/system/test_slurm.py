@@ -35,7 +35,9 @@ SMOKE = REPO / "config" / "smoke.yaml"
 FAILING_SNAKEFILE = Path(__file__).parent / "slurm" / "failing" / "Snakefile"
 FLAKY_SNAKEFILE = Path(__file__).parent / "slurm" / "flaky" / "Snakefile"
 RENDER_RULES = ["render_noisy", "render_noisy_realization", "render_reference", "render_aux"]
-RUN_TIMEOUT_S = 600
+# A hang guard, not a speed target: the smoke run through SLURM took ≈ 9 min on the AMD
+# machines and over 10 min on a 2.0 GHz Xeon of the same 2-core kind.
+RUN_TIMEOUT_S = 1500
 # Test-only overrides of the cluster profile: one node with its CPUs, no waiting for
 # a network file system, no resubmission, status checks soon after submission.
 SLURM_TEST_ARGS = [
