@@ -35,7 +35,7 @@ SMOKE = REPO / "config" / "smoke.yaml"
 FAILING_SNAKEFILE = Path(__file__).parent / "slurm" / "failing" / "Snakefile"
 FLAKY_SNAKEFILE = Path(__file__).parent / "slurm" / "flaky" / "Snakefile"
 RENDER_RULES = ["render_noisy", "render_noisy_realization", "render_reference", "render_aux"]
-# A hang guard, not a speed target: the smoke run through SLURM took ≈ 9 min on the AMD
+# A hang guard, not a speed target: the smoke run through SLURM fit in 600 s on the AMD
 # machines and over 10 min on a 2.0 GHz Xeon of the same 2-core kind.
 RUN_TIMEOUT_S = 1500
 # Test-only overrides of the cluster profile: one node with its CPUs, no waiting for
