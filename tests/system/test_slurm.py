@@ -36,7 +36,7 @@ FAILING_SNAKEFILE = Path(__file__).parent / "slurm" / "failing" / "Snakefile"
 FLAKY_SNAKEFILE = Path(__file__).parent / "slurm" / "flaky" / "Snakefile"
 RENDER_RULES = ["render_noisy", "render_noisy_realization", "render_reference", "render_aux"]
 # A hang guard, not a speed target: the smoke run through SLURM fit in 600 s on the AMD
-# machines and over 10 min on a 2.0 GHz Xeon of the same 2-core kind.
+# machines of earlier rounds and took over 10 min on a 2.0 GHz Xeon of the same 2-core kind.
 RUN_TIMEOUT_S = 1500
 # Test-only overrides of the cluster profile: one node with its CPUs, no waiting for
 # a network file system, no resubmission, status checks soon after submission.
