@@ -39,9 +39,9 @@ log = logging.getLogger(__name__)
 OPSET = 17
 PARITY_TOLERANCE = 1e-4
 INPUT = "input"
+# The record inference reads; a model and its glass expert must agree on all of it (the
+# expert sees the same input tensor).
 META_KEYS = ("features", "transform", "architecture", "guide")
-# What a model and its expert must share: the expert sees the same input tensor.
-SHARED_KEYS = ("features", "transform", "architecture", "guide")
 
 
 def to_onnx_bytes(model: torch.nn.Module, in_channels: int) -> bytes:
@@ -108,7 +108,7 @@ def load_expert(expert_dir: str | Path, cfg: dict, model_dir: str | Path):
     """The expert model and its ``specdenoise:expert`` record; it must share the main
     model's input and output conventions."""
     expert, expert_cfg = load_trained(expert_dir)
-    differing = [k for k in SHARED_KEYS if expert_cfg.get(k) != cfg.get(k)]
+    differing = [k for k in META_KEYS if expert_cfg.get(k) != cfg.get(k)]
     if differing:
         raise SpecdenoiseError(
             f"{expert_dir}: the expert differs from {model_dir} in {', '.join(differing)}; "
