@@ -21,6 +21,10 @@ scenes:
   random_rooms:
     views: {count: 2}
     usage: training
+  # The glass expert's path: a fine-tune on these rooms exported into srd.onnx.
+  glass_rooms:
+    views: {count: 2}
+    usage: glass_expert
 split:
   test_fraction: 0.34
 train:
@@ -30,3 +34,4 @@ train:
   batch_size: 4
   crop: 32
   val_views: 1
+  glass_expert: {epochs: 1}

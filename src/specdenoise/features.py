@@ -308,10 +308,12 @@ class NetworkInput:
         return planes.transpose(1, 2, 0)
 
 
-# The glass mask (docs/decisions.md, "A glass expert confined to glass pixels"): the
-# neighbourhood in which out-of-gamut light is looked for, and the dilation of the mask.
+# The glass mask (docs/decisions.md, "A glass expert confined to glass pixels" and "The
+# glass mask's width"): the neighbourhood in which out-of-gamut light is looked for, and
+# the dilation of the mask (32 px: the light that glass disperses onto its surroundings
+# is the expert's too; measured better than 2 px on unseen glass rooms, equal elsewhere).
 GLASS_MASK_RADIUS = 2  # a 5×5 window
-GLASS_MASK_DILATION = 2
+GLASS_MASK_DILATION = 32
 
 
 def window_count(mask: np.ndarray, radius: int) -> np.ndarray:
@@ -325,14 +327,16 @@ def window_count(mask: np.ndarray, radius: int) -> np.ndarray:
 
 
 def glass_mask(color: np.ndarray, albedo: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """H×W bool: pixels seen through dispersive glass, from inputs every SRd model has.
+    """H×W bool: pixels seen through or near dispersive glass, from inputs every SRd
+    model has.
 
     A pixel is in it when its first hit is a delta surface (albedo 0 with a normal:
     glass, mirrors, smooth metals, soap films) and its 5×5 neighbourhood in the noisy
     render holds out-of-gamut (negative) light, the signature of single-wavelength
     samples that dispersion leaves (smooth metals reflect full spectra; a line lamp's
-    negative light falls on surfaces with an albedo); then dilated by 2 px, so that the
-    glass's edges (mixed albedo) belong to it. Scale-free: ``color`` only enters through
+    negative light falls on surfaces with an albedo); then dilated by
+    ``GLASS_MASK_DILATION`` px, so that the glass's edges (mixed albedo) and the colored
+    light it throws around it belong to it. Scale-free: ``color`` only enters through
     the sign of its channels. Inputs must be finite (sanitized)."""
     delta = np.all(albedo <= 0.0, axis=-1) & np.any(normal != 0.0, axis=-1)
     negative = np.minimum(color, 0.0).sum(axis=-1) < 0.0

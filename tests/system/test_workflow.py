@@ -3,6 +3,7 @@
 import csv
 import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -210,6 +211,21 @@ def test_final_has_oidn_luminance_and_srd_chroma_on_real_renders(smoke_run, repo
         # (The gated SRd's output has OIDN's luminance by construction: there Final is
         # its SRd up to rounding in the linear domain.)
         assert not np.allclose(images["final_poster"], images["srd_poster"], atol=1e-3)
+
+
+def test_the_smoke_model_carries_its_glass_expert_and_uses_it_on_glass(smoke_run):
+    from specdenoise.infer import load_srd
+
+    models = smoke_run / "results" / "models"
+    model = load_srd(models / "srd" / "srd.onnx", threads=1)
+    assert model.expert["mask"] == "glass"
+    assert model.expert["init"]["model"] == "results/models/srd"
+    assert any("glass_rooms" in v for v in model.expert["data"]["views"])
+    assert load_srd(models / "srd_poster" / "srd.onnx", threads=1).expert is None
+    # dispersion's prism and sphere are glass: its SRd jobs ran the expert somewhere.
+    logs = (smoke_run / "results" / "logs" / "denoise_srd").glob("dispersion/*/srd.log")
+    ran = [int(m) for log in logs for m in re.findall(r"expert ran on (\d+) tile", log.read_text())]
+    assert ran and max(ran) >= 1, ran
 
 
 @settings(

@@ -174,9 +174,10 @@ def test_window_count_counts_each_windows_set_pixels(mask, radius):
     assert np.array_equal(window_count(mask, radius), brute)
 
 
-def glass_scene(h=24, w=32):
+def glass_scene(h=96, w=128):
     """Diffuse walls (albedo 0.5) around a 6×6 delta block (albedo 0, a normal) at rows
-    and columns 9–14; the background (no hit: albedo 0, normal 0) in the last two columns."""
+    and columns 9–14; the background (no hit: albedo 0, normal 0) in the last two columns.
+    Large enough that the dilated mask leaves walls outside it."""
     color = np.full((h, w, 3), 0.4, np.float32)
     albedo = np.full((h, w, 3), 0.5, np.float32)
     normal = np.zeros((h, w, 3), np.float32)
@@ -193,11 +194,14 @@ def test_the_glass_mask_is_delta_surfaces_with_out_of_gamut_light_dilated():
     # One single-wavelength sample (negative green) inside the block.
     color[11, 11] = (0.9, -0.05, 0.1)
     mask = glass_mask(color, albedo, normal)
-    d = GLASS_MASK_DILATION
-    # Delta pixels within the 5×5 window of it, then dilated by 2 px: rows/cols 9–13 ± 2.
-    expected = np.zeros(mask.shape, bool)
-    expected[9 - d : 14 + d, 9 - d : 14 + d] = True
-    assert np.array_equal(mask, expected)
+    # Delta pixels within the 5×5 window of it (rows and columns 9–13), then dilated:
+    # every pixel within GLASS_MASK_DILATION px of that square (Chebyshev distance).
+    rows, cols = np.indices(mask.shape)
+    distance = np.maximum(
+        np.maximum(9 - rows, rows - 13).clip(0), np.maximum(9 - cols, cols - 13).clip(0)
+    )
+    assert np.array_equal(mask, distance <= GLASS_MASK_DILATION)
+    assert not mask.all()
 
 
 def test_out_of_gamut_light_on_diffuse_or_empty_pixels_is_not_glass():

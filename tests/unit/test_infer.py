@@ -365,7 +365,7 @@ def glass_block_scene(h, w, block):
 def test_the_glass_expert_replaces_the_model_inside_the_mask_only(expert_pair):
     pair, main_only, expert_only = (load_srd(p, threads=1) for p in expert_pair)
     assert pair.expert["mask"] == "glass" and main_only.expert is None
-    frame = glass_block_scene(40, 56, ((10, 20), (30, 42)))
+    frame = glass_block_scene(96, 128, ((10, 20), (60, 72)))
     mask = glass_mask(frame["color"], frame["albedo"], frame["normal"])
     assert 0 < mask.mean() < 0.5
     # Tiles with overlap: the selection is per pixel, so the blend keeps it exact.
@@ -378,9 +378,12 @@ def test_the_glass_expert_replaces_the_model_inside_the_mask_only(expert_pair):
 
 def test_tiles_without_glass_do_not_run_the_expert(expert_pair):
     pair = load_srd(expert_pair[0], threads=1)
-    frame = glass_block_scene(64, 64, ((2, 8), (2, 8)))  # in the first tile only
-    pair.denoise(frame, tile=32, overlap=8)
-    assert pair.expert_tiles == 1  # of 3 × 3
+    frame = glass_block_scene(192, 192, ((2, 8), (2, 8)))
+    # Tiles of 64 px start at 0, 42, 85, 128 on each axis: the mask is in the first only.
+    mask = glass_mask(frame["color"], frame["albedo"], frame["normal"])
+    assert mask.any() and not mask[42:].any() and not mask[:, 42:].any()
+    pair.denoise(frame, tile=64, overlap=8)
+    assert pair.expert_tiles == 1  # of 4 × 4
     plain = scene(64, 64)
     out = pair.denoise(plain, tile=32, overlap=8)
     assert pair.expert_tiles == 0
