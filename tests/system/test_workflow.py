@@ -220,7 +220,9 @@ def test_the_smoke_model_carries_its_glass_expert_and_uses_it_on_glass(smoke_run
     model = load_srd(models / "srd" / "srd.onnx", threads=1)
     assert model.expert["mask"] == "glass"
     assert model.expert["init"]["model"] == "results/models/srd"
-    assert any("glass_rooms" in v for v in model.expert["data"]["views"])
+    # Fine-tuned on the glass_expert scene's views alone.
+    assert model.expert["data"]["views"]
+    assert all("/glass_rooms/" in v for v in model.expert["data"]["views"])
     assert load_srd(models / "srd_poster" / "srd.onnx", threads=1).expert is None
     # dispersion's prism and sphere are glass: its SRd jobs ran the expert somewhere.
     logs = (smoke_run / "results" / "logs" / "denoise_srd").glob("dispersion/*/srd.log")

@@ -319,7 +319,8 @@ def train_views(scene):
 
 
 def expert_views(scene):
-    """Views only the glass expert trains on (besides SRd's training views)."""
+    """Views the glass expert trains on: every view of a glass_expert scene (SRd never
+    trains on them)."""
     return views_of(scene) if scene_config(scene)["usage"] == "glass_expert" else []
 
 
@@ -384,15 +385,14 @@ def srd_input_options(wildcards, input):
     )
 
 
+# The glass expert fine-tunes on the glass_expert scenes alone: it only ever runs near
+# glass (docs/decisions.md, "The glass expert trained on glass rooms alone").
 def glass_expert_view_dirs():
-    """SRd's training views and the glass_expert scenes' views."""
-    expert = [render_dir(s, v) for s in SCENES for v in expert_views(s)]
-    return srd_train_view_dirs() + expert
+    return [render_dir(s, v) for s in SCENES for v in expert_views(s)]
 
 
 def get_glass_expert_renders(wildcards):
-    """SRd's training renders and the glass scenes' renders."""
-    return get_srd_training_inputs(wildcards) + [
+    return [
         f for s in SCENES for v in expert_views(s) for f in train_view_renders(s, v)
     ]
 
