@@ -114,7 +114,7 @@ properties:
           type: string
           enum: [train_test, evaluation, training, glass_expert]
           default: train_test
-          description: "train_test scenes are split by view into train and test; evaluation scenes are test-only (never trained on); training scenes are train-only (e.g. the procedural random_rooms; no convergence ladder); glass_expert scenes are trained on only by SRd's glass expert (e.g. glass_rooms): a fine-tune of the srd model on its training views plus these, which srd.onnx carries and inference uses inside the glass mask (specdenoise.features.glass_mask; docs/decisions.md)."
+          description: "train_test scenes are split by view into train and test; evaluation scenes are test-only (never trained on); training scenes are train-only (e.g. the procedural random_rooms; no convergence ladder); glass_expert scenes are trained on only by SRd's glass expert (e.g. glass_rooms): a fine-tune of the srd model on these scenes alone, which srd.onnx carries and inference uses inside the glass mask (specdenoise.features.glass_mask; docs/decisions.md)."
         exposure:
           type: number
           exclusiveMinimum: 0
