@@ -264,9 +264,12 @@ def check_resumable(saved: dict, wanted: dict, path: Path) -> None:
         )
 
 
-def save_checkpoint(path: Path, state: dict) -> None:
-    with atomic_path(path) as tmp:
-        torch.save(state, tmp)
+def save_torch(obj, path: Path) -> None:
+    """``torch.save`` to ``path`` atomically, through a file object: the zip's archive
+    name is then torch's fixed "archive", not the temporary file's (random) name, so the
+    same tensors give the same bytes and a model's sha256 is reproducible."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as out:
+        torch.save(obj, out)
 
 
 @dataclass
@@ -458,9 +461,9 @@ def train(
         bar.set_postfix(loss=f"{loss:.4f}")
         if run.step % tcfg["steps_per_epoch"] == 0:
             end_epoch(run, val_views, device, setting)
-            save_checkpoint(checkpoint, run.state_dict())
+            save_torch(run.state_dict(), checkpoint)
     bar.close()
-    save_checkpoint(checkpoint, run.state_dict())
+    save_torch(run.state_dict(), checkpoint)
     if run.step < run.total:
         log.info("stopped at step %d of %d (step budget); rerun to resume", run.step, run.total)
         return {
@@ -498,8 +501,7 @@ def training_device(name: str) -> torch.device:
 def save_model(out_dir: Path, model: UNet, record: dict) -> None:
     """``model.pt`` (weights) and ``config.json`` (``record``: features, transform,
     architecture, …), the pair that :func:`load_trained` and export read."""
-    with atomic_path(Path(out_dir) / "model.pt") as tmp:
-        torch.save({"model": model.state_dict()}, tmp)
+    save_torch({"model": model.state_dict()}, Path(out_dir) / "model.pt")
     write_json_atomic(Path(out_dir) / "config.json", record)
 
 

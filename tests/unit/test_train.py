@@ -336,7 +336,8 @@ def test_training_device_choice_is_explicit():
 
 
 def test_training_is_deterministic_across_processes(views, tmp_path, venv_env):
-    """Two `specdenoise train` processes on the same data and seed: identical weights."""
+    """Two `specdenoise train` processes on the same data and seed: identical weights,
+    byte-identical model files (a fine-tune records its start's sha256)."""
     import subprocess
     import sys
 
@@ -347,9 +348,8 @@ def test_training_is_deterministic_across_processes(views, tmp_path, venv_env):
         subprocess.run(cmd, check=True, env=venv_env, capture_output=True, timeout=300)
     a, b = weights(tmp_path / "a"), weights(tmp_path / "b")
     assert all(torch.equal(a[k], b[k]) for k in a)
-    assert (tmp_path / "a" / "config.json").read_bytes() == (
-        tmp_path / "b" / "config.json"
-    ).read_bytes()
+    for name in ("config.json", "model.pt"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
 
 
 def test_our_ms_ssim_is_pytorch_msssims_where_that_one_applies():
