@@ -5,6 +5,13 @@ from snakemake.utils import min_version
 
 min_version("9.0")
 
+# Without this, every job event starts a chain of 1-s scheduler passes that never ends;
+# late in the default run they took a third of a core from the trainings (the module
+# says how, docs/decisions.md how much).
+from specdenoise.snakemake_scheduler import coalesce_reevaluation_timers
+
+coalesce_reevaluation_timers()
+
 
 # The default config, unless --configfile names another: Snakemake would otherwise
 # merge the two, and a smoke run would inherit every scene of the default run.
