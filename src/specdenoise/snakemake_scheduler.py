@@ -62,4 +62,3 @@ def coalesce_reevaluation_timers() -> bool:
     schedule_reevaluation.coalesced = True
     setattr(JobScheduler, _METHOD, schedule_reevaluation)
     return True
-
