@@ -184,3 +184,56 @@ def test_a_glass_expert_scene_adds_the_fine_tune_and_nothing_else(run_snakemake,
     assert [r for r, _ in jobs].count("train_srd") == 1
     for rule in ("denoise_oidn", "denoise_srd", "metrics_denoised", "runtime"):
         assert glass[rule] == 0, rule
+
+
+PROFILE = ["--profile", "workflow/profiles/default"]
+RENDER_RULES = ("render_noisy", "render_noisy_realization", "render_reference", "render_aux")
+
+
+def dry_run_priorities(run_snakemake, tmp_path, config, *args) -> list[tuple[str, dict, int]]:
+    """(rule, wildcards, priority) of every job a dry run with the local profile plans."""
+    path = tmp_path / "config.yaml"
+    path.write_text(yaml.safe_dump(config))
+    proc = run_snakemake(tmp_path, "-n", *PROFILE, "--cores", "2", *args, configfile=path)
+    jobs = []
+    for block in re.split(r"\n(?=(?:local)?rule \w+:\n)", proc.stdout)[1:]:
+        rule = re.match(r"(?:local)?rule (\w+):", block).group(1)
+        wildcards = re.search(r"^\s+wildcards: (.*)$", block, re.MULTILINE)
+        priority = re.search(r"^\s+priority: (\d+)$", block, re.MULTILINE)
+        wildcards = (
+            dict(kv.split("=", 1) for kv in wildcards.group(1).split(", ")) if wildcards else {}
+        )
+        jobs.append((rule, wildcards, int(priority.group(1)) if priority else 0))
+    return jobs
+
+
+GLASS_CONFIG = BASE | {
+    "scenes": {
+        "cornell_lamp": {"views": {"count": 3}},
+        "glass_rooms": {"views": {"count": 2}, "usage": "glass_expert"},
+    }
+}
+
+
+def test_the_trainings_inputs_are_rendered_first(run_snakemake, tmp_path):
+    jobs = dry_run_priorities(run_snakemake, tmp_path, GLASS_CONFIG)
+    test = set(split_views({"cornell_lamp": 3}, 0.34, 3)["cornell_lamp"]["test"])
+    renders = [(w, p) for r, w, p in jobs if r in RENDER_RULES + ("reference_mean",)]
+    assert {w["scene"] for w, p in renders if p == 1} == {"cornell_lamp", "glass_rooms"}
+    for w, p in renders:
+        trained = w["scene"] == "glass_rooms" or w["view"] not in test
+        assert p == int(trained), w
+    assert {(r, p) for r, _, p in jobs if r.startswith("train")} == {
+        ("train_srd", 1),
+        ("train_glass_expert", 1),
+    }
+    # Everything downstream of the trainings waits its turn.
+    assert {p for r, _, p in jobs if r in ("denoise_srd", "compose", "tables")} == {0}
+
+
+def test_asking_for_one_file_runs_its_jobs_only(run_snakemake, tmp_path):
+    # The profile's scheduling must not add targets (`prioritize: [train_glass_expert]`
+    # once made every run, even this one, train both models).
+    target = "results/renders/cornell_lamp/v000/aux.exr"
+    jobs = dry_run_priorities(run_snakemake, tmp_path, GLASS_CONFIG, target)
+    assert [(r, w["view"]) for r, w, _ in jobs] == [("render_aux", "v000")]

@@ -1,5 +1,6 @@
 # Config validation, input functions and wildcard constraints: all the Python of the
 # workflow lives here; stage files only declare rules.
+import functools
 import json
 import math
 import os
@@ -322,6 +323,20 @@ def expert_views(scene):
     """Views the glass expert trains on: every view of a glass_expert scene (SRd never
     trains on them)."""
     return views_of(scene) if scene_config(scene)["usage"] == "glass_expert" else []
+
+
+@functools.cache
+def trained_views(scene):
+    """Every view a training reads (SRd's or the glass expert's)."""
+    return frozenset(train_views(scene) + expert_views(scene))
+
+
+def trainings_first(wildcards):
+    """Priority of a per-view render: the trainings' inputs before the test views', so
+    that the trainings, the run's critical path, start while test views still render.
+    A rule priority rather than the profiles' `prioritize`: that would make the
+    trainings targets of every run, even of one that asks for a single file."""
+    return int(wildcards.view in trained_views(wildcards.scene))
 
 
 def split_of(scene):

@@ -11,6 +11,7 @@ rule render_noisy:
         f"{LOGS}/render_noisy/{{scene}}/{{view}}/{{spp}}.log",
     benchmark:
         f"{BENCHMARKS}/render_noisy/{{scene}}/{{view}}/{{spp}}.tsv"
+    priority: trainings_first
     conda:
         "../../envs/render.yaml"
     threads: 1
@@ -79,6 +80,7 @@ rule reference_mean:
         reference(),
     log:
         f"{LOGS}/reference_mean/{{scene}}/{{view}}.log",
+    priority: trainings_first
     conda:
         "../../envs/render.yaml"
     threads: 1
@@ -97,6 +99,7 @@ rule render_aux:
         f"{LOGS}/render_aux/{{scene}}/{{view}}.log",
     benchmark:
         f"{BENCHMARKS}/render_aux/{{scene}}/{{view}}.tsv"
+    priority: trainings_first
     conda:
         "../../envs/render.yaml"
     threads: 1

@@ -13,6 +13,7 @@ rule train_srd:
         f"{LOGS}/train_srd/{{model}}.log",
     benchmark:
         f"{BENCHMARKS}/train_srd/{{model}}.tsv"
+    priority: 1
     conda:
         "../../envs/train.yaml"
     threads: config["train"]["threads"]
@@ -45,6 +46,7 @@ rule train_glass_expert:
         f"{LOGS}/train_glass_expert/srd.log",
     benchmark:
         f"{BENCHMARKS}/train_glass_expert/srd.tsv"
+    priority: 1
     conda:
         "../../envs/train.yaml"
     threads: config["train"]["threads"]

@@ -13,12 +13,6 @@ rerun-incomplete: true
 printshellcmds: true
 show-failed-logs: true
 
-# The trainings are the run's critical path (the poster's is one thread for about half
-# the run): render their inputs first, so they start while the test views still render.
-prioritize:
-  - train_srd
-  - train_glass_expert
-
 # Each pass of the ILP scheduler builds and solves a problem over every waiting job;
 # the greedy one does the same choice here at half the main process's CPU
 # (docs/decisions.md, "Snakemake's scheduler timers").
