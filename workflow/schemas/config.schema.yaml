@@ -68,8 +68,8 @@ properties:
       reference_threads:
         type: integer
         minimum: 1
-        default: 2
-        description: Threads of one reference render job (noisy and aux jobs use one thread each and run side by side).
+        default: 1
+        description: "Threads of one reference render job (noisy and aux jobs use one thread each and run side by side). 1 (default): bit-reproducible at any spp, and on a few cores a two-thread job cannot start while one-thread jobs keep a core busy, whatever its priority (docs/decisions.md); on a cluster, more threads finish each reference sooner."
   scenes:
     type: object
     minProperties: 1
