@@ -334,7 +334,7 @@ def trained_views(scene):
 def trainings_first(wildcards):
     """Priority of a per-view render: the trainings' inputs before the test views', so
     that the trainings, the run's critical path, start while test views still render.
-    A rule priority rather than the profiles' `prioritize`: that would make the
+    Set on the rules, not by `prioritize` in a profile, which would also make the
     trainings targets of every run, even of one that asks for a single file."""
     return int(wildcards.view in trained_views(wildcards.scene))
 
