@@ -21,20 +21,30 @@ BASE = {
 }
 
 
-def dry_run_jobs(run_snakemake, tmp_path, config) -> list[tuple[str, dict]]:
-    """(rule, wildcards) of every job a dry run plans."""
+def dry_run_plan(run_snakemake, tmp_path, config, *args) -> list[tuple[str, dict, int]]:
+    """(rule, wildcards, priority) of every job a dry run plans; ``args``: more options
+    and targets."""
     path = tmp_path / "config.yaml"
     path.write_text(yaml.safe_dump(config))
-    proc = run_snakemake(tmp_path, "-n", "--cores", "2", configfile=path, check=False, timeout=300)
+    proc = run_snakemake(
+        tmp_path, "-n", "--cores", "2", *args, configfile=path, check=False, timeout=300
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
-    jobs, rule = [], None
-    for line in proc.stdout.splitlines():
-        if m := re.match(r"^(?:local)?rule (\w+):$", line):
-            rule = m.group(1)
-            jobs.append((rule, {}))
-        elif rule and (m := re.match(r"^\s+wildcards: (.*)$", line)):
-            jobs[-1] = (rule, dict(kv.split("=", 1) for kv in m.group(1).split(", ")))
+    jobs = []
+    for block in re.split(r"\n(?=(?:local)?rule \w+:\n)", proc.stdout)[1:]:
+        rule = re.match(r"(?:local)?rule (\w+):", block).group(1)
+        wildcards = re.search(r"^\s+wildcards: (.*)$", block, re.MULTILINE)
+        priority = re.search(r"^\s+priority: (\d+)$", block, re.MULTILINE)
+        wildcards = (
+            dict(kv.split("=", 1) for kv in wildcards.group(1).split(", ")) if wildcards else {}
+        )
+        jobs.append((rule, wildcards, int(priority.group(1)) if priority else 0))
     return jobs
+
+
+def dry_run_jobs(run_snakemake, tmp_path, config) -> list[tuple[str, dict]]:
+    """(rule, wildcards) of every job a dry run plans."""
+    return [(rule, w) for rule, w, _ in dry_run_plan(run_snakemake, tmp_path, config)]
 
 
 def per_scene(jobs, scene) -> Counter:
@@ -186,25 +196,9 @@ def test_a_glass_expert_scene_adds_the_fine_tune_and_nothing_else(run_snakemake,
         assert glass[rule] == 0, rule
 
 
+# The local profile, as `make run` uses it.
 PROFILE = ["--profile", "workflow/profiles/default"]
 RENDER_RULES = ("render_noisy", "render_noisy_realization", "render_reference", "render_aux")
-
-
-def dry_run_priorities(run_snakemake, tmp_path, config, *args) -> list[tuple[str, dict, int]]:
-    """(rule, wildcards, priority) of every job a dry run with the local profile plans."""
-    path = tmp_path / "config.yaml"
-    path.write_text(yaml.safe_dump(config))
-    proc = run_snakemake(tmp_path, "-n", *PROFILE, "--cores", "2", *args, configfile=path)
-    jobs = []
-    for block in re.split(r"\n(?=(?:local)?rule \w+:\n)", proc.stdout)[1:]:
-        rule = re.match(r"(?:local)?rule (\w+):", block).group(1)
-        wildcards = re.search(r"^\s+wildcards: (.*)$", block, re.MULTILINE)
-        priority = re.search(r"^\s+priority: (\d+)$", block, re.MULTILINE)
-        wildcards = (
-            dict(kv.split("=", 1) for kv in wildcards.group(1).split(", ")) if wildcards else {}
-        )
-        jobs.append((rule, wildcards, int(priority.group(1)) if priority else 0))
-    return jobs
 
 
 GLASS_CONFIG = BASE | {
@@ -216,7 +210,7 @@ GLASS_CONFIG = BASE | {
 
 
 def test_the_trainings_inputs_are_rendered_first(run_snakemake, tmp_path):
-    jobs = dry_run_priorities(run_snakemake, tmp_path, GLASS_CONFIG)
+    jobs = dry_run_plan(run_snakemake, tmp_path, GLASS_CONFIG, *PROFILE)
     test = set(split_views({"cornell_lamp": 3}, 0.34, 3)["cornell_lamp"]["test"])
     renders = [(w, p) for r, w, p in jobs if r in RENDER_RULES + ("reference_mean",)]
     assert {w["scene"] for w, p in renders if p == 1} == {"cornell_lamp", "glass_rooms"}
@@ -235,5 +229,5 @@ def test_asking_for_one_file_runs_its_jobs_only(run_snakemake, tmp_path):
     # The profile's scheduling must not add targets (`prioritize: [train_glass_expert]`
     # once made every run, even this one, train both models).
     target = "results/renders/cornell_lamp/v000/aux.exr"
-    jobs = dry_run_priorities(run_snakemake, tmp_path, GLASS_CONFIG, target)
+    jobs = dry_run_plan(run_snakemake, tmp_path, GLASS_CONFIG, *PROFILE, target)
     assert [(r, w["view"]) for r, w, _ in jobs] == [("render_aux", "v000")]
