@@ -41,6 +41,7 @@ from validate_designs import (
 from specdenoise.files import write_text_atomic
 from specdenoise.infer import load_srd
 from specdenoise.metrics import image_metrics, psnr_from_mse
+from specdenoise.views import TRAINING_USAGES
 
 log = logging.getLogger("input_spp_rungs")
 
@@ -50,7 +51,7 @@ def test_view_dirs(results: Path, config: dict) -> list[Path]:
     split = json.loads((results / "split.json").read_text())["scenes"]
     dirs = []
     for scene, cfg in sorted(config["scenes"].items()):
-        if cfg.get("usage") == "training" or not cfg.get("convergence", True):
+        if cfg.get("usage") in TRAINING_USAGES or not cfg.get("convergence", True):
             continue
         views = split[scene]["test"] if scene in split else None
         if views is None:  # evaluation scenes: every view

@@ -11,6 +11,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+# Scene usages whose views are only trained on, never tested: by SRd ("training") or by
+# its glass expert.
+TRAINING_USAGES = ("training", "glass_expert")
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from specdenoise.design import DESIGN_KEYS, aux_features, needs_oidn_guide
 from specdenoise.render import check_sample_count
 from specdenoise.scenes import get_scene
 from specdenoise.seeds import seed_for
-from specdenoise.views import scene_cameras, view_index, view_name
+from specdenoise.views import TRAINING_USAGES, scene_cameras, view_index, view_name
 
 validate(config, schema="../schemas/config.schema.yaml")
 
@@ -129,8 +129,6 @@ def _check_reference_spp(scene, key, spp):
 
 
 SCENES = sorted(config["scenes"])
-# Scenes whose views are only trained on: by SRd ("training") or by its glass expert.
-TRAINING_USAGES = ("training", "glass_expert")
 # Scenes with test views (training scenes have none): tables, plots and figures.
 EVALUATED_SCENES = [
     s for s in SCENES if config["scenes"][s]["usage"] not in TRAINING_USAGES
