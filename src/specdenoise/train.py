@@ -55,6 +55,11 @@ from specdenoise.seeds import seed_for
 
 log = logging.getLogger(__name__)
 
+# Weights and batches in channels-last (NHWC) memory: oneDNN's convolutions on it made a
+# CPU training step 13–17 % faster than in NCHW (docs/decisions.md, "Training in
+# channels-last memory"); the results are another rounding of the same arithmetic.
+MEMORY_FORMAT = torch.channels_last
+
 # Standard MS-SSIM scale weights (Wang et al. 2003), finest first.
 MS_SSIM_WEIGHTS = (0.0448, 0.2856, 0.3001, 0.2363, 0.1333)
 # Transformed colors of ordinary content lie in about [0, 2.5] (log1p of 0…10).
@@ -333,7 +338,7 @@ def start_or_resume(cfg: dict, seed: int, device: torch.device, checkpoint: Path
                 "run's; a fine-tune starts from a model of the same design"
             )
         model.load_state_dict(start.state_dict())
-    model = model.to(device)
+    model = model.to(device, memory_format=MEMORY_FORMAT)
     total = tcfg["epochs"] * tcfg["steps_per_epoch"]
     optimizer = torch.optim.Adam(model.parameters(), lr=tcfg["lr"])
     scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=tcfg["lr"], total_steps=total)
@@ -380,7 +385,7 @@ def train_step(run: Run, views, seed: int, device, ms_ssim_setting) -> float:
     tcfg = run.cfg["training"]
     rng = np.random.default_rng(seed_for(seed, "train", "batch", run.step, *batch_key(run.cfg)))
     x, y = sample_batch(views, run.cfg["features"], tcfg["batch_size"], tcfg["crop"], rng)
-    x, y = x.to(device), y.to(device)
+    x, y = x.to(device, memory_format=MEMORY_FORMAT), y.to(device)
     loss = srd_loss(run.model(x), y, *ms_ssim_setting, tcfg["loss"])
     if not torch.isfinite(loss):
         raise SpecdenoiseError(f"training loss became {loss.item()} at step {run.step}")
@@ -400,7 +405,8 @@ def end_epoch(run: Run, val_views, device, ms_ssim_setting) -> None:
     tcfg = run.cfg["training"]
     run.model.eval()
     with torch.no_grad():
-        vx, vy = (t.to(device) for t in centre_batch(val_views, tcfg["crop"]))
+        vx, vy = centre_batch(val_views, tcfg["crop"])
+        vx, vy = vx.to(device, memory_format=MEMORY_FORMAT), vy.to(device)
         val_loss = srd_loss(run.model(vx), vy, *ms_ssim_setting, tcfg["loss"]).item()
     run.model.train()
     run.history.append(

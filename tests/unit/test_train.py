@@ -186,6 +186,18 @@ def test_training_is_deterministic_and_resumes_to_the_same_weights(views, tmp_pa
     assert [h["val_loss"] for h in resumed["history"]] == [h["val_loss"] for h in full["history"]]
 
 
+def test_training_runs_in_channels_last_memory(views, tmp_path):
+    """The optimizer's weights live in NHWC memory (the faster CPU convolutions), and the
+    saved model loads into a plain NCHW network with the same values."""
+    cfg = {**CONFIG, "epochs": 1, "steps_per_epoch": 1}
+    run(views, tmp_path, cfg=cfg)
+    state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)["model"]
+    convs = [w for w in state.values() if w.ndim == 4]
+    assert convs and all(w.is_contiguous(memory_format=torch.channels_last) for w in convs)
+    loaded = weights(tmp_path)
+    assert all(torch.equal(loaded[k], state[k]) for k in state)
+
+
 def test_different_seed_gives_different_weights(views, tmp_path):
     cfg = {**CONFIG, "epochs": 1, "steps_per_epoch": 1}
     run(views, tmp_path / "a", cfg=cfg, seed=1)
