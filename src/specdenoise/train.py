@@ -55,9 +55,10 @@ from specdenoise.seeds import seed_for
 
 log = logging.getLogger(__name__)
 
-# Weights and batches in channels-last (NHWC) memory: oneDNN's convolutions on it made a
-# CPU training step 13–17 % faster than in NCHW (docs/decisions.md, "Training in
-# channels-last memory"); the results are another rounding of the same arithmetic.
+# Weights and batches in channels-last (NHWC) memory: oneDNN's CPU convolutions run
+# faster on it (the gated training ≈ 20 % and the poster's ≈ 10 % in a side-by-side
+# A/B: docs/decisions.md, "Training in channels-last memory"); the results are another
+# rounding of the same arithmetic.
 MEMORY_FORMAT = torch.channels_last
 
 # Standard MS-SSIM scale weights (Wang et al. 2003), finest first.
