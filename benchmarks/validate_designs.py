@@ -3,7 +3,7 @@ held-out training views (one per scene, ``train.val_views``) exactly as the CLI 
 
 For every design (a JSON of ``train`` config keys over the config's own), this script
 trains a model on the training views of the default run's renders (the validation
-views are excluded by :func:`specdenoise.train.split_validation`, the same split
+views are excluded by :func:`specdenoise.split.split_validation`, the same split
 training uses), exports it to ONNX, runs ``denoise_image`` (the code path of
 ``specdenoise denoise``) on each validation view and prints, per scene and over
 all validation views:
@@ -38,8 +38,9 @@ from specdenoise.denoise import denoise_image
 from specdenoise.export import export
 from specdenoise.infer import load_srd
 from specdenoise.metrics import image_metrics, psnr_from_mse
+from specdenoise.split import split_validation
 from specdenoise.stats import paired_gain
-from specdenoise.train import split_validation, train
+from specdenoise.train import train
 from specdenoise.views import view_name
 
 log = logging.getLogger("validate_designs")

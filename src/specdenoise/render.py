@@ -180,18 +180,22 @@ def render(
     return channels, seconds, mi.variant()
 
 
-def mean_of_halves(path_a: str, path_b: str, out_path: str) -> None:
-    """Write the reference: the per-pixel mean of two independent half-spp renders."""
-    a, b = exr.read_rgb(path_a), exr.read_rgb(path_b)
-    if a.shape != b.shape:
-        raise SpecdenoiseError(
-            f"{path_b}: size {b.shape[:2]} differs from {path_a}'s {a.shape[:2]}"
-        )
-    meta_a, meta_b = exr.read_metadata(path_a), exr.read_metadata(path_b)
-    meta = {k: v for k, v in meta_a.items() if k in ("scene", "sampler", "variant")}
-    if "spp" in meta_a and "spp" in meta_b:
-        meta["spp"] = int(meta_a["spp"]) + int(meta_b["spp"])
-    mean = (a.astype(np.float64) + b) / 2.0
+def mean_of_halves(paths: list[str], out_path: str) -> None:
+    """Write the reference: the per-pixel mean of independent half-spp renders (two; or
+    one, whose values it then keeps exactly: render.train_reference_halves 1)."""
+    if len(paths) not in (1, 2):
+        raise SpecdenoiseError(f"a reference is the mean of 1 or 2 halves, got {len(paths)}")
+    images = [exr.read_rgb(p) for p in paths]
+    for path, image in zip(paths[1:], images[1:]):
+        if image.shape != images[0].shape:
+            raise SpecdenoiseError(
+                f"{path}: size {image.shape[:2]} differs from {paths[0]}'s {images[0].shape[:2]}"
+            )
+    metas = [exr.read_metadata(p) for p in paths]
+    meta = {k: v for k, v in metas[0].items() if k in ("scene", "sampler", "variant")}
+    if all("spp" in m for m in metas):
+        meta["spp"] = sum(int(m["spp"]) for m in metas)
+    mean = sum(image.astype(np.float64) for image in images) / len(images)
     exr.write_exr(
         out_path, exr.unstack(mean.astype(np.float32), exr.COLOR), {**meta, "role": "reference"}
     )
@@ -199,11 +203,13 @@ def mean_of_halves(path_a: str, path_b: str, out_path: str) -> None:
 
 def add_parser(sub) -> None:
     m = sub.add_parser(
-        "reference-mean", help="the reference: mean of its two independent half-spp renders"
+        "reference-mean", help="the reference: mean of its independent half-spp renders"
     )
-    m.add_argument("--halves", nargs=2, required=True, metavar=("A", "B"), help="R,G,B EXRs")
+    m.add_argument(
+        "--halves", nargs="+", required=True, metavar="HALF", help="one or two R,G,B EXRs"
+    )
     m.add_argument("--out", required=True, help="output EXR path")
-    m.set_defaults(func=lambda args: mean_of_halves(*args.halves, args.out))
+    m.set_defaults(func=lambda args: mean_of_halves(args.halves, args.out))
     p = sub.add_parser(
         "render", help="render one noisy / reference half / aux EXR of a registered scene"
     )

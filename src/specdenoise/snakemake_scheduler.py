@@ -32,7 +32,9 @@ def coalesce_reevaluation_timers() -> bool:
     try:
         from snakemake.scheduling.job_scheduler import JobScheduler
     except ImportError:
-        log.warning("snakemake.scheduling.job_scheduler not found; scheduler timers left as they are")
+        log.warning(
+            "snakemake.scheduling.job_scheduler not found; scheduler timers left as they are"
+        )
         return False
     original = getattr(JobScheduler, _METHOD, None)
     if original is None:

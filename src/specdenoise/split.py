@@ -1,5 +1,7 @@
 """Train/test split by viewpoint: no view is in both sets, and every scene with
-at least two views has at least one of each."""
+at least two views has at least one of each. Also the validation views that training
+holds out of its training views (:func:`split_validation`; torch-free, so that the
+Snakefile draws the same ones)."""
 
 from __future__ import annotations
 
@@ -32,6 +34,27 @@ def split_views(view_counts: dict[str, int], test_fraction: float, root_seed: in
         test = sorted(views[i] for i in order[:n_test])
         out[scene] = {"train": sorted(set(views) - set(test)), "test": test}
     return out
+
+
+def split_validation(
+    view_dirs: list[str], val_views: int, seed: int
+) -> tuple[list[str], list[str]]:
+    """(training, validation) view folders: ``val_views`` seeded views of each scene
+    (a view folder's parent is its scene), so every scene is validated."""
+    by_scene: dict[str, list[str]] = {}
+    for v in sorted(view_dirs):
+        by_scene.setdefault(Path(v).parent.name, []).append(v)
+    val = []
+    for scene, views in sorted(by_scene.items()):
+        if len(views) < val_views + 1:
+            raise SpecdenoiseError(
+                f"scene {scene}: need more than train.val_views={val_views} training views, "
+                f"got {len(views)}"
+            )
+        rng = np.random.default_rng(seed_for(seed, "train", "validation", scene))
+        val += [views[i] for i in rng.permutation(len(views))[:val_views]]
+    val = sorted(val)
+    return [v for v in sorted(view_dirs) if v not in val], val
 
 
 def read_split(path: str | os.PathLike) -> dict:

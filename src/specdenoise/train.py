@@ -52,6 +52,7 @@ from specdenoise.features import (
 from specdenoise.files import atomic_path, write_csv_atomic, write_json_atomic
 from specdenoise.model import UNet, build_model
 from specdenoise.seeds import seed_for
+from specdenoise.split import split_validation
 
 log = logging.getLogger(__name__)
 
@@ -233,27 +234,6 @@ def run_config(
         "data": {"spp": int(spp), "realizations": int(realizations), "views": sorted(views)},
         "init": init_record(init),
     }
-
-
-def split_validation(
-    view_dirs: list[str], val_views: int, seed: int
-) -> tuple[list[str], list[str]]:
-    """(training, validation) view folders: ``val_views`` seeded views of each scene
-    (a view folder's parent is its scene), so every scene is validated."""
-    by_scene: dict[str, list[str]] = {}
-    for v in sorted(view_dirs):
-        by_scene.setdefault(Path(v).parent.name, []).append(v)
-    val = []
-    for scene, views in sorted(by_scene.items()):
-        if len(views) < val_views + 1:
-            raise SpecdenoiseError(
-                f"scene {scene}: need more than train.val_views={val_views} training views, "
-                f"got {len(views)}"
-            )
-        rng = np.random.default_rng(seed_for(seed, "train", "validation", scene))
-        val += [views[i] for i in rng.permutation(len(views))[:val_views]]
-    val = sorted(val)
-    return [v for v in sorted(view_dirs) if v not in val], val
 
 
 def check_resumable(saved: dict, wanted: dict, path: Path) -> None:

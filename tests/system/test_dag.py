@@ -5,7 +5,7 @@ from collections import Counter
 
 import yaml
 
-from specdenoise.split import split_views
+from specdenoise.split import split_validation, split_views
 
 BASE = {
     "seed": 3,
@@ -108,6 +108,35 @@ def test_every_view_gets_two_reference_halves_and_their_mean(run_snakemake, tmp_
     assert sum(rule == "reference_mean" for rule, _ in jobs) == 3
     # and a guided SRd's test-view denoising waits for OIDN's output of the same view
     assert Counter(rule for rule, _ in jobs)["denoise_srd"] == 2  # srd + srd_poster, 1 test view
+
+
+def test_one_reference_half_for_trained_views_outside_validation(run_snakemake, tmp_path):
+    config = BASE | {
+        "render": {**BASE["render"], "train_reference_halves": 1},
+        "scenes": {
+            "cornell_lamp": {"views": {"count": 3}},
+            "random_rooms": {"views": {"count": 3}, "usage": "training"},
+            "glass_rooms": {"views": {"count": 2}, "usage": "glass_expert"},
+        },
+    }
+    jobs = dry_run_jobs(run_snakemake, tmp_path, config)
+    halves = {}
+    for rule, w in jobs:
+        if rule == "render_reference":
+            halves.setdefault((w["scene"], w["view"]), set()).add(w["half"])
+    test = split_views({"cornell_lamp": 3}, 0.34, 3)["cornell_lamp"]["test"]
+    trained = [f"results/renders/cornell_lamp/v{i:03d}" for i in range(3)]
+    trained = [d for d in trained if d.rsplit("/", 1)[1] not in test]
+    trained += [f"results/renders/random_rooms/v{i:03d}" for i in range(3)]
+    trained += [f"results/renders/glass_rooms/v{i:03d}" for i in range(2)]
+    # Held out as the trainings hold them out (their view folders, train.val_views 1).
+    _, held_out = split_validation(trained, 1, 3)
+    two = {("cornell_lamp", v) for v in test}
+    two |= {tuple(d.split("/")[-2:]) for d in held_out}
+    assert len(halves) == 8 and len(two) == 4
+    assert {k for k, h in halves.items() if h == {"a", "b"}} == two
+    assert all(h == {"a"} for k, h in halves.items() if k not in two)
+    assert sum(rule == "reference_mean" for rule, _ in jobs) == 8
 
 
 def test_training_views_get_their_own_reference_spp_and_scenes_their_sampler(

@@ -173,6 +173,26 @@ def test_reference_mean_is_the_mean_of_its_halves(tmp_path):
     argv = ["reference-mean", "--halves", str(tmp_path / "a.exr"), str(tmp_path / "small.exr")]
     assert main([*argv, "--out", str(tmp_path / "bad.exr")]) == 2
     assert not (tmp_path / "bad.exr").exists()
+    # One half (render.train_reference_halves 1): the reference is that half, exactly.
+    argv = [
+        "reference-mean",
+        "--halves",
+        str(tmp_path / "a.exr"),
+        "--out",
+        str(tmp_path / "one.exr"),
+    ]
+    assert main(argv) == 0
+    np.testing.assert_array_equal(exr.read_rgb(tmp_path / "one.exr"), halves[0])
+    assert int(exr.read_metadata(tmp_path / "one.exr")["spp"]) == 576
+    argv = [
+        "reference-mean",
+        "--halves",
+        *[str(tmp_path / "a.exr")] * 3,
+        "--out",
+        str(tmp_path / "three.exr"),
+    ]
+    assert main(argv) == 2
+    assert not (tmp_path / "three.exr").exists()
 
 
 # --- Aux features seen through delta surfaces (plugins.delta_aux) -------------------

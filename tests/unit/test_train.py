@@ -13,13 +13,13 @@ from specdenoise.errors import SpecdenoiseError
 from specdenoise.exr import ExrError, write_exr
 from specdenoise.features import GATED_FEATURES, color_forward
 from specdenoise.model import UNet
+from specdenoise.split import split_validation
 from specdenoise.train import (
     MS_SSIM_WEIGHTS,
     chroma_l2,
     load_trained,
     ms_ssim,
     ms_ssim_settings,
-    split_validation,
     srd_loss,
     train,
 )

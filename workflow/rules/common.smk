@@ -12,6 +12,7 @@ from specdenoise.design import DESIGN_KEYS, aux_features, needs_oidn_guide
 from specdenoise.render import check_sample_count
 from specdenoise.scenes import get_scene
 from specdenoise.seeds import seed_for
+from specdenoise.split import split_validation
 from specdenoise.views import TRAINING_USAGES, scene_cameras, view_index, view_name
 
 validate(config, schema="../schemas/config.schema.yaml")
@@ -267,7 +268,7 @@ def aux_needed():
 
 def view_renders(scene, view, ladder):
     files = [noisy(scene, view, spp) for spp in ladder]
-    files += [reference(scene, view, half) for half in ("", "a", "b")]
+    files += [reference(scene, view), *reference_halves_of(scene, view)]
     return files + ([aux(scene, view)] if aux_needed() else [])
 
 
@@ -327,6 +328,36 @@ def expert_views(scene):
 def trained_views(scene):
     """Every view a training reads (SRd's or the glass expert's)."""
     return frozenset(train_views(scene) + expert_views(scene))
+
+
+@functools.cache
+def validation_views(scene):
+    """The trained views that the trainings hold out for validation (train.val_views per
+    scene, drawn as specdenoise.train draws them from its view folders)."""
+    views = sorted(trained_views(scene))
+    if not views:
+        return frozenset()
+    _, held_out = split_validation(
+        [f"{scene}/{v}" for v in views], config["train"]["val_views"], config["seed"]
+    )
+    return frozenset(v.split("/")[1] for v in held_out)
+
+
+def reference_halves_of(scene, view):
+    """The halves whose mean is a view's reference: reference_a alone for the trained
+    views outside validation when render.train_reference_halves is 1."""
+    one = (
+        config["render"]["train_reference_halves"] == 1
+        and view in trained_views(scene)
+        and view not in validation_views(scene)
+    )
+    return [reference(scene, view, half) for half in (("a",) if one else ("a", "b"))]
+
+
+def second_reference_half(wildcards):
+    """reference_b where the view has it; none (an empty input) where reference_a alone
+    is the reference."""
+    return reference_halves_of(wildcards.scene, wildcards.view)[1:]
 
 
 def trainings_first(wildcards):

@@ -75,7 +75,7 @@ use rule render_noisy as render_reference with:
 rule reference_mean:
     input:
         a=reference(half="a"),
-        b=reference(half="b"),
+        b=second_reference_half,
     output:
         reference(),
     log:

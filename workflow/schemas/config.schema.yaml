@@ -45,6 +45,11 @@ properties:
         type: integer
         minimum: 2
         description: "Samples per pixel of the references of training views (train split and training scenes); default reference_spp. Training targets may be noisier than test references (the loss averages over many crops; only test references must rank chroma): the default run uses 512 (halves of 256 = 16²) and spends the time on test references. A scene may override it."
+      train_reference_halves:
+        type: integer
+        enum: [1, 2]
+        default: 2
+        description: "Reference halves rendered for the training views that no training holds out for validation: 2 (the reference is their mean) or 1 (the reference is reference_a alone, train_reference_spp/2 spp: about 6 core-minutes less in the default run). Validation views keep both halves, which their dual-reference scores need. One half measured on validation views and unseen rooms: no visible loss (docs/decisions.md, section Training targets from one 256-spp reference half); the default stays 2 until a default run re-measures it."
       aux_spp:
         type: integer
         minimum: 1
