@@ -48,7 +48,9 @@ use rule render_noisy as render_noisy_realization with:
 
 # Each reference is the mean of two independent halves (reference_spp/2 each): their
 # difference measures the reference's own noise on every view, and metrics can
-# remove it (dual-reference estimates, specdenoise.metrics).
+# remove it (dual-reference estimates, specdenoise.metrics). With
+# render.train_reference_halves 1, a trained view outside validation has reference_a
+# alone (reference_halves_of).
 use rule render_noisy as render_reference with:
     output:
         exr=reference(half="{half}"),
