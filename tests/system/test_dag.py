@@ -101,7 +101,10 @@ def test_aux_render_left_out_when_nothing_reads_it(run_snakemake, tmp_path):
 
 
 def test_every_view_gets_two_reference_halves_and_their_mean(run_snakemake, tmp_path):
-    config = BASE | {"scenes": {"cornell_lamp": {"views": {"count": 3}}}}
+    config = BASE | {
+        "render": {**BASE["render"], "train_reference_halves": 2},
+        "scenes": {"cornell_lamp": {"views": {"count": 3}}},
+    }
     jobs = dry_run_jobs(run_snakemake, tmp_path, config)
     halves = Counter((w["view"], w["half"]) for rule, w in jobs if rule == "render_reference")
     assert halves == {(f"v{i:03d}", h): 1 for i in range(3) for h in "ab"}
@@ -111,8 +114,7 @@ def test_every_view_gets_two_reference_halves_and_their_mean(run_snakemake, tmp_
 
 
 def test_one_reference_half_for_trained_views_outside_validation(run_snakemake, tmp_path):
-    config = BASE | {
-        "render": {**BASE["render"], "train_reference_halves": 1},
+    config = BASE | {  # render.train_reference_halves: 1, the default
         "scenes": {
             "cornell_lamp": {"views": {"count": 3}},
             "random_rooms": {"views": {"count": 3}, "usage": "training"},
@@ -181,9 +183,10 @@ def test_a_training_scene_is_rendered_for_training_and_never_evaluated(run_snake
     }
     jobs = dry_run_jobs(run_snakemake, tmp_path, config)
     rooms = per_scene(jobs, "random_rooms")
-    # Both views train: input rung only (no ladder), all realizations, aux, two halves.
+    # Both views train: input rung only (no ladder), all realizations, aux; two halves
+    # for the one that training holds out for validation, one for the other.
     assert rooms["render_noisy"] == 2 and rooms["render_noisy_realization"] == 4
-    assert rooms["render_reference"] == 4 and rooms["render_aux"] == 2
+    assert rooms["render_reference"] == 3 and rooms["render_aux"] == 2
     assert {w["spp"] for r, w in jobs if r == "render_noisy" and w["scene"] == "random_rooms"} == {
         "16"
     }
@@ -215,9 +218,9 @@ def test_a_glass_expert_scene_adds_the_fine_tune_and_nothing_else(run_snakemake,
     scenes = scenes | {"glass_rooms": {"views": {"count": 2}, "usage": "glass_expert"}}
     jobs = dry_run_jobs(run_snakemake, tmp_path, base | {"scenes": scenes})
     glass = per_scene(jobs, "glass_rooms")
-    # Rendered as training views (input rung, all realizations, aux, two halves) ...
+    # Rendered as training views (input rung, all realizations, aux, 2 + 1 halves) ...
     assert glass["render_noisy"] == 2 and glass["render_noisy_realization"] == 4
-    assert glass["render_reference"] == 4 and glass["render_aux"] == 2
+    assert glass["render_reference"] == 3 and glass["render_aux"] == 2
     # ... trained on by the expert alone, never evaluated.
     assert [r for r, _ in jobs].count("train_glass_expert") == 1
     assert [r for r, _ in jobs].count("train_srd") == 1

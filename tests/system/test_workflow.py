@@ -59,6 +59,7 @@ def test_renders_have_the_interchange_channels(smoke_run, repo):
     cfg = smoke_config(repo)
     split = json.loads((smoke_run / "results" / "split.json").read_text())["scenes"]
     input_spp = cfg["render"]["input_spp"]
+    one_half = []
     for scene, scene_cfg in cfg["scenes"].items():
         views = sorted(p.name for p in (smoke_run / "results" / "renders" / scene).iterdir())
         assert len(views) == scene_cfg.get("views", {}).get("count", 10)
@@ -73,11 +74,19 @@ def test_renders_have_the_interchange_channels(smoke_run, repo):
             for path in base.glob("noisy_*.exr"):
                 assert sorted(exr.read_exr(path)) == ["B", "G", "R"]
                 assert np.isfinite(exr.read_rgb(path)).all()
-            # the reference is the mean of its two independent halves, on every view
-            a, b = (exr.read_rgb(base / f"reference_{h}.exr") for h in "ab")
-            mean = ((a.astype(np.float64) + b) / 2).astype(np.float32)
-            assert np.array_equal(exr.read_rgb(base / "reference.exr"), mean)
-            assert not np.array_equal(a, b)
+            # The reference is the mean of its independent halves: two on every tested
+            # view, reference_a alone on trained views outside validation.
+            halves = [exr.read_rgb(p) for p in sorted(base.glob("reference_[ab].exr"))]
+            mean = sum(h.astype(np.float64) for h in halves) / len(halves)
+            assert np.array_equal(exr.read_rgb(base / "reference.exr"), mean.astype(np.float32))
+            tested = scene_cfg.get("usage") == "evaluation" or view in split.get(scene, {}).get(
+                "test", []
+            )
+            assert len(halves) == 2 if tested else len(halves) in (1, 2)
+            if len(halves) == 2:
+                assert not np.array_equal(*halves)
+            one_half.append(len(halves) == 1)
+    assert any(one_half)  # the smoke config has trained views outside validation
 
 
 def test_only_test_views_get_the_full_spp_ladder(smoke_run, repo):

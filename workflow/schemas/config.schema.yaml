@@ -48,8 +48,8 @@ properties:
       train_reference_halves:
         type: integer
         enum: [1, 2]
-        default: 2
-        description: "Reference halves rendered for the training views that no training holds out for validation: 2 (the reference is their mean) or 1 (the reference is reference_a alone, train_reference_spp/2 spp: about 6 core-minutes less in the default run). Validation views keep both halves, which their dual-reference scores need. One half measured for SRd (validation views, unseen rooms) and its glass expert (unseen glass rooms): no visible loss (docs/decisions.md, section Training targets from one 256-spp reference half); the default stays 2 until a default run re-measures it."
+        default: 1
+        description: "Reference halves rendered for the training views that no training holds out for validation: 2 (the reference is their mean) or 1 (the reference is reference_a alone, train_reference_spp/2 spp: about 6 core-minutes less in the default run). Validation views keep both halves, which their dual-reference scores need. One half measured for SRd (validation views, unseen rooms) and its glass expert (unseen glass rooms): no visible loss (docs/decisions.md, section Training targets from one 256-spp reference half)."
       aux_spp:
         type: integer
         minimum: 1
