@@ -16,8 +16,9 @@ transfer").
 The noisy color's negative channels (out-of-gamut spectral samples) are summed as they
 are: the mean of signed samples is unbiased, while clamping each pixel first biased
 every window's chroma (``negatives="clamp"`` keeps that for models trained with it).
-The 225-tap loop is one compiled numba kernel, cached beside this file
-(docs/decisions.md, "Chroma transfer: a compiled kernel").
+The 225-tap window is one compiled numba kernel, cached beside this file, that weighs
+each pair of pixels once (the weight is symmetric) and adds it to both (docs/decisions.md,
+"Chroma transfer: a compiled kernel" and "each pair of pixels weighed once").
 """
 
 from __future__ import annotations
@@ -173,7 +174,9 @@ class ChromaTransfer:
         out = np.empty((bottom - top, self.noisy.shape[1], 3), np.float32)
         aux = planes(self.albedo, self.normal)
         aux *= self.aux_scale
-        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+        threads = max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
+        numba.set_num_threads(threads)
+        blocks = max(1, min(threads, (bottom - top) // MIN_BLOCK_ROWS))
         _transfer_kernel(
             planes(self.noisy),
             np.ascontiguousarray(self.luma[lo:hi]),
@@ -183,6 +186,7 @@ class ChromaTransfer:
             np.ascontiguousarray(self.guide_luma[top:bottom]),
             top - lo,
             self.spatial_exponent,
+            blocks,
             out,
         )
         return out
@@ -227,92 +231,148 @@ def _exp_negative(z):
     return p * _float32_from_bits((np.int32(127) - n) << np.int32(23))
 
 
+@numba.njit(inline="always")
+def _pair_weight(s, i, h0, h1, h2, b0, b1, b2, b3, b4, b5, v0, v1, v2, c0, c1, c2, c3, c4, c5):
+    """exp(−s − Σ (v − h)² − Σ (c − b)²) at index i of one pixel's 3 log-guide and 6 aux
+    slices (h, b) and its partner's (v, c). The nine channels are written out: a loop
+    over one 9-channel plane does not vectorize in numba (6× slower)."""
+    z = s
+    d = v0[i] - h0[i]
+    z += d * d
+    d = v1[i] - h1[i]
+    z += d * d
+    d = v2[i] - h2[i]
+    z += d * d
+    d = c0[i] - b0[i]
+    z += d * d
+    d = c1[i] - b1[i]
+    z += d * d
+    d = c2[i] - b2[i]
+    z += d * d
+    d = c3[i] - b3[i]
+    z += d * d
+    d = c4[i] - b4[i]
+    z += d * d
+    d = c5[i] - b5[i]
+    z += d * d
+    return _exp_negative(z)
+
+
+@numba.njit(inline="always")
+def _add_weighted(red, green, blue, luma_sum, absolute_sum, weight, r, g, b, luma):
+    """The transfer's sums over a row slice: Σ w·rgb, Σ w·Y, Σ w·|Y|."""
+    for i in range(len(weight)):
+        wt = weight[i]
+        red[i] += wt * r[i]
+        green[i] += wt * g[i]
+        blue[i] += wt * b[i]
+        luma_sum[i] += wt * luma[i]
+        absolute_sum[i] += wt * abs(luma[i])
+
+
+# Rows per block of the symmetric kernel at least: a block recomputes the pairs that
+# reach into it from the rows above (radius·(radius+1)/2 row pairs), ≈ 2 % at 192 rows.
+MIN_BLOCK_ROWS = 32
+
+
 # "contract" lets LLVM fuse a·b + c into one multiply-add; nothing is reordered, so a
 # pixel's result still does not depend on its band or thread.
 @numba.njit(parallel=True, cache=True, nogil=True, boundscheck=False, fastmath={"contract"})
-def _transfer_kernel(color, luma, log_guide, aux, guide, guide_luma, first, spatial, out):
+def _transfer_kernel(color, luma, log_guide, aux, guide, guide_luma, first, spatial, blocks, out):
     """Rows first … first+len(out)−1 of the band planes (channel-first, with their halo;
-    taps beyond them are beyond the image and count nothing) into ``out``. The range
-    planes (3 log-guide, 6 aux) come scaled so that a tap's weight is
-    exp(−spatial − Σ_c (plane_c(tap) − plane_c(pixel))²)."""
+    taps beyond them are beyond the image and count nothing) into ``out``, in ``blocks``
+    of rows (one thread each). The range planes (3 log-guide, 6 aux) come scaled so that
+    a tap's weight is exp(−spatial − Σ_c (plane_c(p) − plane_c(q))²).
+
+    That weight is symmetric in p and q, so each pair of pixels is weighed once: a
+    block walks its rows (and the ``radius`` rows above it) top to bottom, pairs each
+    row with itself and the ``radius`` rows below, and adds the pair's weight to both
+    pixels' sums where they lie in the block (≈ 0.6× the time of weighing every tap
+    of every pixel). Every pixel receives its taps in one fixed order (from the rows
+    above it, farthest first, then its own row and those below), whatever the blocks
+    and bands: the bits do not depend on them."""
     h, w = luma.shape
     radius = spatial.shape[0] // 2
-    for row in numba.prange(out.shape[0]):
-        y = first + row
-        numerator = np.zeros((3, w), np.float32)
-        denominator = np.zeros(w, np.float32)
-        absolute = np.zeros(w, np.float32)
-        g0, g1, g2 = log_guide[0, y], log_guide[1, y], log_guide[2, y]
-        a0, a1, a2 = aux[0, y], aux[1, y], aux[2, y]
-        a3, a4, a5 = aux[3, y], aux[4, y], aux[5, y]
-        for ty in range(2 * radius + 1):
-            yy = y + ty - radius
-            if yy < 0 or yy >= h:
-                continue
-            for tx in range(2 * radius + 1):
-                dx = tx - radius
-                # One loop per tap over slices that start at 0 (numba's index wraparound
-                # then folds away and the loop vectorizes), everything of a tap fused in it.
-                x0, x1 = max(0, -dx), min(w, w - dx)
-                here, there = slice(x0, x1), slice(x0 + dx, x1 + dx)
-                t0, t1, t2 = (
-                    log_guide[0, yy, there],
-                    log_guide[1, yy, there],
-                    log_guide[2, yy, there],
-                )
-                u0, u1, u2 = aux[0, yy, there], aux[1, yy, there], aux[2, yy, there]
-                u3, u4, u5 = aux[3, yy, there], aux[4, yy, there], aux[5, yy, there]
-                h0, h1, h2 = g0[here], g1[here], g2[here]
-                b0, b1, b2, b3, b4, b5 = a0[here], a1[here], a2[here], a3[here], a4[here], a5[here]
-                r, g, bl, lum = (
-                    color[0, yy, there],
-                    color[1, yy, there],
-                    color[2, yy, there],
-                    luma[yy, there],
-                )
-                nr, ng, nb = numerator[0, here], numerator[1, here], numerator[2, here]
-                den, ab = denominator[here], absolute[here]
-                s = spatial[ty, tx]
-                # The nine range channels are written out: the same loop over one
-                # 9-channel plane (2-D slices, `for c in range(9)` inside) is bit-identical
-                # but ran 6× slower here (0.95 s against 0.165 s at 1280×720): numba does
-                # not vectorize it.
-                for i in range(x1 - x0):
-                    z = s
-                    d = t0[i] - h0[i]
-                    z += d * d
-                    d = t1[i] - h1[i]
-                    z += d * d
-                    d = t2[i] - h2[i]
-                    z += d * d
-                    d = u0[i] - b0[i]
-                    z += d * d
-                    d = u1[i] - b1[i]
-                    z += d * d
-                    d = u2[i] - b2[i]
-                    z += d * d
-                    d = u3[i] - b3[i]
-                    z += d * d
-                    d = u4[i] - b4[i]
-                    z += d * d
-                    d = u5[i] - b5[i]
-                    z += d * d
-                    weight = _exp_negative(z)
-                    nr[i] += weight * r[i]
-                    ng[i] += weight * g[i]
-                    nb[i] += weight * bl[i]
-                    den[i] += weight * lum[i]
-                    ab[i] += weight * abs(lum[i])
-        for x in range(w):
-            # Where the window holds no light, or so much negative light that the ratio
-            # is unreliable, keep OIDN's color.
-            if denominator[x] > MIN_NET_LUMA * absolute[x]:
-                q = guide_luma[row, x] / denominator[x]
-                for c in range(3):
-                    out[row, x, c] = numerator[c, x] * q
-            else:
-                for c in range(3):
-                    out[row, x, c] = guide[row, x, c]
+    rows = out.shape[0]
+    block = -(-rows // blocks)
+    for b in numba.prange(blocks):
+        top, bottom = first + b * block, first + min(rows, (b + 1) * block)
+        if top >= bottom:
+            continue
+        numerator = np.zeros((3, bottom - top, w), np.float32)
+        denominator = np.zeros((bottom - top, w), np.float32)
+        absolute = np.zeros((bottom - top, w), np.float32)
+        weights = np.empty(w, np.float32)
+        ones = np.ones(w, np.float32)
+        for y in range(max(0, top - radius), bottom):
+            g0, g1, g2 = log_guide[0, y], log_guide[1, y], log_guide[2, y]
+            a0, a1, a2 = aux[0, y], aux[1, y], aux[2, y]
+            a3, a4, a5 = aux[3, y], aux[4, y], aux[5, y]
+            own = y >= top
+            if own:  # the pixel's own tap, of weight exp(−0) = 1
+                k = y - top
+                _add_weighted(
+                    numerator[0, k], numerator[1, k], numerator[2, k], denominator[k],
+                    absolute[k], ones, color[0, y], color[1, y], color[2, y], luma[y],
+                )  # fmt: skip
+            for ty in range(radius + 1):
+                yy = y + ty
+                if yy >= h:
+                    break
+                other = top <= yy < bottom
+                if not (own or other):
+                    continue
+                t0, t1, t2 = log_guide[0, yy], log_guide[1, yy], log_guide[2, yy]
+                u0, u1, u2 = aux[0, yy], aux[1, yy], aux[2, yy]
+                u3, u4, u5 = aux[3, yy], aux[4, yy], aux[5, yy]
+                # Row pairs (y, yy): every dx; a row with itself: dx > 0 (each pair once).
+                for dx in range(1 if ty == 0 else -radius, radius + 1):
+                    # Pixel x of row y and pixel x + dx of row yy, over slices that start
+                    # at 0 (numba's index wraparound then folds away and the loops vectorize).
+                    x0, x1 = max(0, -dx), min(w, w - dx)
+                    if x1 <= x0:
+                        continue
+                    here, there = slice(x0, x1), slice(x0 + dx, x1 + dx)
+                    s = spatial[ty + radius, dx + radius]
+                    h0, h1, h2 = g0[here], g1[here], g2[here]
+                    b0, b1, bb2 = a0[here], a1[here], a2[here]
+                    b3, b4, b5 = a3[here], a4[here], a5[here]
+                    v0, v1, v2 = t0[there], t1[there], t2[there]
+                    c0, c1, c2 = u0[there], u1[there], u2[there]
+                    c3, c4, c5 = u3[there], u4[there], u5[there]
+                    pair = weights[: x1 - x0]
+                    for i in range(x1 - x0):
+                        pair[i] = _pair_weight(
+                            s, i, h0, h1, h2, b0, b1, bb2, b3, b4, b5,
+                            v0, v1, v2, c0, c1, c2, c3, c4, c5,
+                        )  # fmt: skip
+                    if own:  # row y's pixels x, from row yy's pixels x + dx
+                        k = y - top
+                        _add_weighted(
+                            numerator[0, k, here], numerator[1, k, here], numerator[2, k, here],
+                            denominator[k, here], absolute[k, here], pair,
+                            color[0, yy, there], color[1, yy, there], color[2, yy, there],
+                            luma[yy, there],
+                        )  # fmt: skip
+                    if other:  # and the other way round
+                        k = yy - top
+                        _add_weighted(
+                            numerator[0, k, there], numerator[1, k, there], numerator[2, k, there],
+                            denominator[k, there], absolute[k, there], pair,
+                            color[0, y, here], color[1, y, here], color[2, y, here], luma[y, here],
+                        )  # fmt: skip
+        for k in range(bottom - top):
+            row = top - first + k
+            for x in range(w):
+                # Where the window holds no light, or so much negative light that the
+                # ratio is unreliable, keep OIDN's color.
+                if denominator[k, x] > MIN_NET_LUMA * absolute[k, x]:
+                    q = guide_luma[row, x] / denominator[k, x]
+                    for c in range(3):
+                        out[row, x, c] = numerator[c, k, x] * q
+                else:
+                    for c in range(3):
+                        out[row, x, c] = guide[row, x, c]
 
 
 class WideChromaTransfer:

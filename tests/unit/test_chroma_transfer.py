@@ -143,8 +143,16 @@ def test_black_windows_keep_oidns_color_and_tiny_images_work():
     assert one.shape == (1, 1, 3) and np.isfinite(one).all()
 
 
-def test_bands_of_rows_in_threads_give_the_same_bits():
-    _, noisy, oidn, albedo, normal = flat_scene(23, 17, seed=2)
+@pytest.mark.parametrize("min_block_rows", [1, 4, 32])
+def test_bands_of_rows_in_threads_give_the_same_bits(monkeypatch, min_block_rows):
+    """The symmetric kernel splits rows into blocks, one per thread, each pair of
+    pixels weighed by the block that holds one of them: blocks as small as one row
+    (fewer than the window's radius) still give every pixel the same sums."""
+    from specdenoise import chroma_transfer as module
+
+    monkeypatch.setattr(module, "MIN_BLOCK_ROWS", min_block_rows)
+    _, noisy, oidn, albedo, normal = flat_scene(71, 17, seed=2)
+    noisy[::7, ::5] *= -0.5
     one = chroma_transfer(noisy, oidn, albedo, normal)
     for threads in (2, 3, 40):
         np.testing.assert_array_equal(
