@@ -48,6 +48,8 @@ line that counts them).
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from specdenoise.color import RGB_TO_YUV
@@ -95,6 +97,8 @@ CANDIDATE_FEATURES = ("chroma_transfer", "chroma_transfer_wide", "chroma_transfe
 COLOR_FEATURES = ("color", "oidn", *CANDIDATE_FEATURES)
 # Features computed by network_input from other inputs, and what each needs.
 DERIVED_FEATURES = {f: ("color", "oidn", "albedo", "normal") for f in CANDIDATE_FEATURES}
+# Rows of the network input per thread at least (fewer are not worth a thread).
+MIN_ROWS_PER_THREAD = 16
 # Largest linear magnitude the inverse color curve returns.
 COLOR_MAX = MAX_ABS
 # What the chroma transfer does with the noisy color's negative channels (spectral
@@ -286,25 +290,42 @@ class NetworkInput:
     def rows(self, top: int, bottom: int) -> np.ndarray:
         """Rows top … bottom−1, (bottom−top)×W×C float32: an H×W×C view of channel-first
         memory, so that a tile of it becomes onnxruntime's N×C×H×W input by copying rows
-        (a channel-last concatenation and its transpose cost ≈ 5× as much)."""
+        (a channel-last concatenation and its transpose cost ≈ 5× as much). The
+        transforms run on ``threads`` chunks of rows at once (numpy's ufuncs release
+        the GIL; each value is computed alike in any chunk)."""
         bottom = min(bottom, self.height)
         planes = np.empty((input_channels(self.features), bottom - top, self.width), np.float32)
-        first = 0
-        for f in self.features:
-            if f in self.transfers:
-                a = self.transfers[f].rows(top, bottom, self.threads)
-            else:
-                a = self.finite[f][top:bottom]
-            if f in COLOR_FEATURES:
-                part = color_forward(a, self.scale)
-            elif f == "depth":
-                part = depth_forward(a, self.depth_top)
-            elif f == "albedo":
-                part = albedo_forward(a)
-            else:
-                part = normal_forward(a)
-            planes[first : first + part.shape[-1]] = np.moveaxis(part, -1, 0)
-            first += part.shape[-1]
+        sources = {
+            f: self.transfers[f].rows(top, bottom, self.threads)
+            if f in self.transfers
+            else self.finite[f][top:bottom]
+            for f in self.features
+        }
+
+        def transform_rows(first_row: int, last_row: int) -> None:
+            first = 0
+            for f in self.features:
+                a = sources[f][first_row:last_row]
+                if f in COLOR_FEATURES:
+                    part = color_forward(a, self.scale)
+                elif f == "depth":
+                    part = depth_forward(a, self.depth_top)
+                elif f == "albedo":
+                    part = albedo_forward(a)
+                else:
+                    part = normal_forward(a)
+                planes[first : first + part.shape[-1], first_row:last_row] = np.moveaxis(
+                    part, -1, 0
+                )
+                first += part.shape[-1]
+
+        chunks = min(max(1, int(self.threads)), max(1, (bottom - top) // MIN_ROWS_PER_THREAD))
+        cuts = [(bottom - top) * i // chunks for i in range(chunks + 1)]
+        if chunks == 1:
+            transform_rows(0, bottom - top)
+        else:
+            with ThreadPoolExecutor(chunks, "srd-input") as pool:
+                list(pool.map(transform_rows, cuts[:-1], cuts[1:]))
         return planes.transpose(1, 2, 0)
 
 
@@ -339,6 +360,10 @@ def glass_mask(color: np.ndarray, albedo: np.ndarray, normal: np.ndarray) -> np.
     light it throws around it belong to it. Scale-free: ``color`` only enters through
     the sign of its channels. Inputs must be finite (sanitized)."""
     delta = np.all(albedo <= 0.0, axis=-1) & np.any(normal != 0.0, axis=-1)
+    if not delta.any():  # most frames: their window counts cost ≈ 5 % of SRd
+        return delta
     negative = np.minimum(color, 0.0).sum(axis=-1) < 0.0
     seen = delta & (window_count(negative, GLASS_MASK_RADIUS) > 0)
+    if not seen.any():
+        return seen
     return window_count(seen, GLASS_MASK_DILATION) > 0

@@ -220,3 +220,25 @@ def test_the_glass_mask_does_not_depend_on_brightness(k, seed):
     assert np.array_equal(
         glass_mask(np.float32(k) * color, albedo, normal), glass_mask(color, albedo, normal)
     )
+
+
+def test_network_input_is_the_same_in_any_number_of_threads():
+    """The transforms run on chunks of rows in threads: every channel's values must not
+    depend on the chunks (the gated design's input: colors, transfer, aux, depth)."""
+    from specdenoise.features import GATED_FEATURES
+
+    rng = np.random.default_rng(5)
+    h, w = 71, 23
+    data = {
+        "color": rng.normal(0.5, 0.6, (h, w, 3)).astype(np.float32),  # negatives too
+        "oidn": rng.uniform(0.0, 2.0, (h, w, 3)).astype(np.float32),
+        "albedo": rng.uniform(-0.1, 1.1, (h, w, 3)).astype(np.float32),
+        "normal": rng.uniform(-1.0, 1.0, (h, w, 3)).astype(np.float32),
+        "depth": rng.uniform(0.0, 9.0, (h, w, 1)).astype(np.float32),
+    }
+    one, scale = network_input(data, GATED_FEATURES, threads=1)
+    assert one.shape == (h, w, input_channels(GATED_FEATURES))
+    for threads in (2, 5):
+        many, many_scale = network_input(data, GATED_FEATURES, threads=threads)
+        assert many_scale == scale
+        assert np.array_equal(many, one), threads
