@@ -77,8 +77,17 @@ def nchwc_share(model: str, folder: Path) -> tuple[int, int]:
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     options.optimized_model_filepath = str(folder / "optimized.onnx")
     ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
-    nodes = onnx.load(str(folder / "optimized.onnx")).graph.node
-    convs = [n for n in nodes if n.op_type in ("Conv", "FusedConv")]
+
+    def nodes(graph):
+        # A model with a glass expert keeps both networks inside an If node's branches.
+        for node in graph.node:
+            yield node
+            for attribute in node.attribute:
+                if attribute.type == onnx.AttributeProto.GRAPH:
+                    yield from nodes(attribute.g)
+
+    graph = onnx.load(str(folder / "optimized.onnx")).graph
+    convs = [n for n in nodes(graph) if n.op_type in ("Conv", "FusedConv")]
     return sum(n.domain == "com.microsoft.nchwc" for n in convs), len(convs)
 
 
