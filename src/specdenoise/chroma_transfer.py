@@ -13,6 +13,16 @@ color (colored shadows, caustics, interference fringes): SRd's ``gate`` head lea
 per pixel how much of it to take (docs/decisions.md, "SRd design: gated chroma
 transfer").
 
+By default the window averages the light on its surfaces rather than their color
+(``albedo_mode="demodulate"``): ``S = Σ w·rgb / Σ w·albedo`` per channel, put back on
+the pixel's own albedo, ``out ∝ albedo(p)·S``, scaled to OIDN's luminance. Inside one
+albedo that is the ratio above exactly; across a texture it keeps each tile's color
+instead of blending neighbours whose albedos the range weights cannot tell apart
+(docs/decisions.md, "Chroma transfer: albedo demodulated"). Each channel is
+demodulated by at least ``DEMODULATION_FLOOR`` of the pixel's largest, because an
+albedo AOV can be 0 in a channel that still gets light (a clipped saturated paint,
+a specular lobe); pixels without albedo (delta surfaces, background) keep the ratio.
+
 The noisy color's negative channels (out-of-gamut spectral samples) are summed as they
 are: the mean of signed samples is unbiased, while clamping each pixel first biased
 every window's chroma (``negatives="clamp"`` keeps that for models trained with it).
@@ -33,7 +43,7 @@ import numba.extending
 import numpy as np
 
 from specdenoise.color import RGB_TO_YUV
-from specdenoise.features import TRANSFER_NEGATIVES
+from specdenoise.features import TRANSFER_ALBEDO, TRANSFER_NEGATIVES
 
 LUMA_WEIGHTS = RGB_TO_YUV[0].astype(np.float32)
 # Chosen on validation views (docs/decisions.md): radius 7 px, σ 5 px, OIDN log-color σ 0.5,
@@ -56,6 +66,21 @@ UPSAMPLING_SIGMA_SCALE = 0.25
 # the default) or its log luminance alone. Behind dispersive glass OIDN's output keeps
 # blotches of chroma noise, which split the color-guided windows (docs/decisions.md).
 RANGE_GUIDES = ("color", "luminance")
+# What the window does with albedo: "demodulate" averages the light that falls on the
+# surfaces, rgb / albedo as a ratio of sums, and puts it back on the pixel's own albedo,
+# so that a texture's colors do not bleed into each other; "ignore" averages rgb itself
+# (models trained before demodulation). docs/decisions.md, "Chroma transfer: albedo
+# demodulated".
+ALBEDO_MODES = TRANSFER_ALBEDO
+# Below this albedo luminance (delta surfaces, the background) a pixel has no albedo
+# to demodulate by and keeps the plain ratio Σw·rgb / Σw·Y.
+MIN_DEMODULATION_ALBEDO = 0.02
+# Each albedo channel is demodulated by at least this share of the pixel's largest one.
+# An albedo AOV leaves out light that does not follow it (specular lobes; a saturated
+# paint's sRGB albedo clipped to 0 in a channel its spectrum still reflects): by its
+# raw value a 0 channel would stay 0 at the edge of such a surface (unseen rooms lost
+# 1.7 dB of the transfer's chroma by it; docs/decisions.md).
+DEMODULATION_FLOOR = 0.25
 
 
 def chroma_transfer(
@@ -71,7 +96,7 @@ def chroma_transfer(
     Inputs are finite H×W×3 arrays (linear noisy and OIDN colors, albedo, normal);
     ``settings``: ``radius``, ``sigma_spatial``, ``sigma_range``, ``sigma_aux``,
     ``negatives`` (one of :data:`specdenoise.features.TRANSFER_NEGATIVES`),
-    ``range_guide`` (one of :data:`RANGE_GUIDES`).
+    ``range_guide`` (one of :data:`RANGE_GUIDES`), ``albedo_mode`` (one of :data:`ALBEDO_MODES`).
     Scale-equivariant: k·noisy with k·oidn gives k·out (the range term compares
     log colors, which a scale shifts alike; the offset is relative to the image)."""
     return ChromaTransfer(noisy, oidn, albedo, normal, **settings).rows(0, noisy.shape[0], threads)
@@ -121,7 +146,10 @@ class ChromaTransfer:
         sigma_aux: float = SIGMA_AUX,
         negatives: str = "keep",
         range_guide: str = "color",
+        albedo_mode: str = "demodulate",
     ):
+        if albedo_mode not in ALBEDO_MODES:
+            raise ValueError(f"albedo_mode={albedo_mode!r}; expected one of {ALBEDO_MODES}")
         if negatives not in TRANSFER_NEGATIVES:
             raise ValueError(f"negatives={negatives!r}; expected one of {TRANSFER_NEGATIVES}")
         if range_guide not in RANGE_GUIDES:
@@ -139,6 +167,13 @@ class ChromaTransfer:
         # The range planes are divided by σ·√2, so that a tap's exponent is a plain sum of
         # squared differences (one fused multiply-add per channel in the kernel).
         self.aux_scale = np.float32(1.0 / (math.sqrt(2.0) * sigma_aux))
+        self.demodulate = albedo_mode == "demodulate"
+        if self.demodulate:
+            positive = np.maximum(np.asarray(albedo, np.float32), 0.0)
+            self.demodulation_albedo = np.maximum(
+                positive, np.float32(DEMODULATION_FLOOR) * positive.max(axis=-1, keepdims=True)
+            )
+            self.albedo_luma = positive @ LUMA_WEIGHTS
         guide = np.maximum(oidn, 0.0).astype(np.float32)
         # The log offset follows the image's brightness, so the weights are scale-free.
         offset = np.float32(LOG_OFFSET * max(float(guide.mean()), 1e-30))
@@ -177,6 +212,12 @@ class ChromaTransfer:
         threads = max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
         numba.set_num_threads(threads)
         blocks = max(1, min(threads, (bottom - top) // MIN_BLOCK_ROWS))
+        if self.demodulate:
+            demodulation = planes(self.demodulation_albedo)
+            albedo_luma = np.ascontiguousarray(self.albedo_luma[top:bottom])
+        else:
+            demodulation = np.zeros((3, 0, 0), np.float32)
+            albedo_luma = np.zeros((0, 0), np.float32)
         _transfer_kernel(
             planes(self.noisy),
             np.ascontiguousarray(self.luma[lo:hi]),
@@ -187,6 +228,9 @@ class ChromaTransfer:
             top - lo,
             self.spatial_exponent,
             blocks,
+            self.demodulate,
+            demodulation,
+            albedo_luma,
             out,
         )
         return out
@@ -270,6 +314,16 @@ def _add_weighted(red, green, blue, luma_sum, absolute_sum, weight, r, g, b, lum
         absolute_sum[i] += wt * abs(luma[i])
 
 
+@numba.njit(inline="always")
+def _add_albedo(red, green, blue, weight, r, g, b):
+    """Demodulation's sums over a row slice: Σ w·albedo."""
+    for i in range(len(weight)):
+        wt = weight[i]
+        red[i] += wt * r[i]
+        green[i] += wt * g[i]
+        blue[i] += wt * b[i]
+
+
 # Rows per block of the symmetric kernel at least: a block recomputes the pairs that
 # reach into it from the rows above (radius·(radius+1)/2 row pairs), ≈ 2 % at 192 rows.
 MIN_BLOCK_ROWS = 32
@@ -278,7 +332,10 @@ MIN_BLOCK_ROWS = 32
 # "contract" lets LLVM fuse a·b + c into one multiply-add; nothing is reordered, so a
 # pixel's result still does not depend on its band or thread.
 @numba.njit(parallel=True, cache=True, nogil=True, boundscheck=False, fastmath={"contract"})
-def _transfer_kernel(color, luma, log_guide, aux, guide, guide_luma, first, spatial, blocks, out):
+def _transfer_kernel(
+    color, luma, log_guide, aux, guide, guide_luma, first, spatial, blocks, demodulate,
+    demodulation, albedo_luma, out,
+):  # fmt: skip
     """Rows first … first+len(out)−1 of the band planes (channel-first, with their halo;
     taps beyond them are beyond the image and count nothing) into ``out``, in ``blocks``
     of rows (one thread each). The range planes (3 log-guide, 6 aux) come scaled so that
@@ -290,7 +347,12 @@ def _transfer_kernel(color, luma, log_guide, aux, guide, guide_luma, first, spat
     pixels' sums where they lie in the block (≈ 0.6× the time of weighing every tap
     of every pixel). Every pixel receives its taps in one fixed order (from the rows
     above it, farthest first, then its own row and those below), whatever the blocks
-    and bands: the bits do not depend on them."""
+    and bands: the bits do not depend on them.
+
+    With ``demodulate`` the band planes ``demodulation`` (the albedo demodulated by) are
+    summed alike, Σw·a, and a pixel whose albedo luminance (``albedo_luma``, of the
+    output rows) exceeds MIN_DEMODULATION_ALBEDO gets a(p)·(Σw·rgb / Σw·a) (the light on
+    the window's surfaces, on its own albedo), scaled to OIDN's luminance."""
     h, w = luma.shape
     radius = spatial.shape[0] // 2
     rows = out.shape[0]
@@ -302,12 +364,15 @@ def _transfer_kernel(color, luma, log_guide, aux, guide, guide_luma, first, spat
         numerator = np.zeros((3, bottom - top, w), np.float32)
         denominator = np.zeros((bottom - top, w), np.float32)
         absolute = np.zeros((bottom - top, w), np.float32)
+        albedo = np.zeros((3, bottom - top if demodulate else 0, w), np.float32)
         weights = np.empty(w, np.float32)
         ones = np.ones(w, np.float32)
         for y in range(max(0, top - radius), bottom):
             g0, g1, g2 = log_guide[0, y], log_guide[1, y], log_guide[2, y]
             a0, a1, a2 = aux[0, y], aux[1, y], aux[2, y]
             a3, a4, a5 = aux[3, y], aux[4, y], aux[5, y]
+            if demodulate:
+                d0, d1, d2 = demodulation[0, y], demodulation[1, y], demodulation[2, y]
             own = y >= top
             if own:  # the pixel's own tap, of weight exp(−0) = 1
                 k = y - top
@@ -315,6 +380,8 @@ def _transfer_kernel(color, luma, log_guide, aux, guide, guide_luma, first, spat
                     numerator[0, k], numerator[1, k], numerator[2, k], denominator[k],
                     absolute[k], ones, color[0, y], color[1, y], color[2, y], luma[y],
                 )  # fmt: skip
+                if demodulate:
+                    _add_albedo(albedo[0, k], albedo[1, k], albedo[2, k], ones, d0, d1, d2)
             for ty in range(radius + 1):
                 yy = y + ty
                 if yy >= h:
@@ -325,6 +392,8 @@ def _transfer_kernel(color, luma, log_guide, aux, guide, guide_luma, first, spat
                 t0, t1, t2 = log_guide[0, yy], log_guide[1, yy], log_guide[2, yy]
                 u0, u1, u2 = aux[0, yy], aux[1, yy], aux[2, yy]
                 u3, u4, u5 = aux[3, yy], aux[4, yy], aux[5, yy]
+                if demodulate:
+                    e0, e1, e2 = demodulation[0, yy], demodulation[1, yy], demodulation[2, yy]
                 # Row pairs (y, yy): every dx; a row with itself: dx > 0 (each pair once).
                 for dx in range(1 if ty == 0 else -radius, radius + 1):
                     # Pixel x of row y and pixel x + dx of row yy, over slices that start
@@ -354,6 +423,11 @@ def _transfer_kernel(color, luma, log_guide, aux, guide, guide_luma, first, spat
                             color[0, yy, there], color[1, yy, there], color[2, yy, there],
                             luma[yy, there],
                         )  # fmt: skip
+                        if demodulate:
+                            _add_albedo(
+                                albedo[0, k, here], albedo[1, k, here], albedo[2, k, here],
+                                pair, e0[there], e1[there], e2[there],
+                            )  # fmt: skip
                     if other:  # and the other way round
                         k = yy - top
                         _add_weighted(
@@ -361,6 +435,11 @@ def _transfer_kernel(color, luma, log_guide, aux, guide, guide_luma, first, spat
                             denominator[k, there], absolute[k, there], pair,
                             color[0, y, here], color[1, y, here], color[2, y, here], luma[y, here],
                         )  # fmt: skip
+                        if demodulate:
+                            _add_albedo(
+                                albedo[0, k, there], albedo[1, k, there], albedo[2, k, there],
+                                pair, d0[here], d1[here], d2[here],
+                            )  # fmt: skip
         for k in range(bottom - top):
             row = top - first + k
             for x in range(w):
@@ -370,9 +449,28 @@ def _transfer_kernel(color, luma, log_guide, aux, guide, guide_luma, first, spat
                     q = guide_luma[row, x] / denominator[k, x]
                     for c in range(3):
                         out[row, x, c] = numerator[c, k, x] * q
+                    if demodulate and albedo_luma[row, x] > MIN_DEMODULATION_ALBEDO:
+                        _demodulated(
+                            numerator[:, k, x], albedo[:, k, x], demodulation[:, top + k, x],
+                            guide_luma[row, x], out[row, x],
+                        )  # fmt: skip
                 else:
                     for c in range(3):
                         out[row, x, c] = guide[row, x, c]
+
+
+@numba.njit(inline="always")
+def _demodulated(numerator, albedo_sum, albedo, luma, out):
+    """One pixel's demodulated transfer into ``out``: m_c = a_c·Σw·rgb_c / Σw·a_c, scaled
+    to OIDN's luminance. Σw·a_c ≥ a_c > 0 (the pixel's own tap, the floor), so m_c is
+    bounded by |Σw·rgb_c|."""
+    m0 = albedo[0] * numerator[0] / albedo_sum[0]
+    m1 = albedo[1] * numerator[1] / albedo_sum[1]
+    m2 = albedo[2] * numerator[2] / albedo_sum[2]
+    norm = LUMA_WEIGHTS[0] * m0 + LUMA_WEIGHTS[1] * m1 + LUMA_WEIGHTS[2] * m2
+    if norm > 0:
+        q = luma / norm
+        out[0], out[1], out[2] = m0 * q, m1 * q, m2 * q
 
 
 class WideChromaTransfer:

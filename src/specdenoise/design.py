@@ -9,6 +9,7 @@ from __future__ import annotations
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
     CANDIDATE_FEATURES,
+    DEFAULT_TRANSFORM,
     GATED_FEATURES,
     GATED_LUMA_FEATURES,
     GATED_WIDE_FEATURES,
@@ -92,6 +93,7 @@ DEFAULTS = {
     "val_views": 1,
     "exposure": 1.0,
     "autoexposure": True,
+    "transfer_albedo": DEFAULT_TRANSFORM["transfer_albedo"],
     "oidn_quality": "high",
     "replicate": 0,
 }

@@ -113,6 +113,17 @@ def transfer_negatives(transform: dict) -> str:
     return transform.get("transfer_negatives", "clamp")
 
 
+# What the chroma transfer does with albedo (:data:`specdenoise.chroma_transfer.ALBEDO_MODES`,
+# repeated here so that reading a model's transform imports no numba).
+TRANSFER_ALBEDO = ("demodulate", "ignore")
+
+
+def transfer_albedo(transform: dict) -> str:
+    """Whether a model's chroma transfer demodulates by albedo (absent: "ignore", the
+    models trained before it)."""
+    return transform.get("transfer_albedo", "ignore")
+
+
 DEFAULT_TRANSFORM = {
     "color": "signed_log1p",
     "exposure": 1.0,
@@ -120,6 +131,8 @@ DEFAULT_TRANSFORM = {
     "key": 0.18,
     "color_max": COLOR_MAX,
     "transfer_negatives": "keep",
+    # Textures keep their colors (docs/decisions.md, "Chroma transfer: albedo demodulated").
+    "transfer_albedo": "demodulate",
 }
 # OIDN's autoexposure: block size and the luminance below which a block is ignored.
 AUTOEXPOSURE_BLOCK = 16
@@ -284,8 +297,12 @@ class NetworkInput:
                 if f in self.features:
                     kind, settings = kinds[f]
                     sources = (self.finite[s] for s in DERIVED_FEATURES[f])
-                    negatives = transfer_negatives(transform)
-                    self.transfers[f] = kind(*sources, negatives=negatives, **settings)
+                    self.transfers[f] = kind(
+                        *sources,
+                        negatives=transfer_negatives(transform),
+                        albedo_mode=transfer_albedo(transform),
+                        **settings,
+                    )
 
     def rows(self, top: int, bottom: int) -> np.ndarray:
         """Rows top … bottom−1, (bottom−top)×W×C float32: an H×W×C view of channel-first

@@ -40,11 +40,13 @@ from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE, DOWNSAMPLING
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
     CANDIDATE_FEATURES,
+    TRANSFER_ALBEDO,
     TRANSFER_NEGATIVES,
     NetworkInput,
     color_inverse,
     glass_mask,
     input_channels,
+    transfer_albedo,
     transfer_negatives,
 )
 from specdenoise.oidn import QUALITIES
@@ -193,6 +195,9 @@ def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> No
     negatives = transfer_negatives(transform)
     if negatives not in TRANSFER_NEGATIVES:
         fail(f"transform transfer_negatives={negatives!r}; expected one of {TRANSFER_NEGATIVES}")
+    albedo = transfer_albedo(transform)
+    if albedo not in TRANSFER_ALBEDO:
+        fail(f"transform transfer_albedo={albedo!r}; expected one of {TRANSFER_ALBEDO}")
     guide = meta["guide"]
     if guide is not None and (
         not isinstance(guide, dict)

@@ -226,6 +226,7 @@ def run_config(
             **DEFAULT_TRANSFORM,
             "exposure": float(cfg["exposure"]),
             "autoexposure": bool(cfg["autoexposure"]),
+            "transfer_albedo": cfg["transfer_albedo"],
         },
         "guide": {"method": "oidn", "quality": cfg["oidn_quality"]} if "oidn" in features else None,
         "architecture": architecture,

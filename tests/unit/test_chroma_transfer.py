@@ -9,7 +9,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from specdenoise.chroma_transfer import LUMA_WEIGHTS, RANGE_GUIDES, chroma_transfer
+from specdenoise.chroma_transfer import (
+    ALBEDO_MODES,
+    DEMODULATION_FLOOR,
+    LUMA_WEIGHTS,
+    MIN_DEMODULATION_ALBEDO,
+    RANGE_GUIDES,
+    chroma_transfer,
+)
 from specdenoise.color import rgb_to_yuv
 
 
@@ -50,6 +57,32 @@ def test_no_chroma_bleeds_across_an_albedo_edge():
     assert (out[:, w // 2, 2] > out[:, w // 2, 0]).all()
 
 
+def test_demodulation_keeps_a_textures_colors_apart():
+    """A checker of two albedos close enough that the range weights mix them (a texture),
+    under one light: the plain ratio blends the two colors, the demodulated one averages
+    the light alone and gives each pixel its own albedo's chroma."""
+    h, w = 24, 32
+    rng = np.random.default_rng(5)
+    checker = (np.add.outer(np.arange(h) // 2, np.arange(w) // 2) % 2).astype(bool)
+    albedo = np.where(checker[..., None], (0.60, 0.45, 0.35), (0.45, 0.50, 0.60)).astype(np.float32)
+    light = np.float32([1.6, 1.2, 0.8])  # a warm light: the surfaces' rgb = albedo · light
+    truth = albedo * light
+    noisy = (truth * rng.exponential(1.0, truth.shape)).astype(np.float32)
+    luma = truth @ LUMA_WEIGHTS
+    oidn = (0.5 * truth + 0.5 * luma[..., None]).astype(np.float32)
+    normal = np.zeros((h, w, 3), np.float32)
+    normal[..., 2] = 1
+    plain = chroma_transfer(noisy, oidn, albedo, normal, albedo_mode="ignore")
+    demodulated = chroma_transfer(noisy, oidn, albedo, normal)  # the default
+    np.testing.assert_allclose(demodulated @ LUMA_WEIGHTS, oidn @ LUMA_WEIGHTS, rtol=1e-5)
+    assert chroma_error(demodulated, truth) < 0.4 * chroma_error(plain, truth)
+    # Noise-free, it is exact: the window's light is the light.
+    exact = chroma_transfer(truth, truth, albedo, normal, albedo_mode="demodulate")
+    np.testing.assert_allclose(exact, truth, rtol=2e-5)
+    with pytest.raises(ValueError, match="albedo_mode"):
+        chroma_transfer(noisy, oidn, albedo, normal, albedo_mode="divide")
+
+
 def test_the_luminance_guide_lets_windows_cross_oidns_chroma_noise_but_not_its_light_edges():
     """Behind dispersive glass OIDN's output keeps chroma noise: a color guide splits
     the windows at it (few samples each, a noisy ratio), a luminance guide does not."""
@@ -79,18 +112,32 @@ def test_the_luminance_guide_lets_windows_cross_oidns_chroma_noise_but_not_its_l
 
 
 @settings(max_examples=20, deadline=None)
-@given(k=st.floats(1e-3, 1e3), range_guide=st.sampled_from(RANGE_GUIDES))
-def test_scale_equivariant(k, range_guide):
+@given(
+    k=st.floats(1e-3, 1e3),
+    range_guide=st.sampled_from(RANGE_GUIDES),
+    albedo_mode=st.sampled_from(ALBEDO_MODES),
+)
+def test_scale_equivariant(k, range_guide, albedo_mode):
     _, noisy, oidn, albedo, normal = flat_scene(12, 12, seed=1)
-    out = chroma_transfer(noisy, oidn, albedo, normal, range_guide=range_guide)
+    settings = {"range_guide": range_guide, "albedo_mode": albedo_mode}
+    out = chroma_transfer(noisy, oidn, albedo, normal, **settings)
     scaled = chroma_transfer(
-        np.float32(k) * noisy, np.float32(k) * oidn, albedo, normal, range_guide=range_guide
+        np.float32(k) * noisy, np.float32(k) * oidn, albedo, normal, **settings
     )
     np.testing.assert_allclose(scaled, np.float32(k) * out, rtol=1e-4, atol=1e-30)
 
 
 def reference_transfer(
-    noisy, oidn, albedo, normal, negatives, radius=7, sigma_s=5.0, sigma_r=0.5, sigma_a=0.3
+    noisy,
+    oidn,
+    albedo,
+    normal,
+    negatives,
+    albedo_mode="ignore",
+    radius=7,
+    sigma_s=5.0,
+    sigma_r=0.5,
+    sigma_a=0.3,
 ):
     """The transfer's definition, pixel by pixel, in float64 with libm's exp."""
     h, w = noisy.shape[:2]
@@ -101,6 +148,8 @@ def reference_transfer(
     log = np.log(guide + 1e-3 * guide.mean())
     aux = np.concatenate([albedo, normal], axis=-1).astype(np.float64)
     luma, guide_luma = color @ LUMA_WEIGHTS, guide @ LUMA_WEIGHTS
+    positive = np.maximum(albedo.astype(np.float64), 0.0)
+    floored = np.maximum(positive, DEMODULATION_FLOOR * positive.max(-1, keepdims=True))
     out = guide.copy()
     for y, x in itertools.product(range(h), range(w)):
         ys = slice(max(0, y - radius), min(h, y + radius + 1))
@@ -111,15 +160,23 @@ def reference_transfer(
         exponent = exponent + np.sum((aux[ys, xs] - aux[y, x]) ** 2, -1) / (2 * sigma_a**2)
         weight = np.exp(-exponent)
         denominator = np.sum(weight * luma[ys, xs])
-        if denominator > 0.25 * np.sum(weight * np.abs(luma[ys, xs])):
-            out[y, x] = (
-                np.sum(weight[..., None] * color[ys, xs], (0, 1)) / denominator * guide_luma[y, x]
-            )
+        if denominator <= 0.25 * np.sum(weight * np.abs(luma[ys, xs])):
+            continue
+        numerator = np.sum(weight[..., None] * color[ys, xs], (0, 1))
+        out[y, x] = numerator / denominator * guide_luma[y, x]
+        if albedo_mode == "demodulate" and positive[y, x] @ LUMA_WEIGHTS > MIN_DEMODULATION_ALBEDO:
+            # The light on the window's surfaces, Σw·rgb / Σw·albedo, on this albedo.
+            light = numerator / np.sum(weight[..., None] * floored[ys, xs], (0, 1))
+            m = floored[y, x] * light
+            if m @ LUMA_WEIGHTS > 0:
+                out[y, x] = m / (m @ LUMA_WEIGHTS) * guide_luma[y, x]
     return out
 
 
-@pytest.mark.parametrize("negatives", ["keep", "clamp"])
-def test_the_kernel_computes_the_definition(negatives):
+@pytest.mark.parametrize(
+    ("negatives", "albedo_mode"), [("keep", "ignore"), ("clamp", "ignore"), ("keep", "demodulate")]
+)
+def test_the_kernel_computes_the_definition(negatives, albedo_mode):
     """The compiled kernel (its own exp, float32 sums) against the definition in float64:
     an albedo edge, negative noisy channels, black pixels, a border on every side,
     range exponents from 0 to beyond the kernel's clamp at 87, and windows whose
@@ -129,8 +186,14 @@ def test_the_kernel_computes_the_definition(negatives):
     noisy[7:9, 4:6] = 0.0
     noisy[12:, 18:] *= -0.8  # a corner of mostly negative light
     oidn[2, 2] = 0.0  # log guide far below its neighbours: exponents clamp
-    expected = reference_transfer(noisy, oidn, albedo, normal, negatives)
-    out = chroma_transfer(noisy, oidn, albedo, normal, threads=2, negatives=negatives)
+    albedo[3:6, 10:13] = 0.0  # a delta surface: no albedo to demodulate by
+    albedo[14:17, 2:5, 1] = 0.0  # an albedo without green: demodulated by the floor
+    albedo[9, 9] = (0.01, 0.01, 0.01)  # darker than demodulation's threshold
+    albedo[10, 15] = (-0.2, 0.5, 0.5)  # a noisy AOV's negative channel counts 0
+    expected = reference_transfer(noisy, oidn, albedo, normal, negatives, albedo_mode)
+    out = chroma_transfer(
+        noisy, oidn, albedo, normal, threads=2, negatives=negatives, albedo_mode=albedo_mode
+    )
     np.testing.assert_allclose(out, expected, rtol=2e-5, atol=1e-6 * float(expected.max()))
 
 
@@ -143,8 +206,9 @@ def test_black_windows_keep_oidns_color_and_tiny_images_work():
     assert one.shape == (1, 1, 3) and np.isfinite(one).all()
 
 
+@pytest.mark.parametrize("albedo_mode", ALBEDO_MODES)
 @pytest.mark.parametrize("min_block_rows", [1, 4, 32])
-def test_bands_of_rows_in_threads_give_the_same_bits(monkeypatch, min_block_rows):
+def test_bands_of_rows_in_threads_give_the_same_bits(monkeypatch, min_block_rows, albedo_mode):
     """The symmetric kernel splits rows into blocks, one per thread, each pair of
     pixels weighed by the block that holds one of them: blocks as small as one row
     (fewer than the window's radius) still give every pixel the same sums."""
@@ -153,10 +217,12 @@ def test_bands_of_rows_in_threads_give_the_same_bits(monkeypatch, min_block_rows
     monkeypatch.setattr(module, "MIN_BLOCK_ROWS", min_block_rows)
     _, noisy, oidn, albedo, normal = flat_scene(71, 17, seed=2)
     noisy[::7, ::5] *= -0.5
-    one = chroma_transfer(noisy, oidn, albedo, normal)
+    albedo[::3, ::4] *= 0.5  # a texture: demodulation's albedo sums vary
+    one = chroma_transfer(noisy, oidn, albedo, normal, albedo_mode=albedo_mode)
     for threads in (2, 3, 40):
         np.testing.assert_array_equal(
-            chroma_transfer(noisy, oidn, albedo, normal, threads=threads), one
+            chroma_transfer(noisy, oidn, albedo, normal, threads=threads, albedo_mode=albedo_mode),
+            one,
         )
 
 

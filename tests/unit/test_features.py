@@ -242,3 +242,35 @@ def test_network_input_is_the_same_in_any_number_of_threads():
         many, many_scale = network_input(data, GATED_FEATURES, threads=threads)
         assert many_scale == scale
         assert np.array_equal(many, one), threads
+
+
+def test_the_models_transform_says_whether_the_transfer_demodulates_by_albedo():
+    """A model trained with ``transfer_albedo: demodulate`` gets the demodulated transfer
+    as its input, models without the key (trained before it) the plain one."""
+    from specdenoise.chroma_transfer import chroma_transfer
+    from specdenoise.features import GATED_FEATURES, color_forward, transfer_albedo
+
+    rng = np.random.default_rng(6)
+    h, w = 20, 24
+    albedo = rng.uniform(0.3, 0.7, (h, w, 3)).astype(np.float32)  # a texture
+    data = {
+        "color": (albedo * rng.exponential(1.0, (h, w, 3))).astype(np.float32),
+        "oidn": albedo.copy(),
+        "albedo": albedo,
+        "normal": np.dstack([np.zeros((h, w, 2)), np.ones((h, w, 1))]).astype(np.float32),
+        "depth": np.ones((h, w, 1), np.float32),
+    }
+    first = channel_offset(GATED_FEATURES, "chroma_transfer")
+    old = {k: v for k, v in DEFAULT_TRANSFORM.items() if k != "transfer_albedo"}
+    assert transfer_albedo(old) == "ignore"
+    for mode in ("ignore", "demodulate"):
+        x, scale = network_input(data, GATED_FEATURES, {**old, "transfer_albedo": mode})
+        expected = chroma_transfer(
+            data["color"], data["oidn"], albedo, data["normal"], albedo_mode=mode
+        )
+        np.testing.assert_allclose(
+            x[..., first : first + 3], color_forward(expected, scale), rtol=1e-6, atol=1e-7
+        )
+    plain, _ = network_input(data, GATED_FEATURES, old)
+    demodulated, _ = network_input(data, GATED_FEATURES, {**old, "transfer_albedo": "demodulate"})
+    assert not np.array_equal(plain, demodulated)

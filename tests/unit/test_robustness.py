@@ -616,6 +616,12 @@ CASES = [
         "bad.onnx: not a usable SRd model: unknown color transform",
     ),
     model_case(
+        "model-unknown-transfer-albedo",
+        "a chroma transfer albedo mode this code does not know",
+        transform_with(transfer_albedo="divide"),
+        "bad.onnx: not a usable SRd model: transform transfer_albedo='divide'",
+    ),
+    model_case(
         "model-bad-guide",
         "a guide that is not OIDN's",
         set_meta("guide", '{"method": "optix"}'),

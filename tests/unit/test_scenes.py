@@ -11,7 +11,15 @@ from specdenoise.scenes import SCENES, get_scene
 from specdenoise.variant import mitsuba
 from specdenoise.views import scene_cameras
 
-LIBRARY = ("cornell_lamp", "dispersion", "glass_rooms", "metals", "random_rooms", "thin_film")
+LIBRARY = (
+    "cornell_lamp",
+    "dispersion",
+    "glass_rooms",
+    "metals",
+    "random_rooms",
+    "textured",
+    "thin_film",
+)
 HERO_PATH = {"dispersion", "glass_rooms"}  # the scenes with dispersive glass
 
 
@@ -215,3 +223,21 @@ def test_glass_rooms_glass_is_dispersive_and_a_plain_dielectric_in_aux_mode():
     }
     mitsuba("llvm_ad_rgb")
     assert {b for v in range(8) for b in _glass_bsdfs(build("aux", v))} == {"dielectric"}
+
+
+# --- The textured evaluation family ----------------------------------------------
+
+
+def test_textured_views_alternate_their_light_and_show_texture_in_the_albedo():
+    """Even variations under the line lamp, odd ones under the blackbody spot; the aux
+    render's albedo changes from tile to tile (what the demodulated transfer is for)."""
+    mitsuba("llvm_ad_spectral")
+    textured = get_scene("textured")
+    assert textured.procedural
+    assert "lamp" in textured.build("spectral", 0) and "spot" not in textured.build("spectral", 0)
+    assert "spot" in textured.build("spectral", 1) and "lamp" not in textured.build("spectral", 1)
+    assert _summary(textured.build("aux", 2)) == _summary(textured.build("spectral", 2))
+    cam = scene_cameras(textured.camera, {"count": 1})[0]
+    channels, _, _ = render("textured", cam, 32, 24, 4, seed=1, role="aux", variation=2)
+    albedo = np.stack([channels[f"albedo.{c}"] for c in "RGB"], axis=-1).reshape(-1, 3)
+    assert len(np.unique(np.round(albedo, 3), axis=0)) > 20

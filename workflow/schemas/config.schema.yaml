@@ -188,6 +188,10 @@ properties:
       val_views: {type: integer, minimum: 1, default: 1, description: "Training views per train_test scene held out (seeded) for per-epoch validation and for choosing designs (benchmarks/validate_designs.py); never test views."}
       exposure: {type: number, exclusiveMinimum: 0, default: 1.0, description: "Fixed factor of the color transform sign(x)·log1p(|x|·s), s = exposure × autoexposure; stored with the model."}
       autoexposure: {type: boolean, default: true, description: "Scale each image by OIDN's autoexposure (0.18 / geometric mean of 16-px block luminances) before the color curve, so that SRd does not depend on the render's absolute brightness; false: the fixed exposure alone."}
+      transfer_albedo:
+        enum: [demodulate, ignore]
+        default: demodulate
+        description: "What the chroma transfer (the gated designs' candidate) does with albedo: demodulate averages rgb / albedo over its window (the light on the surfaces) and puts it back on each pixel's albedo, so that texture colors do not bleed into each other; ignore averages rgb itself (the models before it). Stored with the model; demodulate gained 1.6 dB of SRd chroma on textured views and held on flat ones (docs/decisions.md, Chroma transfer: albedo demodulated)."
       glass_expert:
         type: object
         additionalProperties: false

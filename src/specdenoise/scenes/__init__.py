@@ -64,5 +64,6 @@ from specdenoise.scenes import (
     dispersion,  # noqa: F401
     metals,  # noqa: F401
     random_rooms,  # noqa: F401
+    textured,  # noqa: F401
     thin_film,  # noqa: F401
 )
