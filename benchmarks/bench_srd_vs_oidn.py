@@ -152,19 +152,35 @@ def main() -> None:
     )
     # A guided or gated model takes OIDN's output as input (computed once, as the CLI does).
     frame["oidn"] = np.asarray(pyoidn.denoise(frame["color"], hdr=True), dtype=np.float32)
-    if "chroma_transfer" in load_srd(model, threads=1).features:
-        from specdenoise.chroma_transfer import chroma_transfer
+    srd = load_srd(model, threads=1)
+    if "chroma_transfer" in srd.features:
+        from specdenoise.chroma_transfer import ALBEDO_MODES, chroma_transfer
+        from specdenoise.features import transfer_albedo
 
-        ct = median_seconds(
-            lambda: chroma_transfer(
-                frame["color"], frame["oidn"], frame["albedo"], frame["normal"]
-            ),
-            args.runs,
-        )
-        print(
-            f"chroma transfer (numba kernel, 1 thread; part of every SRd time below): "
-            f"{ct / mp:.3f} s/MP  (transfer/OIDN = {ct / oidn:.2f})"
-        )
+        # Both albedo modes, alternating in one process: what demodulation costs. The
+        # model's own mode is part of every SRd time below.
+        times = {mode: [] for mode in ALBEDO_MODES}
+        for _ in range(args.runs):
+            for mode in ALBEDO_MODES:
+                times[mode].append(
+                    median_seconds(
+                        lambda mode=mode: chroma_transfer(
+                            frame["color"],
+                            frame["oidn"],
+                            frame["albedo"],
+                            frame["normal"],
+                            albedo_mode=mode,
+                        ),
+                        1,
+                    )
+                )
+        for mode in ALBEDO_MODES:
+            ct = statistics.median(times[mode])
+            used = " (this model's)" if mode == transfer_albedo(srd.transform) else ""
+            print(
+                f"chroma transfer, albedo {mode}{used} (numba kernel, 1 thread, set-up "
+                f"included): {ct / mp:.3f} s/MP  (transfer/OIDN = {ct / oidn:.2f})"
+            )
 
     rows = []
     whole = max(args.width, args.height)

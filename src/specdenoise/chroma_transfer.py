@@ -42,7 +42,7 @@ import numba
 import numba.extending
 import numpy as np
 
-from specdenoise.color import RGB_TO_YUV
+from specdenoise.color import RGB_TO_YUV, over_channels
 from specdenoise.features import TRANSFER_ALBEDO, TRANSFER_NEGATIVES
 
 LUMA_WEIGHTS = RGB_TO_YUV[0].astype(np.float32)
@@ -171,7 +171,8 @@ class ChromaTransfer:
         if self.demodulate:
             positive = np.maximum(np.asarray(albedo, np.float32), 0.0)
             self.demodulation_albedo = np.maximum(
-                positive, np.float32(DEMODULATION_FLOOR) * positive.max(axis=-1, keepdims=True)
+                positive,
+                np.float32(DEMODULATION_FLOOR) * over_channels(np.maximum, positive)[..., None],
             )
             self.albedo_luma = positive @ LUMA_WEIGHTS
         guide = np.maximum(oidn, 0.0).astype(np.float32)

@@ -52,7 +52,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from specdenoise.color import RGB_TO_YUV
+from specdenoise.color import RGB_TO_YUV, over_channels
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.sanitize import MAX_ABS, sanitize
 
@@ -376,10 +376,12 @@ def glass_mask(color: np.ndarray, albedo: np.ndarray, normal: np.ndarray) -> np.
     ``GLASS_MASK_DILATION`` px, so that the glass's edges (mixed albedo) and the colored
     light it throws around it belong to it. Scale-free: ``color`` only enters through
     the sign of its channels. Inputs must be finite (sanitized)."""
-    delta = np.all(albedo <= 0.0, axis=-1) & np.any(normal != 0.0, axis=-1)
+    delta = over_channels(np.logical_and, albedo <= 0.0) & over_channels(
+        np.logical_or, normal != 0.0
+    )
     if not delta.any():  # most frames: their window counts cost ≈ 5 % of SRd
         return delta
-    negative = np.minimum(color, 0.0).sum(axis=-1) < 0.0
+    negative = over_channels(np.logical_or, color < 0.0)
     seen = delta & (window_count(negative, GLASS_MASK_RADIUS) > 0)
     if not seen.any():
         return seen

@@ -46,7 +46,7 @@ def into_nonnegative_gamut(rgb: np.ndarray) -> np.ndarray:
     needs no full-frame float64 temporaries.
     """
     out = np.array(rgb, dtype=np.float32)
-    outside = np.any(out < 0.0, axis=-1)
+    outside = color.over_channels(np.logical_or, out < 0.0)
     if not outside.any():
         return out
     sub = out[outside].astype(np.float64)

@@ -35,6 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from specdenoise.color import over_channels
+
 log = logging.getLogger(__name__)
 
 MAX_ABS = 1e30
@@ -107,7 +109,7 @@ def clamp_fireflies(
     """``rgb`` (finite H×W×3) with each firefly scaled down to ``ratio`` × its level, and
     how many pixels were. Scale-free: clamp(k·x) = k·clamp(x). An image without
     fireflies is returned as it is (the same array)."""
-    magnitude = np.abs(rgb).max(axis=-1)
+    magnitude = over_channels(np.maximum, np.abs(rgb))
     lit = magnitude[magnitude > 0]
     if lit.size == 0:
         return rgb, 0

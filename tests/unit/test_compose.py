@@ -35,6 +35,22 @@ def scale_of(*arrays_):
 
 
 @settings(max_examples=60, deadline=None)
+@given(
+    st.tuples(st.integers(1, 5), st.integers(1, 5), st.integers(1, 4)).flatmap(
+        lambda shape: arrays(np.float32, shape, elements=st.floats(-2, 2, width=32))
+    ),
+    st.sampled_from(["maximum", "minimum", "logical_or", "logical_and"]),
+)
+def test_over_channels_is_the_last_axis_reduction_exactly(image, name):
+    ufunc = getattr(np, name)
+    # The logical reductions on masks, as the callers use them (a channel below 0).
+    operand = image < 0.0 if name.startswith("logical") else image
+    got = color.over_channels(ufunc, operand)
+    assert got.shape == image.shape[:2] and got.dtype == operand.dtype
+    np.testing.assert_array_equal(got, ufunc.reduce(operand, axis=-1))
+
+
+@settings(max_examples=60, deadline=None)
 @given(images)
 def test_rgb_yuv_round_trip_within_1e_6(rgb):
     back = color.yuv_to_rgb(color.rgb_to_yuv(rgb))
