@@ -51,6 +51,19 @@ def per_scene(jobs, scene) -> Counter:
     return Counter(rule for rule, w in jobs if w.get("scene") == scene)
 
 
+def test_the_textured_config_adds_test_views_at_the_input_rung_only(run_snakemake, tmp_path, repo):
+    textured = yaml.safe_load((repo / "config" / "textured.yaml").read_text())["scenes"]
+    config = BASE | {"scenes": {"cornell_lamp": {"views": {"count": 3}}} | textured}
+    jobs = dry_run_jobs(run_snakemake, tmp_path, config)
+    views = textured["textured"]["views"]["count"]
+    counts = per_scene(jobs, "textured")
+    # Evaluation only: every view is a test view, none trains, and no convergence ladder.
+    assert counts["denoise_oidn"] == counts["compose"] == views
+    assert counts["render_noisy_realization"] == 0
+    spp = {w["spp"] for rule, w in jobs if rule == "render_noisy" and w.get("scene") == "textured"}
+    assert spp == {str(BASE["render"]["input_spp"])}
+
+
 def test_two_scenes_with_different_needs_get_different_jobs(run_snakemake, tmp_path):
     config = BASE | {
         "scenes": {
