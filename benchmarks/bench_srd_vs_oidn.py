@@ -157,23 +157,21 @@ def main() -> None:
         from specdenoise.chroma_transfer import ALBEDO_MODES, chroma_transfer
         from specdenoise.features import transfer_albedo
 
-        # Both albedo modes, alternating in one process: what demodulation costs. The
-        # model's own mode is part of every SRd time below.
+        def transfer(mode):
+            return chroma_transfer(
+                frame["color"], frame["oidn"], frame["albedo"], frame["normal"], albedo_mode=mode
+            )
+
+        # Both albedo modes, one warm-up each, then alternating in one process: what
+        # demodulation costs. The model's own mode is part of every SRd time below.
+        for mode in ALBEDO_MODES:
+            transfer(mode)
         times = {mode: [] for mode in ALBEDO_MODES}
         for _ in range(args.runs):
             for mode in ALBEDO_MODES:
-                times[mode].append(
-                    median_seconds(
-                        lambda mode=mode: chroma_transfer(
-                            frame["color"],
-                            frame["oidn"],
-                            frame["albedo"],
-                            frame["normal"],
-                            albedo_mode=mode,
-                        ),
-                        1,
-                    )
-                )
+                start = time.perf_counter()
+                transfer(mode)
+                times[mode].append(time.perf_counter() - start)
         for mode in ALBEDO_MODES:
             ct = statistics.median(times[mode])
             used = " (this model's)" if mode == transfer_albedo(srd.transform) else ""
