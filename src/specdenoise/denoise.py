@@ -239,7 +239,7 @@ def add_parser(sub) -> None:
         "--threads",
         type=nonnegative_int,
         default=0,
-        help="CPU threads for OIDN and onnxruntime (0: all cores)",
+        help="CPU threads for OIDN, onnxruntime and EXR (de)compression (0: all cores)",
     )
     p.add_argument(
         "--max-memory-mb",
@@ -333,6 +333,7 @@ def run(args: argparse.Namespace) -> None:
                 args.quality,
             )
     set_threads(args.threads)
+    exr.set_threads(args.threads)
     inputs = read_inputs(args.color, args.aux, features)
     exposure = args.exposure
     if exposure == "auto":

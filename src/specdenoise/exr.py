@@ -37,6 +37,13 @@ FEATURE_CHANNELS = {"color": COLOR, "albedo": ALBEDO, "normal": NORMAL, "depth":
 
 META_PREFIX = "specdenoise:"
 
+
+def set_threads(threads: int) -> None:
+    """Threads of OpenEXR's (de)compression, for every read and write after this call
+    (0: all cores). OpenEXR's own default is none: a 1920×1080 aux file read in 0.20–0.26 s
+    serially, 0.12–0.14 s on 2 threads. Files are byte-identical for any count."""
+    OpenEXR.set_global_thread_count(threads if threads > 0 else os.cpu_count() or 1)
+
 # Standard OpenEXR attributes that describe where the image sits (windows), the camera
 # and the colorimetry: they hold for a denoised version of the image too, so
 # ``specdenoise denoise`` keeps them. Structure (channels, compression, tiles) does not.

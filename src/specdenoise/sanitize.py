@@ -74,7 +74,9 @@ def sanitize(image: np.ndarray, source: str) -> tuple[np.ndarray, Replaced]:
     image = np.asarray(image, dtype=np.float32)
     if image.ndim not in (2, 3):
         raise ValueError(f"{source}: expected an H×W or H×W×C image, got shape {image.shape}")
-    if image.size and np.isfinite(image).all() and np.abs(image).max() <= MAX_ABS:
+    # One pass: the maximum of |x| is NaN if any value is (np.max propagates NaN), and
+    # beyond MAX_ABS if any is infinite.
+    if image.size and np.abs(image).max() <= MAX_ABS:
         return image, Replaced()
     planes = image[..., None] if image.ndim == 2 else image
     bad = ~np.isfinite(planes)

@@ -79,3 +79,22 @@ def test_outputs_get_ordinary_permissions(tmp_path):
     finally:
         os.umask(umask)
     assert (tmp_path / "p.exr").stat().st_mode & 0o777 == 0o644
+
+
+def test_threads_change_no_byte_of_a_file(tmp_path):
+    """OpenEXR (de)compresses chunks of 16 rows in parallel (``exr.set_threads``, which
+    ``specdenoise denoise --threads`` sets): the file and what is read back are the
+    same bytes as serially, for a frame of many chunks."""
+    image = np.random.default_rng(3).normal(size=(203, 117, 7)).astype(np.float32)
+    written = {}
+    try:
+        for threads in (1, 2, 0):
+            exr.set_threads(threads)
+            assert OpenEXR.global_thread_count() >= threads
+            path = tmp_path / f"t{threads}.exr"
+            exr.write_exr(path, exr.unstack(image, exr.AUX))
+            np.testing.assert_array_equal(exr.stack(exr.read_exr(path), exr.AUX, path), image)
+            written[threads] = path.read_bytes()
+    finally:
+        OpenEXR.set_global_thread_count(0)  # the library's default, for the other tests
+    assert written[2] == written[1] == written[0]

@@ -138,3 +138,22 @@ def test_sanitize_clean_image_is_silent_and_unchanged(caplog):
     with caplog.at_level(logging.WARNING):
         clean, replaced = sanitize(image, "x")
     assert replaced.total == 0 and caplog.text == "" and np.array_equal(clean, image)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    h=st.integers(1, 40),
+    w=st.integers(1, 40),
+    channels=st.sampled_from([None, 1, 3]),
+    where=st.floats(0, 1, exclude_max=True),
+    bad=st.sampled_from([np.nan, np.inf, -np.inf, 2e30, -1e38]),
+)
+def test_one_bad_value_anywhere_is_found(h, w, channels, where, bad):
+    """The clean-image check is one pass (the maximum of |x|): it must see a single NaN,
+    ±Inf or huge value wherever it sits, in images of any size and channel count."""
+    shape = (h, w) if channels is None else (h, w, channels)
+    image = np.random.default_rng(h * w).normal(size=shape).astype(np.float32)
+    image.flat[int(where * image.size)] = bad
+    clean, replaced = sanitize(image, "x")
+    assert replaced.total == 1 and clean.shape == shape
+    assert np.isfinite(clean).all() and np.abs(clean).max() <= MAX_ABS
