@@ -7,6 +7,10 @@ that frame's alone).
 
     .venv/bin/python benchmarks/bench_srd_vs_oidn.py [--model results/model/srd.onnx]
 
+Each SRd configuration runs alternately with OIDN on the same frame, and its ratio is
+the median of the pairs' ratios (:func:`paired_seconds`): this machine's speed drifts
+by ± 20 % between minutes, which moved the ratio of two separate medians by ± 0.15.
+
 Without ``--model`` an untrained model (random weights, same architecture) is
 exported to a temporary folder: the run time does not depend on the weights.
 """
@@ -39,6 +43,28 @@ def synthetic_frame(h: int, w: int, seed: int = 0) -> dict[str, np.ndarray]:
         "normal": normal.astype(np.float32),
         "depth": (1.0 + 3.0 * yy[..., None]).astype(np.float32),
     }
+
+
+def paired_seconds(reference, fn, runs: int) -> tuple[float, float, float]:
+    """Medians of ``reference``'s and ``fn``'s seconds and of their per-pair ratio
+    fn/reference, the two run alternately after one warm-up each. On a shared machine
+    whose speed drifts by tens of percent within a minute, the paired ratio is what
+    stays put: both sides of a pair ran at the same speed."""
+    reference()
+    fn()
+    pairs = []
+    for _ in range(runs):
+        seconds = []
+        for f in (reference, fn):
+            start = time.perf_counter()
+            f()
+            seconds.append(time.perf_counter() - start)
+        pairs.append(seconds)
+    return (
+        statistics.median(a for a, _ in pairs),
+        statistics.median(b for _, b in pairs),
+        statistics.median(b / a for a, b in pairs),
+    )
 
 
 def median_seconds(fn, runs: int) -> float:
@@ -146,7 +172,10 @@ def main() -> None:
     nchwc, convs = nchwc_share(model, Path(tmp.name))
     print(f"convolutions in onnxruntime's NCHWc layout: {nchwc} of {convs}")
 
-    oidn = median_seconds(lambda: pyoidn.denoise(frame["color"], hdr=True), args.runs)
+    def denoise_with_oidn():
+        return pyoidn.denoise(frame["color"], hdr=True)
+
+    oidn = median_seconds(denoise_with_oidn, args.runs)
     print(
         f"OIDN (pyoidn, color only, hdr, quality=high, {args.oidn_threads} threads): {oidn / mp:.3f} s/MP"
     )
@@ -186,20 +215,22 @@ def main() -> None:
         for level in ("disable", "basic", "all"):
             for tile in (args.tile, whole):
                 srd = load_srd(model, threads=threads, optimization=level)
-                s = median_seconds(
+                o, s, ratio = paired_seconds(
+                    denoise_with_oidn,
                     lambda srd=srd, tile=tile: srd.denoise(frame, tile=tile, overlap=args.overlap),
                     args.runs,
                 )
-                rows.append((threads, level, tile, s))
+                rows.append((threads, level, tile, s, ratio))
                 tile_name = "whole frame" if tile == whole else f"tile {tile}/{args.overlap}"
                 print(
                     f"SRd onnxruntime threads={threads} opt={level:<7} {tile_name:<14}: "
-                    f"{s / mp:.3f} s/MP  (SRd/OIDN = {s / oidn:.2f})"
+                    f"{s / mp:.3f} s/MP, OIDN beside it {o / mp:.3f}  (SRd/OIDN = {ratio:.2f}, "
+                    "median of paired runs)"
                 )
-    best = min(rows, key=lambda r: r[3])
+    best = min(rows, key=lambda r: r[4])
     print(
         f"best SRd: threads={best[0]} opt={best[1]} tile={best[2]}: {best[3] / mp:.3f} s/MP, "
-        f"SRd/OIDN ratio {best[3] / oidn:.2f}"
+        f"SRd/OIDN ratio {best[4]:.2f}"
     )
 
     if not args.skip_4k:
