@@ -13,6 +13,12 @@ denoiser, non-finite values and fireflies are handled (:mod:`specdenoise.sanitiz
 Every problem is one error line naming the file or option; nothing is written unless
 everything succeeded; the output keeps the input's windows and standard attributes.
 Hostile cases and what each gives: ``docs/robustness.md``.
+
+Several frames in one process (an animation, a scene's views): ``--color`` and ``--out``
+take one path per frame, and ``--aux``, ``--oidn``, ``--preview``, ``--timing`` one per
+frame or none. Imports, the model and its compiled kernel are then loaded once, not per
+frame. Every path is checked before the first frame is denoised; a frame that fails
+later stops the command, and the frames before it keep their (complete) outputs.
 """
 
 from __future__ import annotations
@@ -185,16 +191,19 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--color",
         required=True,
+        nargs="+",
         metavar="EXR",
-        help="noisy render with channels R,G,B (linear HDR)",
+        help="noisy render with channels R,G,B (linear HDR); several: one frame each",
     )
     p.add_argument(
         "--aux",
+        nargs="+",
         metavar="EXR",
         help="aux features (albedo.R/G/B, N.X/Y/Z, Z) if they are not in --color's file",
     )
     p.add_argument(
         "--oidn",
+        nargs="+",
         metavar="EXR",
         help="OIDN's output of --color (R,G,B), if already computed: used instead of running OIDN",
     )
@@ -209,9 +218,18 @@ def add_parser(sub) -> None:
         default="final",
         help="final: Y from OIDN + U,V from SRd (default); srd or oidn alone",
     )
-    p.add_argument("--out", required=True, metavar="EXR", help="output EXR (R,G,B, linear)")
     p.add_argument(
-        "--preview", metavar="PNG", help="also write a tonemapped sRGB PNG of the output"
+        "--out",
+        required=True,
+        nargs="+",
+        metavar="EXR",
+        help="output EXR (R,G,B, linear); one per --color input",
+    )
+    p.add_argument(
+        "--preview",
+        nargs="+",
+        metavar="PNG",
+        help="also write a tonemapped sRGB PNG of the output",
     )
     p.add_argument(
         "--exposure",
@@ -268,7 +286,7 @@ def add_parser(sub) -> None:
         default=DEFAULT_OVERLAP,
         help=f"overlap of SRd tiles in pixels (default {DEFAULT_OVERLAP})",
     )
-    add_timing_option(p)
+    add_timing_option(p, per_frame=True)
     p.set_defaults(func=run)
 
 
@@ -301,15 +319,51 @@ def exposure_option(text: str) -> str | float:
     return value
 
 
+# The command's per-frame paths: --color and --out name the frames, the others are given
+# for every frame or for none.
+FRAME_PATHS = ("color", "aux", "oidn", "out", "preview", "timing")
+
+
+def frames_of(args: argparse.Namespace) -> list[dict[str, str | None]]:
+    """One dict of paths per frame (option name without dashes → path or None)."""
+    count = len(args.color)
+    for option in FRAME_PATHS[1:]:
+        paths = getattr(args, option)
+        if paths is not None and len(paths) != count:
+            rule = "one per input" if option == "out" else "one per input, or none"
+            raise SpecdenoiseError(
+                f"--{option}: {len(paths)} path(s) for {count} --color input(s); give {rule}"
+            )
+    return [
+        {option: (getattr(args, option) or [None] * count)[i] for option in FRAME_PATHS}
+        for i in range(count)
+    ]
+
+
+def check_paths(frames: list[dict], model: str | None) -> None:
+    """Before any frame: no output destroys an input or another output, and every input
+    file exists (a batch then does not stop at a typo after hours of frames)."""
+
+    def label(option: str, i: int) -> str:
+        return f"--{option}" if len(frames) == 1 else f"--{option} #{i + 1}"
+
+    outputs, inputs = {}, {"--model": model}
+    for i, frame in enumerate(frames):
+        outputs |= {label(o, i): frame[o] for o in ("out", "preview", "timing")}
+        inputs |= {label(o, i): frame[o] for o in ("color", "aux", "oidn")}
+    check_output_paths(outputs, inputs)
+    for option, path in inputs.items():
+        if path and option != "--model" and not Path(path).is_file():
+            raise exr.ExrError(f"{path}: no such file")
+
+
 def run(args: argparse.Namespace) -> None:
     if 2 * args.overlap > args.tile:
         raise SpecdenoiseError(
             f"--overlap {args.overlap}: must be at most half of --tile {args.tile}"
         )
-    check_output_paths(
-        {"--out": args.out, "--preview": args.preview},
-        {"--color": args.color, "--aux": args.aux, "--oidn": args.oidn, "--model": args.model},
-    )
+    frames = frames_of(args)
+    check_paths(frames, args.model)
     features = ("color",) + (OIDN_AUX if args.oidn_aux and args.method != "srd" else ())
     model = None
     if args.method in ("srd", "final"):
@@ -334,14 +388,28 @@ def run(args: argparse.Namespace) -> None:
             )
     set_threads(args.threads)
     exr.set_threads(args.threads)
-    inputs = read_inputs(args.color, args.aux, features)
+    for frame in frames:
+        denoise_frame(args, frame, model, features)
+    peak = peak_resident_mb()
+    if args.max_memory_mb and peak > args.max_memory_mb:
+        log.warning(
+            "%s: peak memory %.0f MB went above --max-memory-mb %d",
+            frames[-1]["color"],
+            peak,
+            args.max_memory_mb,
+        )
+
+
+def denoise_frame(args: argparse.Namespace, frame: dict, model, features) -> None:
+    """One frame of :func:`run`: read, denoise, write its outputs."""
+    inputs = read_inputs(frame["color"], frame["aux"], features)
     exposure = args.exposure
     if exposure == "auto":
         exposure = autoexposure(inputs["color"])
     oidn = None
-    if args.oidn:
-        oidn = exr.read_rgb(args.oidn)
-        require_same_size({args.color: inputs["color"], args.oidn: oidn})
+    if frame["oidn"]:
+        oidn = exr.read_rgb(frame["oidn"])
+        require_same_size({frame["color"]: inputs["color"], frame["oidn"]: oidn})
     out, seconds = denoise_image(
         inputs,
         args.method,
@@ -350,27 +418,19 @@ def run(args: argparse.Namespace) -> None:
         exposure,
         args.quality,
         args.oidn_aux,
-        source=args.color,
+        source=frame["color"],
         tiling={"tile": args.tile, "overlap": args.overlap},
         oidn=oidn,
         keep_fireflies=args.keep_fireflies,
         max_memory_mb=args.max_memory_mb,
     )
-    meta = {"method": args.method, "source": Path(args.color).name}
+    meta = {"method": args.method, "source": Path(frame["color"]).name}
     if "oidn_seconds" in seconds:
         meta["oidn_quality"] = args.quality
     if args.method == "final":
         meta["compose_domain"] = args.domain
-    attributes = exr.read_carried_attributes(args.color)
-    write_outputs(args.out, out, meta, args.preview, exposure, attributes)
+    attributes = exr.read_carried_attributes(frame["color"])
+    write_outputs(frame["out"], out, meta, frame["preview"], exposure, attributes)
     compute = sum(seconds.values())
-    write_timing(args.timing, f"denoise_{args.method}", compute, **seconds)
-    peak = peak_resident_mb()
-    if args.max_memory_mb and peak > args.max_memory_mb:
-        log.warning(
-            "%s: peak memory %.0f MB went above --max-memory-mb %d",
-            args.color,
-            peak,
-            args.max_memory_mb,
-        )
-    log.info("%s: %s in %.3f s -> %s", args.color, args.method, compute, args.out)
+    write_timing(frame["timing"], f"denoise_{args.method}", compute, **seconds)
+    log.info("%s: %s in %.3f s -> %s", frame["color"], args.method, compute, frame["out"])

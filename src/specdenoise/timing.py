@@ -50,9 +50,13 @@ def read_compute_seconds(path: str) -> float:
     return float(seconds)
 
 
-def add_timing_option(parser) -> None:
+def add_timing_option(parser, per_frame: bool = False) -> None:
+    """``per_frame``: one JSON per input frame (a list, as the command's other per-frame
+    paths)."""
     parser.add_argument(
         "--timing",
         metavar="JSON",
-        help="write the job's per-frame compute seconds here (specdenoise.timing)",
+        nargs="+" if per_frame else None,
+        help="write the job's per-frame compute seconds here (specdenoise.timing)"
+        + ("; one file per --color input" if per_frame else ""),
     )

@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import OpenEXR
@@ -134,6 +135,50 @@ def test_srd_method_matches_the_model_and_reads_aux_from_a_second_file(tmp_path,
     argv += ["--oidn", str(tmp_path / "o.exr")]
     assert main([*argv, "--model", str(untrained_srd), "--method", "srd", "--out", str(again)]) == 0
     np.testing.assert_allclose(exr.read_rgb(again), expected, rtol=1e-6, atol=1e-7)
+
+
+def test_frames_in_one_process_are_the_bytes_of_one_process_each(tmp_path, untrained_srd):
+    """Several --color inputs (an animation's frames, of two sizes, aux in their own
+    files): each output, preview and timing as if its frame had been denoised alone."""
+    frames = []
+    for i, (h, w) in enumerate([(H, W), (17, 23), (H, W)]):
+        _, color, aux = scene_channels(h, w, seed=i)
+        write_by_hand(tmp_path / f"c{i}.exr", color)
+        write_by_hand(tmp_path / f"a{i}.exr", aux)
+        frames.append(i)
+    common = ["denoise", "--model", str(untrained_srd), "--method", "final", "--threads", "1"]
+
+    def paths(kind, i, suffix=".exr"):
+        return str(tmp_path / f"{kind}{i}{suffix}")
+
+    batch = [*common, "--color", *(paths("c", i) for i in frames)]
+    batch += ["--aux", *(paths("a", i) for i in frames), "--out", *(paths("b", i) for i in frames)]
+    batch += ["--preview", *(paths("b", i, ".png") for i in frames)]
+    batch += ["--timing", *(paths("b", i, ".json") for i in frames)]
+    assert main(batch) == 0
+    for i in frames:
+        alone = [*common, "--color", paths("c", i), "--aux", paths("a", i), "--out", paths("s", i)]
+        assert main([*alone, "--preview", paths("s", i, ".png")]) == 0
+        for suffix in (".exr", ".png"):
+            assert (
+                Path(paths("b", i, suffix)).read_bytes() == Path(paths("s", i, suffix)).read_bytes()
+            )
+        timing = json.loads(Path(paths("b", i, ".json")).read_text())
+        assert timing["stage"] == "denoise_final" and timing["compute_seconds"] > 0
+
+
+def test_a_frame_that_fails_stops_the_command_after_complete_outputs(tmp_path, capsys):
+    """A second frame that exists but is no EXR: one error line naming it; the first
+    frame's output is complete, the second has none, no temporary file is left."""
+    _, color, aux = scene_channels()
+    write_by_hand(tmp_path / "c0.exr", {**color, **aux})
+    (tmp_path / "c1.exr").write_bytes(b"not an EXR")
+    argv = ["denoise", "--method", "oidn", "--threads", "1"]
+    argv += ["--color", str(tmp_path / "c0.exr"), str(tmp_path / "c1.exr")]
+    line = run_failing([*argv, "--out", str(tmp_path / "o0.exr"), str(tmp_path / "o1.exr")], capsys)
+    assert "c1.exr: not a readable EXR file" in line
+    assert np.isfinite(exr.read_rgb(tmp_path / "o0.exr")).all()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c0.exr", "c1.exr", "o0.exr"]
 
 
 def test_feature_the_model_needs_is_missing(tmp_path, capsys, untrained_srd):

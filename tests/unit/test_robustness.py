@@ -839,6 +839,52 @@ CASES = [
         2,
         "the following arguments are required: --out",
     ),
+    # Several frames in one command: every path is checked before the first frame.
+    Case(
+        "frames-out-count",
+        "frames",
+        "two --color inputs, one --out",
+        lambda d, m: (
+            full(d),
+            full(d, "c2.exr"),
+            ["--method", "oidn", "--color", "c.exr", "c2.exr", "--out", "out.exr"],
+        )[-1],
+        2,
+        "--out: 1 path(s) for 2 --color input(s); give one per input",
+    ),
+    Case(
+        "frames-aux-count",
+        "frames",
+        "two frames, one --aux",
+        lambda d, m: (
+            full(d),
+            full(d, "c2.exr"),
+            full(d, "a.exr"),
+            ["--color", "c.exr", "c2.exr", "--aux", "a.exr", "--out", "o1.exr", "o2.exr"],
+        )[-1],
+        2,
+        "--aux: 1 path(s) for 2 --color input(s); give one per input, or none",
+    ),
+    Case(
+        "frames-out-twice",
+        "frames",
+        "two frames, the same --out",
+        lambda d, m: (
+            full(d),
+            full(d, "c2.exr"),
+            ["--method", "oidn", "--color", "c.exr", "c2.exr", "--out", "o.exr", "o.exr"],
+        )[-1],
+        2,
+        "--out #2 o.exr: is also --out #1",
+    ),
+    Case(
+        "frames-missing",
+        "frames",
+        "the second frame's file is missing",
+        lambda d, m: (full(d), ["--color", "c.exr", "nope.exr", "--out", "o1.exr", "o2.exr"])[-1],
+        2,
+        "nope.exr: no such file",
+    ),
 ]
 
 # Rows of docs/robustness.md whose test is not a CLI case above: id -> test.
