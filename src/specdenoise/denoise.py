@@ -15,8 +15,8 @@ everything succeeded; the output keeps the input's windows and standard attribut
 Hostile cases and what each gives: ``docs/robustness.md``.
 
 Several frames in one process (an animation, a scene's views): ``--color`` and ``--out``
-take one path per frame, and ``--aux``, ``--oidn``, ``--preview``, ``--timing`` one per
-frame or none. Imports, the model and its compiled kernel are then loaded once, not per
+take one path per frame (or ``--out-dir``: each output named as its input), and
+``--aux``, ``--oidn``, ``--preview``, ``--timing`` one per frame or none. Imports, the model and its compiled kernel are then loaded once, not per
 frame. Every path is checked before the first frame is denoised; a frame that fails
 later stops the command, and the frames before it keep their (complete) outputs.
 """
@@ -218,12 +218,17 @@ def add_parser(sub) -> None:
         default="final",
         help="final: Y from OIDN + U,V from SRd (default); srd or oidn alone",
     )
-    p.add_argument(
+    outputs = p.add_mutually_exclusive_group(required=True)
+    outputs.add_argument(
         "--out",
-        required=True,
         nargs="+",
         metavar="EXR",
         help="output EXR (R,G,B, linear); one per --color input",
+    )
+    outputs.add_argument(
+        "--out-dir",
+        metavar="DIR",
+        help="instead of --out: each output into this existing folder, named as its input",
     )
     p.add_argument(
         "--preview",
@@ -327,6 +332,10 @@ FRAME_PATHS = ("color", "aux", "oidn", "out", "preview", "timing")
 def frames_of(args: argparse.Namespace) -> list[dict[str, str | None]]:
     """One dict of paths per frame (option name without dashes → path or None)."""
     count = len(args.color)
+    if args.out_dir is not None:
+        if not Path(args.out_dir).is_dir():
+            raise SpecdenoiseError(f"--out-dir {args.out_dir}: no such directory")
+        args.out = [str(Path(args.out_dir) / Path(color).name) for color in args.color]
     for option in FRAME_PATHS[1:]:
         paths = getattr(args, option)
         if paths is not None and len(paths) != count:

@@ -167,6 +167,24 @@ def test_frames_in_one_process_are_the_bytes_of_one_process_each(tmp_path, untra
         assert timing["stage"] == "denoise_final" and timing["compute_seconds"] > 0
 
 
+def test_out_dir_names_each_output_as_its_input(tmp_path):
+    """``--out-dir``: the outputs of frames from two folders, named as their inputs, are
+    the bytes that ``--out`` with those paths gives."""
+    for i, folder in enumerate(("shot1", "shot2")):
+        (tmp_path / folder).mkdir()
+        write_by_hand(tmp_path / folder / f"f{i}.exr", scene_channels(seed=i)[1])
+    (tmp_path / "out").mkdir()
+    colors = [str(tmp_path / "shot1" / "f0.exr"), str(tmp_path / "shot2" / "f1.exr")]
+    common = ["denoise", "--method", "oidn", "--threads", "1", "--color", *colors]
+    assert main([*common, "--out-dir", str(tmp_path / "out")]) == 0
+    assert main([*common, "--out", str(tmp_path / "a0.exr"), str(tmp_path / "a1.exr")]) == 0
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["f0.exr", "f1.exr"]
+    for i in range(2):
+        assert (tmp_path / "out" / f"f{i}.exr").read_bytes() == (
+            tmp_path / f"a{i}.exr"
+        ).read_bytes()
+
+
 def test_a_frame_that_fails_stops_the_command_after_complete_outputs(tmp_path, capsys):
     """A second frame that exists but is no EXR: one error line naming it; the first
     frame's output is complete, the second has none, no temporary file is left."""

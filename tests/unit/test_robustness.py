@@ -837,7 +837,7 @@ CASES = [
         "no --out",
         lambda d, m: (full(d), ["--method", "oidn", "--color", "c.exr"])[-1],
         2,
-        "the following arguments are required: --out",
+        "one of the arguments --out --out-dir is required",
     ),
     # Several frames in one command: every path is checked before the first frame.
     Case(
@@ -876,6 +876,30 @@ CASES = [
         )[-1],
         2,
         "--out #2 o.exr: is also --out #1",
+    ),
+    Case(
+        "frames-out-dir-missing",
+        "frames",
+        "--out-dir names no folder",
+        lambda d, m: (full(d), ["--method", "oidn", "--color", "c.exr", "--out-dir", "nodir"])[-1],
+        2,
+        "--out-dir nodir: no such directory",
+    ),
+    Case(
+        "frames-out-dir-input",
+        "frames",
+        "--out-dir is the inputs' folder",
+        lambda d, m: (full(d), ["--method", "oidn", "--color", "c.exr", "--out-dir", "."])[-1],
+        2,
+        "is the --color input; refusing to overwrite an input",
+    ),
+    Case(
+        "frames-out-and-out-dir",
+        "frames",
+        "--out and --out-dir together",
+        lambda d, m: (full(d), oidn("c.exr", "o.exr", "--out-dir", "."))[-1],
+        2,
+        "argument --out-dir: not allowed with argument --out",
     ),
     Case(
         "frames-missing",
