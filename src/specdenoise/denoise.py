@@ -16,9 +16,10 @@ Hostile cases and what each gives: ``docs/robustness.md``.
 
 Several frames in one process (an animation, a scene's views): ``--color`` and ``--out``
 take one path per frame (or ``--out-dir``: each output named as its input), and
-``--aux``, ``--oidn``, ``--preview``, ``--timing`` one per frame or none. Imports, the model and its compiled kernel are then loaded once, not per
-frame. Every path is checked before the first frame is denoised; a frame that fails
-later stops the command, and the frames before it keep their (complete) outputs.
+``--aux``, ``--oidn``, ``--preview``, ``--timing`` one per frame or none. Imports, the
+model and its compiled kernel are then loaded once, not per frame. Every path is checked
+before the first frame is denoised; a frame that fails later stops the command, and the
+frames before it keep their (complete) outputs.
 """
 
 from __future__ import annotations
@@ -332,19 +333,19 @@ FRAME_PATHS = ("color", "aux", "oidn", "out", "preview", "timing")
 def frames_of(args: argparse.Namespace) -> list[dict[str, str | None]]:
     """One dict of paths per frame (option name without dashes → path or None)."""
     count = len(args.color)
+    given = {option: getattr(args, option) for option in FRAME_PATHS}
     if args.out_dir is not None:
         if not Path(args.out_dir).is_dir():
             raise SpecdenoiseError(f"--out-dir {args.out_dir}: no such directory")
-        args.out = [str(Path(args.out_dir) / Path(color).name) for color in args.color]
-    for option in FRAME_PATHS[1:]:
-        paths = getattr(args, option)
+        given["out"] = [str(Path(args.out_dir) / Path(color).name) for color in args.color]
+    for option, paths in given.items():
         if paths is not None and len(paths) != count:
             rule = "one per input" if option == "out" else "one per input, or none"
             raise SpecdenoiseError(
                 f"--{option}: {len(paths)} path(s) for {count} --color input(s); give {rule}"
             )
     return [
-        {option: (getattr(args, option) or [None] * count)[i] for option in FRAME_PATHS}
+        {option: (paths or [None] * count)[i] for option, paths in given.items()}
         for i in range(count)
     ]
 

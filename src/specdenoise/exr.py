@@ -44,6 +44,7 @@ def set_threads(threads: int) -> None:
     serially, 0.12–0.14 s on 2 threads. Files are byte-identical for any count."""
     OpenEXR.set_global_thread_count(threads if threads > 0 else os.cpu_count() or 1)
 
+
 # Standard OpenEXR attributes that describe where the image sits (windows), the camera
 # and the colorimetry: they hold for a denoised version of the image too, so
 # ``specdenoise denoise`` keeps them. Structure (channels, compression, tiles) does not.
