@@ -2,6 +2,7 @@
 channels: [conda-forge, nodefaults]
 dependencies:
   - python=3.11
+  - c-compiler  # builds specdenoise's C kernel (-e ..)
   - pip
   - pip:
       - mitsuba==3.9.1

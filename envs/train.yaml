@@ -2,6 +2,7 @@
 channels: [conda-forge, nodefaults]
 dependencies:
   - python=3.11
+  - c-compiler  # builds specdenoise's C kernel (-e ..)
   - pip
   - pip:
       - --extra-index-url https://download.pytorch.org/whl/cpu
@@ -9,8 +10,6 @@ dependencies:
       - pytorch-msssim==1.0.0
       - onnx==1.23.2
       - onnxruntime==1.32.0
-      - numba==0.68.1
-      - llvmlite==0.50.0
       - numpy==2.4.6
       - OpenEXR==3.5.3
       - matplotlib==3.11.2

@@ -20,6 +20,21 @@ if ! have_llvm; then
   fi
 fi
 
+# A C compiler and Python's headers build the chroma transfer's kernel (setup.py).
+if ! command -v cc >/dev/null; then
+  if command -v apt-get >/dev/null && [ "$(id -u)" = 0 ]; then
+    echo "setup: installing Debian's gcc (it builds the chroma transfer's C kernel)"
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq gcc libc6-dev >/dev/null
+  else
+    echo "setup: ERROR: no C compiler (cc) and cannot apt-get; install gcc" >&2
+    exit 1
+  fi
+fi
+if ! "$PYTHON" -c 'import os, sys, sysconfig; sys.exit(not os.path.exists(os.path.join(sysconfig.get_paths()["include"], "Python.h")))'; then
+  echo "setup: ERROR: $PYTHON has no C headers (Python.h); on Debian: apt-get install python3-dev" >&2
+  exit 1
+fi
+
 stamp=.venv/.requirements.sha
 want=$(cat requirements.txt pyproject.toml | sha256sum | cut -d' ' -f1)
 if [ ! -x .venv/bin/python ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
@@ -30,6 +45,9 @@ if [ ! -x .venv/bin/python ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; th
   .venv/bin/pip install -q --no-deps -e .
   echo "$want" > "$stamp"
 fi
-# Compile the chroma transfer's kernel once (numba caches it beside the source), so the
-# workflow's first parallel jobs do not each compile it.
-.venv/bin/python -c "import specdenoise.chroma_transfer as t; t.warm_up()"
+# The editable install builds the C kernel beside its source; rebuild it when that changed.
+kernel=src/specdenoise/_transfer.c
+built=$(ls src/specdenoise/_transfer.*.so 2>/dev/null | head -1)
+if [ -z "$built" ] || [ "$kernel" -nt "$built" ] || [ setup.py -nt "$built" ]; then
+  .venv/bin/pip install -q --no-deps -e .
+fi

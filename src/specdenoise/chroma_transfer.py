@@ -26,22 +26,19 @@ a specular lobe); pixels without albedo (delta surfaces, background) keep the ra
 The noisy color's negative channels (out-of-gamut spectral samples) are summed as they
 are: the mean of signed samples is unbiased, while clamping each pixel first biased
 every window's chroma (``negatives="clamp"`` keeps that for models trained with it).
-The 225-tap window is one compiled numba kernel, cached beside this file, that weighs
-each pair of pixels once (the weight is symmetric) and adds it to both (docs/decisions.md,
-"Chroma transfer: a compiled kernel" and "each pair of pixels weighed once").
+The 225-tap window is compiled C (``_transfer.c``, built at install): eight pixels of a
+row at a time in vector registers, each gathering its window's taps (docs/decisions.md,
+"Chroma transfer kernel in C").
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
-import sys
+from concurrent.futures import ThreadPoolExecutor
 
-import llvmlite.ir
-import numba
-import numba.extending
 import numpy as np
 
+from specdenoise import _transfer
 from specdenoise.color import RGB_TO_YUV, over_channels
 from specdenoise.features import TRANSFER_ALBEDO, TRANSFER_NEGATIVES
 
@@ -81,6 +78,11 @@ MIN_DEMODULATION_ALBEDO = 0.02
 # raw value a 0 channel would stay 0 at the edge of such a surface (unseen rooms lost
 # 1.7 dB of the transfer's chroma by it; docs/decisions.md).
 DEMODULATION_FLOOR = 0.25
+# Output rows per thread at least: below it a thread's start costs more than its rows.
+MIN_THREAD_ROWS = 8
+# The compiled kernel's vector lanes (_transfer.c): a plane row holds LANES − 1 floats
+# beyond its right padding, so that a row's last vector reads inside its plane.
+LANES = 8
 
 
 def chroma_transfer(
@@ -100,30 +102,6 @@ def chroma_transfer(
     Scale-equivariant: k·noisy with k·oidn gives k·out (the range term compares
     log colors, which a scale shifts alike; the offset is relative to the image)."""
     return ChromaTransfer(noisy, oidn, albedo, normal, **settings).rows(0, noisy.shape[0], threads)
-
-
-def warm_up() -> None:
-    """Compile (or load from numba's cache) the kernel, on a 2×2 frame."""
-    ones = np.ones((2, 2, 3), np.float32)
-    with _without_scipy_linalg():
-        chroma_transfer(ones, ones, ones, ones)
-
-
-@contextlib.contextmanager
-def _without_scipy_linalg():
-    """Numba's first compile or cache load imports ``numba.np.arraymath``, which
-    imports ``scipy.linalg`` only to find out whether np.linalg can be compiled (0.16 s
-    of a 0.8-s small-image ``specdenoise denoise``); no kernel here uses it. Inside, the
-    import fails fast (numba then leaves np.linalg out); afterwards it works again."""
-    if "scipy.linalg" in sys.modules:
-        yield
-        return
-    sys.modules["scipy.linalg"] = None  # the import system's "not importable" mark
-    try:
-        yield
-    finally:
-        if sys.modules.get("scipy.linalg", 0) is None:
-            del sys.modules["scipy.linalg"]
 
 
 class ChromaTransfer:
@@ -192,286 +170,60 @@ class ChromaTransfer:
 
     def rows(self, top: int, bottom: int, threads: int = 1) -> np.ndarray:
         """Rows top … bottom−1 of the transfer, (bottom−top)×W×3 float32, rows split
-        among ``threads`` (numba's; each row is one thread's, in one fixed order)."""
-        h = self.noisy.shape[0]
-        lo, hi = max(0, top - self.radius), min(h, bottom + self.radius)
+        among ``threads`` (each row is one thread's, its bits the same in any split)."""
+        h, w = self.noisy.shape[:2]
+        radius, band_rows = self.radius, bottom - top
+        # The band's planes, channel-first and zero-padded by the radius on every side,
+        # as _transfer.c reads them: row j of a plane is the image's row top − radius + j.
+        stride, plane_rows = w + 2 * radius + LANES - 1, band_rows + 2 * radius
+        lo, hi = max(0, top - radius), min(h, bottom + radius)
 
-        def planes(*arrays):
-            # Channel-first planes of the band and its halo: every tap of the kernel is
-            # then a pass over contiguous rows.
-            bands = [np.asarray(x[lo:hi], np.float32) for x in arrays]
-            out = np.empty((sum(b.shape[2] for b in bands), hi - lo, bands[0].shape[1]), np.float32)
+        def planes(*sources):
+            """(array, scale, absolute) → the planes of their channels, in order."""
+            arrays = [np.ascontiguousarray(a[lo:hi], np.float32) for a, _, _ in sources]
+            channels = [1 if a.ndim == 2 else a.shape[2] for a in arrays]
+            out = np.zeros((sum(channels), plane_rows, stride), np.float32)
             first = 0
-            for band in bands:
-                _channel_first(np.ascontiguousarray(band), out[first : first + band.shape[2]])
-                first += band.shape[2]
+            for array, count, (_, scale, absolute) in zip(arrays, channels, sources):
+                _transfer.pad(
+                    array, out[first : first + count], hi - lo, w, count, stride, plane_rows,
+                    lo - (top - radius), radius, scale, absolute,
+                )  # fmt: skip
+                first += count
             return out
 
-        out = np.empty((bottom - top, self.noisy.shape[1], 3), np.float32)
-        aux = planes(self.albedo, self.normal)
-        aux *= self.aux_scale
-        threads = max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
-        numba.set_num_threads(threads)
-        blocks = max(1, min(threads, (bottom - top) // MIN_BLOCK_ROWS))
+        aux_scale = float(self.aux_scale)
+        guides = planes(
+            (self.log_guide, 1.0, False),
+            (self.albedo, aux_scale, False),
+            (self.normal, aux_scale, False),
+        )
+        values = [(self.noisy, 1.0, False), (self.luma, 1.0, False), (self.luma, 1.0, True)]
         if self.demodulate:
-            demodulation = planes(self.demodulation_albedo)
+            values.append((self.demodulation_albedo, 1.0, False))
             albedo_luma = np.ascontiguousarray(self.albedo_luma[top:bottom])
         else:
-            demodulation = np.zeros((3, 0, 0), np.float32)
-            albedo_luma = np.zeros((0, 0), np.float32)
-        _transfer_kernel(
-            planes(self.noisy),
-            np.ascontiguousarray(self.luma[lo:hi]),
-            planes(self.log_guide),
-            aux,
-            np.maximum(self.oidn[top:bottom], 0.0).astype(np.float32),
-            np.ascontiguousarray(self.guide_luma[top:bottom]),
-            top - lo,
-            self.spatial_exponent,
-            blocks,
-            self.demodulate,
-            demodulation,
-            albedo_luma,
-            out,
-        )
+            albedo_luma = np.zeros(0, np.float32)
+        values = planes(*values)
+        oidn = np.maximum(self.oidn[top:bottom], 0.0).astype(np.float32)
+        guide_luma = np.ascontiguousarray(self.guide_luma[top:bottom])
+        out = np.empty((band_rows, w, 3), np.float32)
+
+        def rows_of(first: int, last: int) -> None:
+            _transfer.rows(
+                guides, values, self.spatial_exponent, oidn, guide_luma, albedo_luma, out,
+                radius, w, stride, band_rows, first, last,
+                tuple(float(c) for c in LUMA_WEIGHTS), MIN_NET_LUMA, MIN_DEMODULATION_ALBEDO,
+            )  # fmt: skip
+
+        chunks = max(1, min(int(threads), band_rows // MIN_THREAD_ROWS))
+        cuts = [band_rows * i // chunks for i in range(chunks + 1)]
+        if chunks == 1:
+            rows_of(0, band_rows)
+        else:  # the kernel releases the GIL
+            with ThreadPoolExecutor(chunks, "chroma-transfer") as pool:
+                list(pool.map(rows_of, cuts[:-1], cuts[1:]))
         return out
-
-
-@numba.njit(parallel=True, cache=True, nogil=True, boundscheck=False)
-def _channel_first(image, out):
-    """H×W×C ``image`` into C×H×W ``out``, rows in parallel (numpy's transposed copy is
-    one thread and cost half as much as the transfer itself)."""
-    for y in numba.prange(image.shape[0]):
-        for c in range(image.shape[2]):
-            for x in range(image.shape[1]):
-                out[c, y, x] = image[y, x, c]
-
-
-@numba.extending.intrinsic
-def _float32_from_bits(typingctx, bits):
-    """The float32 whose IEEE bits are the int32 ``bits`` (a bitcast: vectorizes)."""
-
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], llvmlite.ir.FloatType())
-
-    return numba.types.float32(numba.types.int32), codegen
-
-
-_LOG2E = np.float32(1.0 / np.log(2.0))
-_LN2 = np.float32(np.log(2.0))
-# exp(x) on |x| ≤ ln2 / 2: Taylor to x⁶, relative error < 2e-7 (float32's own ≈ 6e-8).
-_EXP_TAYLOR = tuple(np.float32(1.0 / math.factorial(k)) for k in range(7))
-
-
-@numba.njit(inline="always")
-def _exp_negative(z):
-    """exp(−z) for float32 z ≥ 0, as z·log2(e) = n + f: 2⁻ⁿ from the exponent bits, e^(−f·ln2)
-    from a polynomial. Unlike libm's expf it vectorizes, which makes the kernel ≈ 2× faster;
-    z is clamped at 87 (e⁻⁸⁷ ≈ 1.6e-38, float32's smallest normal)."""
-    t = min(z, np.float32(87.0)) * _LOG2E
-    n = np.int32(t + np.float32(0.5))
-    f = (t - np.float32(n)) * -_LN2
-    c0, c1, c2, c3, c4, c5, c6 = _EXP_TAYLOR
-    p = ((((((c6 * f + c5) * f + c4) * f + c3) * f + c2) * f + c1) * f) + c0
-    return p * _float32_from_bits((np.int32(127) - n) << np.int32(23))
-
-
-@numba.njit(inline="always")
-def _pair_weight(s, i, h0, h1, h2, b0, b1, b2, b3, b4, b5, v0, v1, v2, c0, c1, c2, c3, c4, c5):
-    """exp(−s − Σ (v − h)² − Σ (c − b)²) at index i of one pixel's 3 log-guide and 6 aux
-    slices (h, b) and its partner's (v, c). The nine channels are written out: a loop
-    over one 9-channel plane does not vectorize in numba (6× slower)."""
-    z = s
-    d = v0[i] - h0[i]
-    z += d * d
-    d = v1[i] - h1[i]
-    z += d * d
-    d = v2[i] - h2[i]
-    z += d * d
-    d = c0[i] - b0[i]
-    z += d * d
-    d = c1[i] - b1[i]
-    z += d * d
-    d = c2[i] - b2[i]
-    z += d * d
-    d = c3[i] - b3[i]
-    z += d * d
-    d = c4[i] - b4[i]
-    z += d * d
-    d = c5[i] - b5[i]
-    z += d * d
-    return _exp_negative(z)
-
-
-@numba.njit(inline="always")
-def _add_weighted(red, green, blue, luma_sum, absolute_sum, weight, r, g, b, luma):
-    """The transfer's sums over a row slice: Σ w·rgb, Σ w·Y, Σ w·|Y|."""
-    for i in range(len(weight)):
-        wt = weight[i]
-        red[i] += wt * r[i]
-        green[i] += wt * g[i]
-        blue[i] += wt * b[i]
-        luma_sum[i] += wt * luma[i]
-        absolute_sum[i] += wt * abs(luma[i])
-
-
-@numba.njit(inline="always")
-def _add_albedo(red, green, blue, weight, r, g, b):
-    """Demodulation's sums over a row slice: Σ w·albedo."""
-    for i in range(len(weight)):
-        wt = weight[i]
-        red[i] += wt * r[i]
-        green[i] += wt * g[i]
-        blue[i] += wt * b[i]
-
-
-# Rows per block of the symmetric kernel at least: a block recomputes the pairs that
-# reach into it from the rows above (radius·(radius+1)/2 row pairs), ≈ 2 % at 192 rows.
-MIN_BLOCK_ROWS = 32
-
-
-# "contract" lets LLVM fuse a·b + c into one multiply-add; nothing is reordered, so a
-# pixel's result still does not depend on its band or thread.
-@numba.njit(parallel=True, cache=True, nogil=True, boundscheck=False, fastmath={"contract"})
-def _transfer_kernel(
-    color, luma, log_guide, aux, guide, guide_luma, first, spatial, blocks, demodulate,
-    demodulation, albedo_luma, out,
-):  # fmt: skip
-    """Rows first … first+len(out)−1 of the band planes (channel-first, with their halo;
-    taps beyond them are beyond the image and count nothing) into ``out``, in ``blocks``
-    of rows (one thread each). The range planes (3 log-guide, 6 aux) come scaled so that
-    a tap's weight is exp(−spatial − Σ_c (plane_c(p) − plane_c(q))²).
-
-    That weight is symmetric in p and q, so each pair of pixels is weighed once: a
-    block walks its rows (and the ``radius`` rows above it) top to bottom, pairs each
-    row with itself and the ``radius`` rows below, and adds the pair's weight to both
-    pixels' sums where they lie in the block (≈ 0.6× the time of weighing every tap
-    of every pixel). Every pixel receives its taps in one fixed order (from the rows
-    above it, farthest first, then its own row and those below), whatever the blocks
-    and bands: the bits do not depend on them.
-
-    With ``demodulate`` the band planes ``demodulation`` (the albedo demodulated by) are
-    summed alike, Σw·a, and a pixel whose albedo luminance (``albedo_luma``, of the
-    output rows) exceeds MIN_DEMODULATION_ALBEDO gets a(p)·(Σw·rgb / Σw·a) (the light on
-    the window's surfaces, on its own albedo), scaled to OIDN's luminance."""
-    h, w = luma.shape
-    radius = spatial.shape[0] // 2
-    rows = out.shape[0]
-    block = -(-rows // blocks)
-    for b in numba.prange(blocks):
-        top, bottom = first + b * block, first + min(rows, (b + 1) * block)
-        if top >= bottom:
-            continue
-        numerator = np.zeros((3, bottom - top, w), np.float32)
-        denominator = np.zeros((bottom - top, w), np.float32)
-        absolute = np.zeros((bottom - top, w), np.float32)
-        albedo = np.zeros((3, bottom - top if demodulate else 0, w), np.float32)
-        weights = np.empty(w, np.float32)
-        ones = np.ones(w, np.float32)
-        for y in range(max(0, top - radius), bottom):
-            g0, g1, g2 = log_guide[0, y], log_guide[1, y], log_guide[2, y]
-            a0, a1, a2 = aux[0, y], aux[1, y], aux[2, y]
-            a3, a4, a5 = aux[3, y], aux[4, y], aux[5, y]
-            if demodulate:
-                d0, d1, d2 = demodulation[0, y], demodulation[1, y], demodulation[2, y]
-            own = y >= top
-            if own:  # the pixel's own tap, of weight exp(−0) = 1
-                k = y - top
-                _add_weighted(
-                    numerator[0, k], numerator[1, k], numerator[2, k], denominator[k],
-                    absolute[k], ones, color[0, y], color[1, y], color[2, y], luma[y],
-                )  # fmt: skip
-                if demodulate:
-                    _add_albedo(albedo[0, k], albedo[1, k], albedo[2, k], ones, d0, d1, d2)
-            for ty in range(radius + 1):
-                yy = y + ty
-                if yy >= h:
-                    break
-                other = top <= yy < bottom
-                if not (own or other):
-                    continue
-                t0, t1, t2 = log_guide[0, yy], log_guide[1, yy], log_guide[2, yy]
-                u0, u1, u2 = aux[0, yy], aux[1, yy], aux[2, yy]
-                u3, u4, u5 = aux[3, yy], aux[4, yy], aux[5, yy]
-                if demodulate:
-                    e0, e1, e2 = demodulation[0, yy], demodulation[1, yy], demodulation[2, yy]
-                # Row pairs (y, yy): every dx; a row with itself: dx > 0 (each pair once).
-                for dx in range(1 if ty == 0 else -radius, radius + 1):
-                    # Pixel x of row y and pixel x + dx of row yy, over slices that start
-                    # at 0 (numba's index wraparound then folds away and the loops vectorize).
-                    x0, x1 = max(0, -dx), min(w, w - dx)
-                    if x1 <= x0:
-                        continue
-                    here, there = slice(x0, x1), slice(x0 + dx, x1 + dx)
-                    s = spatial[ty + radius, dx + radius]
-                    h0, h1, h2 = g0[here], g1[here], g2[here]
-                    b0, b1, bb2 = a0[here], a1[here], a2[here]
-                    b3, b4, b5 = a3[here], a4[here], a5[here]
-                    v0, v1, v2 = t0[there], t1[there], t2[there]
-                    c0, c1, c2 = u0[there], u1[there], u2[there]
-                    c3, c4, c5 = u3[there], u4[there], u5[there]
-                    pair = weights[: x1 - x0]
-                    for i in range(x1 - x0):
-                        pair[i] = _pair_weight(
-                            s, i, h0, h1, h2, b0, b1, bb2, b3, b4, b5,
-                            v0, v1, v2, c0, c1, c2, c3, c4, c5,
-                        )  # fmt: skip
-                    if own:  # row y's pixels x, from row yy's pixels x + dx
-                        k = y - top
-                        _add_weighted(
-                            numerator[0, k, here], numerator[1, k, here], numerator[2, k, here],
-                            denominator[k, here], absolute[k, here], pair,
-                            color[0, yy, there], color[1, yy, there], color[2, yy, there],
-                            luma[yy, there],
-                        )  # fmt: skip
-                        if demodulate:
-                            _add_albedo(
-                                albedo[0, k, here], albedo[1, k, here], albedo[2, k, here],
-                                pair, e0[there], e1[there], e2[there],
-                            )  # fmt: skip
-                    if other:  # and the other way round
-                        k = yy - top
-                        _add_weighted(
-                            numerator[0, k, there], numerator[1, k, there], numerator[2, k, there],
-                            denominator[k, there], absolute[k, there], pair,
-                            color[0, y, here], color[1, y, here], color[2, y, here], luma[y, here],
-                        )  # fmt: skip
-                        if demodulate:
-                            _add_albedo(
-                                albedo[0, k, there], albedo[1, k, there], albedo[2, k, there],
-                                pair, d0[here], d1[here], d2[here],
-                            )  # fmt: skip
-        for k in range(bottom - top):
-            row = top - first + k
-            for x in range(w):
-                # Where the window holds no light, or so much negative light that the
-                # ratio is unreliable, keep OIDN's color.
-                if denominator[k, x] > MIN_NET_LUMA * absolute[k, x]:
-                    q = guide_luma[row, x] / denominator[k, x]
-                    for c in range(3):
-                        out[row, x, c] = numerator[c, k, x] * q
-                    if demodulate and albedo_luma[row, x] > MIN_DEMODULATION_ALBEDO:
-                        _demodulated(
-                            numerator[:, k, x], albedo[:, k, x], demodulation[:, top + k, x],
-                            guide_luma[row, x], out[row, x],
-                        )  # fmt: skip
-                else:
-                    for c in range(3):
-                        out[row, x, c] = guide[row, x, c]
-
-
-@numba.njit(inline="always")
-def _demodulated(numerator, albedo_sum, albedo, luma, out):
-    """One pixel's demodulated transfer into ``out``: m_c = a_c·Σw·rgb_c / Σw·a_c, scaled
-    to OIDN's luminance. Σw·a_c ≥ a_c > 0 (the pixel's own tap, the floor), so m_c is
-    bounded by |Σw·rgb_c|."""
-    m0 = albedo[0] * numerator[0] / albedo_sum[0]
-    m1 = albedo[1] * numerator[1] / albedo_sum[1]
-    m2 = albedo[2] * numerator[2] / albedo_sum[2]
-    norm = LUMA_WEIGHTS[0] * m0 + LUMA_WEIGHTS[1] * m1 + LUMA_WEIGHTS[2] * m2
-    if norm > 0:
-        q = luma / norm
-        out[0], out[1], out[2] = m0 * q, m1 * q, m2 * q
 
 
 class WideChromaTransfer:

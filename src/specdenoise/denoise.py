@@ -135,7 +135,6 @@ def denoise_image(
             max_memory_mb=oidn_memory_share(max_memory_mb, finite["color"]),
         )
     if method in ("srd", "final"):
-        model.wait_until_ready()  # set-up, not this frame's compute
         start = time.perf_counter()
         features = {f: oidn if f == "oidn" else finite[f] for f in source_features(model.features)}
         srd = model.denoise(features, **(tiling or {}))

@@ -29,7 +29,6 @@ from __future__ import annotations
 import json
 import math
 import os
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +38,6 @@ from onnxruntime.capi import onnxruntime_pybind11_state as ort_state
 from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE, DOWNSAMPLING
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
-    CANDIDATE_FEATURES,
     TRANSFER_ALBEDO,
     TRANSFER_NEGATIVES,
     NetworkInput,
@@ -207,12 +205,6 @@ def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> No
         fail(f"guide {guide!r}; expected null or an OIDN guide with a quality in {QUALITIES}")
 
 
-def _warm_up_transfer() -> None:
-    from specdenoise.chroma_transfer import warm_up
-
-    warm_up()
-
-
 class SRd:
     """A loaded SRd ONNX model (see the module docstring)."""
 
@@ -238,21 +230,6 @@ class SRd:
         self.transform, self.architecture = parsed["transform"], parsed["architecture"]
         self.input_name = session.get_inputs()[0].name
         self.expert_tiles = 0  # tiles of the last frame that ran the glass expert
-        self._transfer_ready = None
-        if any(f in CANDIDATE_FEATURES for f in self.features):
-            # Import numba and load the chroma transfer's compiled kernel (≈ 0.35 s) in
-            # the background, while the caller reads its input and runs OIDN (C code
-            # that releases the GIL); denoise() waits for it. Loading belongs to the
-            # model's set-up, not to the first frame's compute.
-            pool = ThreadPoolExecutor(1, "chroma-transfer-warm-up")
-            self._transfer_ready = pool.submit(_warm_up_transfer)
-            pool.shutdown(wait=False)  # its one thread ends with the task
-
-    def wait_until_ready(self) -> None:
-        """Wait for the set-up begun in the background (re-raising its error)."""
-        if self._transfer_ready is not None:
-            self._transfer_ready.result()
-            self._transfer_ready = None
 
     def run_network(self, x: np.ndarray, use_expert: bool = False) -> np.ndarray:
         """Transformed h×w×C input → transformed h×w×3 output (the glass expert's with
@@ -274,7 +251,6 @@ class SRd:
         tile: int = DEFAULT_TILE,
         overlap: int = DEFAULT_OVERLAP,
     ) -> np.ndarray:
-        self.wait_until_ready()
         frame = NetworkInput(inputs, self.features, self.transform, self.threads)
         mask = None
         if self.expert is not None:

@@ -207,14 +207,13 @@ def test_black_windows_keep_oidns_color_and_tiny_images_work():
 
 
 @pytest.mark.parametrize("albedo_mode", ALBEDO_MODES)
-@pytest.mark.parametrize("min_block_rows", [1, 4, 32])
-def test_bands_of_rows_in_threads_give_the_same_bits(monkeypatch, min_block_rows, albedo_mode):
-    """The symmetric kernel splits rows into blocks, one per thread, each pair of
-    pixels weighed by the block that holds one of them: blocks as small as one row
-    (fewer than the window's radius) still give every pixel the same sums."""
+@pytest.mark.parametrize("min_thread_rows", [1, 4, 8])
+def test_rows_in_threads_give_the_same_bits(monkeypatch, min_thread_rows, albedo_mode):
+    """Threads split the rows, down to one row each (fewer than the window's radius):
+    every pixel still gets the same sums, in the same order."""
     from specdenoise import chroma_transfer as module
 
-    monkeypatch.setattr(module, "MIN_BLOCK_ROWS", min_block_rows)
+    monkeypatch.setattr(module, "MIN_THREAD_ROWS", min_thread_rows)
     _, noisy, oidn, albedo, normal = flat_scene(71, 17, seed=2)
     noisy[::7, ::5] *= -0.5
     albedo[::3, ::4] *= 0.5  # a texture: demodulation's albedo sums vary
@@ -224,6 +223,29 @@ def test_bands_of_rows_in_threads_give_the_same_bits(monkeypatch, min_block_rows
             chroma_transfer(noisy, oidn, albedo, normal, threads=threads, albedo_mode=albedo_mode),
             one,
         )
+
+
+def test_the_compiled_kernel_refuses_buffers_smaller_than_its_sizes_say():
+    """_transfer.c reads and writes raw memory: it checks every buffer's length first."""
+    from specdenoise import _transfer
+
+    radius, width, rows, stride = 1, 4, 2, 4 + 2 + 7
+    plane = (rows + 2) * stride
+    guides, values = np.zeros(9 * plane, np.float32), np.zeros(5 * plane, np.float32)
+    spatial, image = np.zeros(9, np.float32), np.zeros(rows * width * 3, np.float32)
+    luma = np.zeros(rows * width, np.float32)
+    args = [guides, values, spatial, image, luma, luma, image.copy(), radius, width, stride, rows]
+    tail = [0, rows, (0.2, 0.7, 0.1), 0.25, 0.02]
+    _transfer.rows(*args, *tail)  # consistent: runs
+    for i, name in ((0, "guides"), (3, "oidn"), (6, "out")):
+        short = list(args)
+        short[i] = args[i][:-1]
+        with pytest.raises(ValueError, match=name):
+            _transfer.rows(*short, *tail)
+    with pytest.raises(ValueError, match="inconsistent"):
+        _transfer.rows(*args[:9], width + 2 * radius, rows, *tail)  # stride too small
+    with pytest.raises(ValueError, match="planes"):
+        _transfer.pad(image, guides[:10], rows, width, 3, stride, rows + 2, 1, 1, 1.0, False)
 
 
 def test_any_bands_of_rows_give_the_whole_frames_bits():
@@ -295,14 +317,3 @@ def test_the_wide_transfer_of_black_or_one_pixel_images_is_finite():
     np.testing.assert_array_equal(black, aux)
     one = WideChromaTransfer(*(np.ones((1, 1, 3), np.float32),) * 4).rows(0, 1)
     assert one.shape == (1, 1, 3) and np.isfinite(one).all()
-
-
-def test_warm_up_skips_numbas_scipy_probe_and_scipy_still_imports(fresh_python):
-    # A fresh process: in this one, other tests may have imported scipy.linalg already.
-    done = fresh_python(
-        "import sys; from specdenoise import chroma_transfer as ct; ct.warm_up(); "
-        "print('scipy.linalg' in sys.modules); import scipy.linalg; "
-        "print(scipy.linalg.det([[2.0, 0.0], [0.0, 3.0]]))"
-    )
-    assert done.returncode == 0, done.stderr[-2000:]
-    assert done.stdout.split() == ["False", "6.0"]

@@ -319,27 +319,6 @@ def test_tiles_fed_band_by_band_are_the_whole_frames_input():
     assert len(seen) == 4 * 6 and all(p.shape[-1] == whole.shape[-1] for p in seen)
 
 
-def test_the_background_warm_up_is_awaited_and_its_error_raised(untrained_srd, monkeypatch):
-    from specdenoise import infer
-
-    calls = []
-
-    def failing_warm_up():
-        calls.append("warm-up")
-        raise SpecdenoiseError("kernel cache unreadable")
-
-    monkeypatch.setattr(infer, "_warm_up_transfer", failing_warm_up)
-    model = load_srd(untrained_srd, threads=1)  # loads; the warm-up runs beside the caller
-    inputs = scene(8, 8)
-    inputs["oidn"] = inputs["color"]
-    for _ in range(2):  # a model whose set-up failed stays failed
-        with pytest.raises(SpecdenoiseError, match="kernel cache unreadable"):
-            model.denoise(inputs)
-    assert calls == ["warm-up"]
-    monkeypatch.undo()
-    assert np.isfinite(load_srd(untrained_srd, threads=1).denoise(inputs)).all()
-
-
 @pytest.fixture(scope="module")
 def expert_pair(tmp_path_factory):
     """(model with a glass expert, the model alone, the expert alone): three ONNX files
