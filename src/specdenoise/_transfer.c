@@ -1,17 +1,18 @@
 /* The chroma transfer's window sums, compiled ahead of time (specdenoise.chroma_transfer).
 
-   rows() gathers, for each output pixel p, the 225 taps q of its (2r+1)² window:
-   w = exp(−spatial(q−p) − Σ_c (guide_c(q) − guide_c(p))²) over 9 guide planes (3 log
-   colors, 6 aux, pre-scaled by Python), and sums w·value over the value planes (r, g, b,
-   Y, |Y|, and with demodulation the 3 albedo planes), then turns the sums into the
-   pixel's output. Eight pixels of a row are one vector: their 9 guides and up to 8 sums
-   stay in registers over all taps, so no sum is stored until the window is done.
+   rows() computes, for each output pixel p, sums over the 225 taps q of its (2r+1)²
+   window of w·value, w = exp(−spatial(q−p) − Σ_c (guide_c(q) − guide_c(p))²) over 9 guide
+   planes (3 log colors, 6 aux, pre-scaled by Python), for each value plane (r, g, b, Y,
+   |Y|, and with demodulation the 3 albedo planes), then turns the sums into the pixel's
+   output (finish()). The weight is symmetric in p and q, so each pair of pixels is
+   weighed once and added to both (row_pair()); eight pixels of a row are one vector, and
+   a row's sums over the 15 column offsets stay in registers.
 
    Planes come channel-first and zero-padded by r on every side (pad()), so a tap beyond
-   the image adds w·0: it counts nothing, like a tap that does not exist. Every pixel adds
-   its taps in one fixed order (window rows top to bottom, columns left to right), so its
-   bits do not depend on how rows are split into bands or threads. Both functions release
-   the GIL: Python threads run them on separate rows at once. */
+   the image adds w·0: it counts nothing, like a tap that does not exist. Every pixel gets
+   its sums in one fixed order (block_sums()), so its bits do not depend on how rows are
+   split into bands or threads. Both functions release the GIL: Python threads run them
+   on separate blocks of rows at once. */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -92,68 +93,134 @@ static inline __attribute__((always_inline)) void finish(const Band *b, const fl
     }
 }
 
-/* The window sums of row k's pixels into ``sums`` (values_count planes of ``padded``
-   floats each). The taps' loop alone: finish() inside it would cost it registers. */
-static inline __attribute__((always_inline)) void row_sums(const Band *b, int k, float *sums,
-                                                             int padded, const int values_count) {
-    /* Locals, not b's fields, in the loops: the compiler then keeps them in registers. */
-    const float *guides = b->guides, *values = b->values, *spatial = b->spatial;
-    const Py_ssize_t stride = b->stride, plane = b->plane;
-    const int radius = b->radius, side = 2 * radius + 1;
-    for (int x = 0; x < b->width; x += LANES) {
-        const Py_ssize_t own = (k + radius) * stride + x + radius;
-        vfloat guide[GUIDES], sum[DEMODULATED_VALUES];
-        for (int c = 0; c < GUIDES; c++) guide[c] = load(guides + c * plane + own);
-        for (int v = 0; v < values_count; v++) sum[v] = splat(0.0f);
-        for (int dy = 0; dy < side; dy++) {
-            const float *row = guides + (k + dy) * stride + x;
-            const float *value_row = values + (k + dy) * stride + x;
-            for (int dx = 0; dx < side; dx++) {
-                vfloat z = splat(spatial[dy * side + dx]);
-                for (int c = 0; c < GUIDES; c++) {
-                    const vfloat d = load(row + c * plane + dx) - guide[c];
-                    z += d * d;
-                }
-                const vfloat w = exp_negative(z);
-                for (int v = 0; v < values_count; v++)
-                    sum[v] += w * load(value_row + v * plane + dx);
-            }
-        }
-        for (int v = 0; v < values_count; v++)
-            memcpy(sums + v * padded + x, &sum[v], sizeof(vfloat));
+static inline __attribute__((always_inline)) void add_sums(float *acc, Py_ssize_t acc_plane,
+                                                             const vfloat *sum,
+                                                             const int values_count) {
+    for (int v = 0; v < values_count; v++) {
+        vfloat a = load(acc + v * acc_plane) + sum[v];
+        memcpy(acc + v * acc_plane, &a, sizeof a);
     }
 }
 
-/* Output rows first … last−1; ``sums`` is scratch for one row's window sums. The sums'
-   loop comes in two copies with the value count fixed, so that the compiler unrolls it. */
+/* The pairs of plane rows j and jj = j + ty (ty ≥ 0): pixel x of row j with pixel x + dx of
+   row jj, for dx = −r … r (dx ≥ 1 where ty = 0: each pair of a row once). Each pair's
+   weight is computed once and added to both pixels' sums where they are this block's
+   (p_own, q_own): first row j's sums over all dx in registers (and the weights kept in
+   ``weights``, one row per dx), then row jj's, from the kept weights. */
+static inline __attribute__((always_inline)) void row_pair(
+    const Band *b, int j, int ty, float *acc_j, float *acc_jj, Py_ssize_t acc_plane,
+    float *weights, int weights_stride, int padded, const int values_count, const int p_own,
+    const int q_own) {
+    const float *guides = b->guides, *values = b->values;
+    const Py_ssize_t stride = b->stride, plane = b->plane;
+    const int radius = b->radius, side = 2 * radius + 1, jj = j + ty;
+    const int dx_first = ty == 0 ? 1 : -radius;
+    const float *spatial = b->spatial + (ty + radius) * side + radius;
+    const float *p_guides = guides + j * stride + radius, *q_guides = guides + jj * stride + radius;
+    const float *p_values = values + j * stride + radius, *q_values = values + jj * stride + radius;
+    float *kept = weights + radius * weights_stride + radius;  /* row dx: kept + dx·stride */
+    for (int x = 0; x < padded; x += LANES) {
+        vfloat guide[GUIDES], sum[DEMODULATED_VALUES];
+        for (int c = 0; c < GUIDES; c++) guide[c] = load(p_guides + c * plane + x);
+        for (int v = 0; v < values_count; v++) sum[v] = splat(0.0f);
+        for (int dx = dx_first; dx <= radius; dx++) {
+            vfloat z = splat(spatial[dx]);
+            for (int c = 0; c < GUIDES; c++) {
+                const vfloat d = load(q_guides + c * plane + x + dx) - guide[c];
+                z += d * d;
+            }
+            const vfloat w = exp_negative(z);
+            if (p_own)
+                for (int v = 0; v < values_count; v++)
+                    sum[v] += w * load(q_values + v * plane + x + dx);
+            if (q_own) memcpy(kept + dx * weights_stride + x, &w, sizeof w);
+        }
+        if (p_own) add_sums(acc_j + x, acc_plane, sum, values_count);
+    }
+    if (!q_own) return;
+    /* Pixel x of row jj from pixels x − dx of row j (kept weights beyond the row are 0). */
+    for (int x = 0; x < padded; x += LANES) {
+        vfloat sum[DEMODULATED_VALUES];
+        for (int v = 0; v < values_count; v++) sum[v] = splat(0.0f);
+        for (int dx = dx_first; dx <= radius; dx++) {
+            const vfloat w = load(kept + dx * weights_stride + x - dx);
+            for (int v = 0; v < values_count; v++)
+                sum[v] += w * load(p_values + v * plane + x - dx);
+        }
+        add_sums(acc_jj + x, acc_plane, sum, values_count);
+    }
+}
+
+/* The window sums of output rows first … last−1 (plane rows first + r …) into ``acc``
+   (values_count planes of (last − first) × padded floats, zeroed). The block walks plane
+   rows from r above its own, pairing each with itself and the r rows below; a pixel thus
+   gets its sums in one fixed order (rows above first, farthest first; then its own tap
+   and row; then the rows below), whatever the blocks. */
+static inline __attribute__((always_inline)) void block_sums(const Band *b, int first, int last,
+                                                               float *acc, float *weights,
+                                                               int padded,
+                                                               const int values_count) {
+    const int radius = b->radius, own_first = first + radius, own_last = last + radius;
+    const int weights_stride = padded + 2 * radius;
+    const Py_ssize_t acc_plane = (Py_ssize_t)(last - first) * padded;
+    for (int j = first; j < own_last; j++) {
+        const int p_own = j >= own_first;
+        float *acc_j = acc + (Py_ssize_t)(j - own_first) * padded;  /* used where p_own */
+        if (p_own) {  /* the pixel's own tap, of weight exp(−0) = 1 */
+            const float *own = b->values + j * b->stride + b->radius;
+            for (int v = 0; v < values_count; v++)
+                for (int x = 0; x < padded; x++) acc_j[v * acc_plane + x] += own[v * b->plane + x];
+        }
+        for (int ty = 0; ty <= radius; ty++) {
+            const int jj = j + ty, q_own = jj >= own_first && jj < own_last;
+            float *acc_jj = acc + (Py_ssize_t)(jj - own_first) * padded;
+            if (p_own && q_own)
+                row_pair(b, j, ty, acc_j, acc_jj, acc_plane, weights, weights_stride, padded,
+                         values_count, 1, 1);
+            else if (p_own)
+                row_pair(b, j, ty, acc_j, acc_jj, acc_plane, weights, weights_stride, padded,
+                         values_count, 1, 0);
+            else if (q_own)
+                row_pair(b, j, ty, acc_j, acc_jj, acc_plane, weights, weights_stride, padded,
+                         values_count, 0, 1);
+        }
+    }
+}
+
+/* Output rows first … last−1 from their sums; ``acc`` and ``weights`` are zeroed scratch.
+   The sums' loops come in two copies with the value count fixed, so that they unroll. */
 static inline __attribute__((always_inline)) void rows_of(const Band *b, int first, int last,
-                                                            float *sums, int padded) {
+                                                            float *acc, float *weights,
+                                                            int padded) {
     const int demodulated = b->values_count == DEMODULATED_VALUES;
+    if (demodulated)
+        block_sums(b, first, last, acc, weights, padded, DEMODULATED_VALUES);
+    else
+        block_sums(b, first, last, acc, weights, padded, PLAIN_VALUES);
+    const Py_ssize_t acc_plane = (Py_ssize_t)(last - first) * padded;
     for (int k = first; k < last; k++) {
-        if (demodulated)
-            row_sums(b, k, sums, padded, DEMODULATED_VALUES);
-        else
-            row_sums(b, k, sums, padded, PLAIN_VALUES);
+        const float *sums = acc + (Py_ssize_t)(k - first) * padded;
         const float *own_albedo = b->values + PLAIN_VALUES * b->plane +
                                   (k + b->radius) * b->stride + b->radius;
         for (int x = 0; x < b->width; x++) {
             float pixel[DEMODULATED_VALUES], albedo[3] = {0.0f, 0.0f, 0.0f};
-            for (int v = 0; v < b->values_count; v++) pixel[v] = sums[v * padded + x];
+            for (int v = 0; v < b->values_count; v++) pixel[v] = sums[v * acc_plane + x];
             for (int c = 0; c < 3 && demodulated; c++) albedo[c] = own_albedo[c * b->plane + x];
             finish(b, pixel, albedo, (Py_ssize_t)k * b->width + x);
         }
     }
 }
 
-static void transfer_rows(const Band *b, int first, int last, float *sums, int padded) {
-    rows_of(b, first, last, sums, padded);
+static void transfer_rows(const Band *b, int first, int last, float *acc, float *weights,
+                          int padded) {
+    rows_of(b, first, last, acc, weights, padded);
 }
 
 #ifdef HAVE_AVX2_PATH
 __attribute__((target("avx2,fma"))) static void transfer_rows_avx2(const Band *b, int first,
-                                                                   int last, float *sums,
-                                                                   int padded) {
-    rows_of(b, first, last, sums, padded);
+                                                                   int last, float *acc,
+                                                                   float *weights, int padded) {
+    rows_of(b, first, last, acc, weights, padded);
 }
 #endif
 
@@ -206,21 +273,25 @@ static PyObject *rows(PyObject *self, PyObject *args) {
         b.out = out.buf, b.stride = stride, b.plane = plane, b.radius = radius;
         b.width = width, b.values_count = values_count;
         const int padded = (width + LANES - 1) / LANES * LANES;
-        float *sums = PyMem_RawMalloc(DEMODULATED_VALUES * (size_t)padded * sizeof(float));
-        if (sums == NULL) {
+        const size_t acc_floats = (size_t)values_count * (last > first ? last - first : 0) * padded;
+        const size_t weights_floats = (size_t)(2 * radius + 1) * (padded + 2 * radius);
+        float *acc = PyMem_RawCalloc(acc_floats + 1, sizeof(float));
+        float *weights = PyMem_RawCalloc(weights_floats, sizeof(float));
+        if (acc == NULL || weights == NULL) {
             PyErr_NoMemory();
             ok = 0;
         } else {
             Py_BEGIN_ALLOW_THREADS
 #ifdef HAVE_AVX2_PATH
             if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
-                transfer_rows_avx2(&b, first, last, sums, padded);
+                transfer_rows_avx2(&b, first, last, acc, weights, padded);
             else
 #endif
-                transfer_rows(&b, first, last, sums, padded);
+                transfer_rows(&b, first, last, acc, weights, padded);
             Py_END_ALLOW_THREADS
-            PyMem_RawFree(sums);
         }
+        PyMem_RawFree(acc);
+        PyMem_RawFree(weights);
     }
     Py_buffer *all[] = {&guides, &values, &spatial, &oidn, &guide_luma, &albedo_luma, &out};
     for (size_t i = 0; i < sizeof all / sizeof *all; i++) PyBuffer_Release(all[i]);

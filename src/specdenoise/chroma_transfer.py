@@ -26,9 +26,9 @@ a specular lobe); pixels without albedo (delta surfaces, background) keep the ra
 The noisy color's negative channels (out-of-gamut spectral samples) are summed as they
 are: the mean of signed samples is unbiased, while clamping each pixel first biased
 every window's chroma (``negatives="clamp"`` keeps that for models trained with it).
-The 225-tap window is compiled C (``_transfer.c``, built at install): eight pixels of a
-row at a time in vector registers, each gathering its window's taps (docs/decisions.md,
-"Chroma transfer kernel in C").
+The 225-tap window is compiled C (``_transfer.c``, built at install) that weighs each pair
+of pixels once (the weight is symmetric) and adds it to both, eight pixels of a row per
+vector (docs/decisions.md, "Chroma transfer kernel in C").
 """
 
 from __future__ import annotations
@@ -78,8 +78,9 @@ MIN_DEMODULATION_ALBEDO = 0.02
 # raw value a 0 channel would stay 0 at the edge of such a surface (unseen rooms lost
 # 1.7 dB of the transfer's chroma by it; docs/decisions.md).
 DEMODULATION_FLOOR = 0.25
-# Output rows per thread at least: below it a thread's start costs more than its rows.
-MIN_THREAD_ROWS = 8
+# Output rows per thread at least: a thread's block also weighs the pairs that reach into
+# it from the radius rows above (≈ 2 % of its work at 192 rows).
+MIN_THREAD_ROWS = 32
 # The compiled kernel's vector lanes (_transfer.c): a plane row holds LANES − 1 floats
 # beyond its right padding, so that a row's last vector reads inside its plane.
 LANES = 8

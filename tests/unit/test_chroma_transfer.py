@@ -207,10 +207,11 @@ def test_black_windows_keep_oidns_color_and_tiny_images_work():
 
 
 @pytest.mark.parametrize("albedo_mode", ALBEDO_MODES)
-@pytest.mark.parametrize("min_thread_rows", [1, 4, 8])
-def test_rows_in_threads_give_the_same_bits(monkeypatch, min_thread_rows, albedo_mode):
-    """Threads split the rows, down to one row each (fewer than the window's radius):
-    every pixel still gets the same sums, in the same order."""
+@pytest.mark.parametrize("min_thread_rows", [1, 4, 32])
+def test_blocks_of_rows_in_threads_give_the_same_bits(monkeypatch, min_thread_rows, albedo_mode):
+    """The symmetric kernel splits rows into blocks, one per thread, each pair of
+    pixels weighed by the block that holds one of them: blocks as small as one row
+    (fewer than the window's radius) still give every pixel the same sums."""
     from specdenoise import chroma_transfer as module
 
     monkeypatch.setattr(module, "MIN_THREAD_ROWS", min_thread_rows)
