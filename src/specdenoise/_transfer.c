@@ -49,13 +49,11 @@ static inline __attribute__((always_inline)) vfloat exp_negative(vfloat z) {
     const vfloat t = (vfloat)(((vint)z & below) | ((vint)top & ~below)) * 1.44269504088896341f;
     const vint n = __builtin_convertvector(t + 0.5f, vint);
     const vfloat f = (t - __builtin_convertvector(n, vfloat)) * -0.693147180559945309f;
-    vfloat p = f * (1.0f / 720.0f) + (1.0f / 120.0f);
-    p = p * f + (1.0f / 24.0f);
-    p = p * f + (1.0f / 6.0f);
-    p = p * f + 0.5f;
-    p = p * f + 1.0f;
-    p = p * f + 1.0f;
-    return p * (vfloat)((127 - n) << 23);
+    /* Estrin's scheme: the same polynomial as Horner's, in a chain half as long. */
+    const vfloat f2 = f * f;
+    const vfloat low = (f + 1.0f) + f2 * (f * (1.0f / 6.0f) + 0.5f);
+    const vfloat high = (f * (1.0f / 120.0f) + (1.0f / 24.0f)) + f2 * (1.0f / 720.0f);
+    return (low + (f2 * f2) * high) * (vfloat)((127 - n) << 23);
 }
 
 typedef struct {
@@ -124,12 +122,14 @@ static inline __attribute__((always_inline)) void row_pair(
         for (int c = 0; c < GUIDES; c++) guide[c] = load(p_guides + c * plane + x);
         for (int v = 0; v < values_count; v++) sum[v] = splat(0.0f);
         for (int dx = dx_first; dx <= radius; dx++) {
-            vfloat z = splat(spatial[dx]);
+            /* Three partial sums: one chain of nine multiply-adds would bound the loop by
+               its latency, not by its arithmetic. */
+            vfloat z[3] = {splat(spatial[dx]), splat(0.0f), splat(0.0f)};
             for (int c = 0; c < GUIDES; c++) {
                 const vfloat d = load(q_guides + c * plane + x + dx) - guide[c];
-                z += d * d;
+                z[c % 3] += d * d;
             }
-            const vfloat w = exp_negative(z);
+            const vfloat w = exp_negative(z[0] + (z[1] + z[2]));
             if (p_own)
                 for (int v = 0; v < values_count; v++)
                     sum[v] += w * load(q_values + v * plane + x + dx);
