@@ -1,5 +1,5 @@
 """Many frames through `specdenoise denoise`: one command per frame against one command for
-all of them (imports, the model and numba's kernel loaded once), alternating, with the
+all of them (imports and the model loaded once), alternating, with the
 outputs compared byte for byte.
 
     .venv/bin/python benchmarks/bench_frames.py --model results/models/srd/srd.onnx \\

@@ -205,7 +205,7 @@ def main() -> None:
             ct = statistics.median(times[mode])
             used = " (this model's)" if mode == transfer_albedo(srd.transform) else ""
             print(
-                f"chroma transfer, albedo {mode}{used} (numba kernel, 1 thread, set-up "
+                f"chroma transfer, albedo {mode}{used} (C kernel, 1 thread, set-up "
                 f"included): {ct / mp:.3f} s/MP  (transfer/OIDN = {ct / oidn:.2f})"
             )
 

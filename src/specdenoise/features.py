@@ -113,8 +113,8 @@ def transfer_negatives(transform: dict) -> str:
     return transform.get("transfer_negatives", "clamp")
 
 
-# What the chroma transfer does with albedo (:data:`specdenoise.chroma_transfer.ALBEDO_MODES`,
-# repeated here so that reading a model's transform imports no numba).
+# What the chroma transfer does with albedo (:data:`specdenoise.chroma_transfer.ALBEDO_MODES`
+# is this tuple; here, so that reading a model's transform loads no compiled kernel).
 TRANSFER_ALBEDO = ("demodulate", "ignore")
 
 
