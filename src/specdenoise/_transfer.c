@@ -235,22 +235,24 @@ static int has_floats(const Py_buffer *buffer, Py_ssize_t floats, const char *na
 
 PyDoc_STRVAR(rows_doc,
 "rows(guides, values, spatial, oidn, guide_luma, albedo_luma, out, radius, width, stride,\n"
-"     rows, first, last, luma_weights, min_net_luma, min_albedo)\n\n"
+"     rows, first, last, luma_weights, min_net_luma, min_albedo, avx2=True)\n\n"
 "Output rows first … last−1 of a band of ``rows`` rows into ``out`` (rows×width×3).\n"
 "``guides`` (9 planes) and ``values`` (5, or 8 with demodulation) are channel-first,\n"
 "(rows + 2·radius)×stride per plane, zero-padded (pad()); ``spatial`` the (2r+1)² tap\n"
 "exponents; ``oidn`` (rows×width×3), ``guide_luma`` and ``albedo_luma`` (rows×width;\n"
-"the latter unused without demodulation) are of the output rows. All float32, C order.");
+"the latter unused without demodulation) are of the output rows. All float32, C order.\n"
+"``avx2`` False runs the plain copy of the code where the CPU has AVX2 + FMA too.");
 
 static PyObject *rows(PyObject *self, PyObject *args) {
     Py_buffer guides, values, spatial, oidn, guide_luma, albedo_luma, out;
     int radius, width, band_rows, first, last;
     Py_ssize_t stride;
+    int vectors = 1;  /* 0: the plain copy even where AVX2 is there (tests compare the two) */
     Band b;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*iiniii(fff)ff:rows", &guides, &values, &spatial,
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*iiniii(fff)ff|p:rows", &guides, &values, &spatial,
                           &oidn, &guide_luma, &albedo_luma, &out, &radius, &width, &stride,
                           &band_rows, &first, &last, &b.luma_weights[0], &b.luma_weights[1],
-                          &b.luma_weights[2], &b.min_net_luma, &b.min_albedo))
+                          &b.luma_weights[2], &b.min_net_luma, &b.min_albedo, &vectors))
         return NULL;
     const Py_ssize_t side = 2 * (Py_ssize_t)radius + 1, plane = (band_rows + side - 1) * stride;
     const Py_ssize_t pixels = (Py_ssize_t)band_rows * width;
@@ -283,7 +285,7 @@ static PyObject *rows(PyObject *self, PyObject *args) {
         } else {
             Py_BEGIN_ALLOW_THREADS
 #ifdef HAVE_AVX2_PATH
-            if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
+            if (vectors && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
                 transfer_rows_avx2(&b, first, last, acc, weights, padded);
             else
 #endif

@@ -84,6 +84,9 @@ MIN_THREAD_ROWS = 32
 # The compiled kernel's vector lanes (_transfer.c): a plane row holds LANES − 1 floats
 # beyond its right padding, so that a row's last vector reads inside its plane.
 LANES = 8
+# The kernel's AVX2 + FMA copy where the CPU has them; False: its plain (SSE2) copy, which
+# CPUs without AVX2 run (tests compare the two).
+USE_AVX2 = True
 
 
 def chroma_transfer(
@@ -215,6 +218,7 @@ class ChromaTransfer:
                 guides, values, self.spatial_exponent, oidn, guide_luma, albedo_luma, out,
                 radius, w, stride, band_rows, first, last,
                 tuple(float(c) for c in LUMA_WEIGHTS), MIN_NET_LUMA, MIN_DEMODULATION_ALBEDO,
+                USE_AVX2,
             )  # fmt: skip
 
         chunks = max(1, min(int(threads), band_rows // MIN_THREAD_ROWS))

@@ -226,6 +226,21 @@ def test_blocks_of_rows_in_threads_give_the_same_bits(monkeypatch, min_thread_ro
         )
 
 
+@pytest.mark.parametrize("albedo_mode", ALBEDO_MODES)
+def test_the_kernels_plain_copy_computes_what_its_avx2_copy_does(monkeypatch, albedo_mode):
+    """CPUs without AVX2 + FMA run the plain copy: the same sums, rounded without fused
+    multiply-adds."""
+    from specdenoise import chroma_transfer as module
+
+    _, noisy, oidn, albedo, normal = flat_scene(37, 45, seed=5)
+    noisy[::7, ::5] *= -0.5
+    albedo[::3, ::4] *= 0.5
+    vector = chroma_transfer(noisy, oidn, albedo, normal, threads=2, albedo_mode=albedo_mode)
+    monkeypatch.setattr(module, "USE_AVX2", False)
+    plain = chroma_transfer(noisy, oidn, albedo, normal, threads=2, albedo_mode=albedo_mode)
+    np.testing.assert_allclose(plain, vector, rtol=1e-5, atol=1e-7)
+
+
 def test_the_compiled_kernel_refuses_buffers_smaller_than_its_sizes_say():
     """_transfer.c reads and writes raw memory: it checks every buffer's length first."""
     from specdenoise import _transfer
