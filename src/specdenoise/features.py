@@ -124,6 +124,17 @@ def transfer_albedo(transform: dict) -> str:
     return transform.get("transfer_albedo", "ignore")
 
 
+# The chroma transfer's σ (keyword arguments of specdenoise.chroma_transfer.ChromaTransfer:
+# spatial px, OIDN's log color, albedo and normal). A model's transform may set any of them;
+# those it does not set (all, for the models before the key) are the transfer's defaults.
+TRANSFER_SIGMAS = ("sigma_spatial", "sigma_range", "sigma_aux")
+
+
+def transfer_sigmas(transform: dict) -> dict[str, float]:
+    """The σ a model's chroma transfer was trained with, beyond the transfer's defaults."""
+    return {k: float(v) for k, v in transform.get("transfer_sigmas", {}).items()}
+
+
 DEFAULT_TRANSFORM = {
     "color": "signed_log1p",
     "exposure": 1.0,
@@ -301,6 +312,7 @@ class NetworkInput:
                         *sources,
                         negatives=transfer_negatives(transform),
                         albedo_mode=transfer_albedo(transform),
+                        **transfer_sigmas(transform),
                         **settings,
                     )
 

@@ -40,6 +40,7 @@ from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
     TRANSFER_ALBEDO,
     TRANSFER_NEGATIVES,
+    TRANSFER_SIGMAS,
     NetworkInput,
     color_inverse,
     glass_mask,
@@ -193,6 +194,14 @@ def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> No
     negatives = transfer_negatives(transform)
     if negatives not in TRANSFER_NEGATIVES:
         fail(f"transform transfer_negatives={negatives!r}; expected one of {TRANSFER_NEGATIVES}")
+    sigmas = transform.get("transfer_sigmas", {})
+    if not isinstance(sigmas, dict) or any(
+        k not in TRANSFER_SIGMAS or not isinstance(v, (int, float)) or not 0 < v < math.inf
+        for k, v in sigmas.items()
+    ):
+        fail(
+            f"transform transfer_sigmas={sigmas!r}; expected positive numbers for {TRANSFER_SIGMAS}"
+        )
     albedo = transfer_albedo(transform)
     if albedo not in TRANSFER_ALBEDO:
         fail(f"transform transfer_albedo={albedo!r}; expected one of {TRANSFER_ALBEDO}")

@@ -227,6 +227,7 @@ def run_config(
             "exposure": float(cfg["exposure"]),
             "autoexposure": bool(cfg["autoexposure"]),
             "transfer_albedo": cfg["transfer_albedo"],
+            "transfer_sigmas": {k: float(v) for k, v in cfg["transfer_sigmas"].items()},
         },
         "guide": {"method": "oidn", "quality": cfg["oidn_quality"]} if "oidn" in features else None,
         "architecture": architecture,

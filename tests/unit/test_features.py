@@ -244,6 +244,39 @@ def test_network_input_is_the_same_in_any_number_of_threads():
         assert np.array_equal(many, one), threads
 
 
+def test_the_models_transform_sets_the_transfers_sigmas():
+    """A model's ``transfer_sigmas`` reach its chroma transfer; the σ it does not set (all,
+    for models before the key) are the transfer's defaults."""
+    from specdenoise.chroma_transfer import chroma_transfer
+    from specdenoise.features import GATED_FEATURES, color_forward, transfer_sigmas
+
+    rng = np.random.default_rng(7)
+    h, w = 18, 21
+    albedo = rng.uniform(0.3, 0.7, (h, w, 3)).astype(np.float32)
+    data = {
+        "color": (albedo * rng.exponential(1.0, (h, w, 3))).astype(np.float32),
+        "oidn": np.clip(albedo + rng.normal(0, 0.05, (h, w, 3)), 0, None).astype(np.float32),
+        "albedo": albedo,
+        "normal": np.dstack([np.zeros((h, w, 2)), np.ones((h, w, 1))]).astype(np.float32),
+        "depth": np.ones((h, w, 1), np.float32),
+    }
+    first = channel_offset(GATED_FEATURES, "chroma_transfer")
+    assert transfer_sigmas(DEFAULT_TRANSFORM) == {}
+    inputs = [data[f] for f in ("color", "oidn", "albedo", "normal")]
+    for sigmas in ({}, {"sigma_range": 0.7}, {"sigma_spatial": 12, "sigma_aux": 0.7}):
+        x, scale = network_input(
+            data, GATED_FEATURES, {**DEFAULT_TRANSFORM, "transfer_sigmas": sigmas}
+        )
+        expected = chroma_transfer(*inputs, **sigmas)
+        np.testing.assert_allclose(
+            x[..., first : first + 3], color_forward(expected, scale), rtol=1e-6, atol=1e-7
+        )
+    wide, _ = network_input(
+        data, GATED_FEATURES, {**DEFAULT_TRANSFORM, "transfer_sigmas": {"sigma_range": 0.7}}
+    )
+    assert not np.array_equal(wide, network_input(data, GATED_FEATURES, DEFAULT_TRANSFORM)[0])
+
+
 def test_the_models_transform_says_whether_the_transfer_demodulates_by_albedo():
     """A model trained with ``transfer_albedo: demodulate`` gets the demodulated transfer
     as its input, models without the key (trained before it) the plain one."""

@@ -622,6 +622,12 @@ CASES = [
         "bad.onnx: not a usable SRd model: transform transfer_albedo='divide'",
     ),
     model_case(
+        "model-bad-transfer-sigmas",
+        "a chroma transfer σ that is not a positive number",
+        transform_with(transfer_sigmas={"sigma_range": -0.5}),
+        "bad.onnx: not a usable SRd model: transform transfer_sigmas=",
+    ),
+    model_case(
         "model-bad-guide",
         "a guide that is not OIDN's",
         set_meta("guide", '{"method": "optix"}'),

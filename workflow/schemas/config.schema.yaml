@@ -192,6 +192,15 @@ properties:
         enum: [demodulate, ignore]
         default: demodulate
         description: "What the chroma transfer (the gated designs' candidate) does with albedo: demodulate averages rgb / albedo over its window (the light on the surfaces) and puts it back on each pixel's albedo, so that texture colors do not bleed into each other; ignore averages rgb itself (the models before it). Stored with the model; demodulate gained 1.6 dB of SRd chroma on textured views and held on flat ones (docs/decisions.md, Chroma transfer: albedo demodulated)."
+      transfer_sigmas:
+        type: object
+        additionalProperties: false
+        default: {sigma_spatial: 12.0, sigma_range: 0.7, sigma_aux: 0.7}
+        description: "The chroma transfer's window σ, stored with the model: sigma_spatial (px), sigma_range (of OIDN's log color) and sigma_aux (of albedo and normal); a σ not given is the transfer's own default (5, 0.5, 0.3: the models before this key). The default, wider, was chosen on validation views and unseen rooms after the albedo demodulation (docs/decisions.md, The chroma transfer's σ, re-chosen after the demodulation)."
+        properties:
+          sigma_spatial: {type: number, exclusiveMinimum: 0}
+          sigma_range: {type: number, exclusiveMinimum: 0}
+          sigma_aux: {type: number, exclusiveMinimum: 0}
       glass_expert:
         type: object
         additionalProperties: false
