@@ -92,7 +92,7 @@ def test_an_untrained_guided_model_returns_its_guide(tmp_path):
 @pytest.mark.parametrize("design", ["gated", "gated_half"])
 def test_a_gated_model_stays_between_oidn_and_the_chroma_transfer(tmp_path, design):
     from specdenoise.chroma_transfer import chroma_transfer
-    from specdenoise.features import color_forward, input_scale
+    from specdenoise.features import color_forward, input_scale, transfer_sigmas
 
     folder = make_model_dir(tmp_path, design=design)
     # Random decoder weights, not the zero start: whatever the network says, the output
@@ -109,9 +109,12 @@ def test_a_gated_model_stays_between_oidn_and_the_chroma_transfer(tmp_path, desi
     out = color_forward(model.denoise(inputs), scale)
     guide = color_forward(inputs["oidn"], scale)
     candidate = color_forward(
-        chroma_transfer(inputs["color"], inputs["oidn"], inputs["albedo"], inputs["normal"]),
+        chroma_transfer(
+            inputs["color"], inputs["oidn"], inputs["albedo"], inputs["normal"],
+            **transfer_sigmas(model.transform),
+        ),
         scale,
-    )
+    )  # fmt: skip
     t = (out - guide) / np.where(candidate == guide, 1.0, candidate - guide)
     assert (t > -1e-3).all() and (t < 1 + 1e-3).all()
     # One weight per pixel, the same for the three channels.
@@ -123,7 +126,7 @@ def test_a_gated_model_stays_between_oidn_and_the_chroma_transfer(tmp_path, desi
 @pytest.mark.parametrize("design", ["gated_wide", "gated_luma"])
 def test_a_model_with_two_candidates_stays_inside_the_hull_of_oidn_and_both(tmp_path, design):
     from specdenoise.chroma_transfer import ChromaTransfer, WideChromaTransfer, chroma_transfer
-    from specdenoise.features import color_forward, input_scale
+    from specdenoise.features import color_forward, input_scale, transfer_sigmas
 
     folder = make_model_dir(tmp_path, design=design)
     state = torch.load(folder / "model.pt", weights_only=True)
@@ -138,15 +141,16 @@ def test_a_model_with_two_candidates_stays_inside_the_hull_of_oidn_and_both(tmp_
     scale = input_scale(inputs["color"])
     out = color_forward(model.denoise(inputs), scale)
     sources = [inputs[f] for f in ("color", "oidn", "albedo", "normal")]
+    sigmas = transfer_sigmas(model.transform)  # the model's, as its input has them
     estimates = [
         color_forward(e, scale)
         for e in (
             inputs["oidn"],
-            chroma_transfer(*sources),
+            chroma_transfer(*sources, **sigmas),
             (
-                WideChromaTransfer(*sources)
+                WideChromaTransfer(*sources, **sigmas)
                 if design == "gated_wide"
-                else ChromaTransfer(*sources, range_guide="luminance")
+                else ChromaTransfer(*sources, range_guide="luminance", **sigmas)
             ).rows(0, 21),
         )
     ]
