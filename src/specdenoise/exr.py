@@ -213,13 +213,19 @@ def read_carried_attributes(path: str | os.PathLike) -> dict:
     return carried
 
 
+def shown(name: str) -> str:
+    """A channel name as an error shows it: control characters escaped (a damaged header
+    can hold a newline), so that the message stays one line."""
+    return name if name.isprintable() else name.encode("unicode_escape").decode("ascii")
+
+
 def stack(
     channels: dict[str, np.ndarray], names: tuple[str, ...], source: str | os.PathLike
 ) -> np.ndarray:
     """Stack the named channels into an H×W×C float32 array; a missing one is a clear error."""
     missing = [n for n in names if n not in channels]
     if missing:
-        have = ", ".join(sorted(channels)) or "none"
+        have = ", ".join(shown(n) for n in sorted(channels)) or "none"
         raise ExrError(f"{source}: missing channel(s) {', '.join(missing)} (file has: {have})")
     return np.stack([channels[n] for n in names], axis=-1).astype(np.float32, copy=False)
 

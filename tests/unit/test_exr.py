@@ -98,3 +98,15 @@ def test_threads_change_no_byte_of_a_file(tmp_path):
     finally:
         OpenEXR.set_global_thread_count(0)  # the library's default, for the other tests
     assert written[2] == written[1] == written[0]
+
+
+def test_a_missing_channel_error_stays_one_line_whatever_the_files_names():
+    """A damaged header's channel name can hold a newline (found by the header fuzz)."""
+    from specdenoise.exr import ExrError, stack
+
+    plane = np.zeros((2, 2), np.float32)
+    with pytest.raises(ExrError) as info:
+        stack({"R": plane, "B": plane, "\n": plane, "x\ty": plane}, ("R", "G", "B"), "in.exr")
+    message = str(info.value)
+    assert len(message.splitlines()) == 1
+    assert "missing channel(s) G" in message and "\\n" in message and "x\\ty" in message
