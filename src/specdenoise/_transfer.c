@@ -356,4 +356,12 @@ static struct PyModuleDef module = {
     "The chroma transfer's compiled window sums (see _transfer.c).", -1, methods,
 };
 
-PyMODINIT_FUNC PyInit__transfer(void) { return PyModule_Create(&module); }
+/* LANES is exported so that Python sizes the planes' padding from this one definition. */
+PyMODINIT_FUNC PyInit__transfer(void) {
+    PyObject *m = PyModule_Create(&module);
+    if (m != NULL && PyModule_AddIntConstant(m, "LANES", LANES) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}

@@ -43,6 +43,8 @@ from specdenoise.color import RGB_TO_YUV, over_channels
 from specdenoise.features import TRANSFER_ALBEDO, TRANSFER_NEGATIVES
 
 LUMA_WEIGHTS = RGB_TO_YUV[0].astype(np.float32)
+# As the kernel takes them.
+KERNEL_LUMA_WEIGHTS = tuple(float(c) for c in LUMA_WEIGHTS)
 # Chosen on validation views (docs/decisions.md): radius 7 px, σ 5 px, OIDN log-color σ 0.5,
 # albedo/normal σ 0.3.
 RADIUS = 7
@@ -81,9 +83,9 @@ DEMODULATION_FLOOR = 0.25
 # Output rows per thread at least: a thread's block also weighs the pairs that reach into
 # it from the radius rows above (≈ 2 % of its work at 192 rows).
 MIN_THREAD_ROWS = 32
-# The compiled kernel's vector lanes (_transfer.c): a plane row holds LANES − 1 floats
-# beyond its right padding, so that a row's last vector reads inside its plane.
-LANES = 8
+# The compiled kernel's vector lanes: a plane row holds LANES − 1 floats beyond its right
+# padding, so that a row's last vector reads inside its plane.
+LANES = _transfer.LANES
 # The kernel's AVX2 + FMA copy where the CPU has them; False: its plain (SSE2) copy, which
 # CPUs without AVX2 run (tests compare the two).
 USE_AVX2 = True
@@ -217,7 +219,7 @@ class ChromaTransfer:
             _transfer.rows(
                 guides, values, self.spatial_exponent, oidn, guide_luma, albedo_luma, out,
                 radius, w, stride, band_rows, first, last,
-                tuple(float(c) for c in LUMA_WEIGHTS), MIN_NET_LUMA, MIN_DEMODULATION_ALBEDO,
+                KERNEL_LUMA_WEIGHTS, MIN_NET_LUMA, MIN_DEMODULATION_ALBEDO,
                 USE_AVX2,
             )  # fmt: skip
 
