@@ -85,7 +85,7 @@ DESIGNS["gated_half"] = {**DESIGNS["gated"], "space_to_depth": 2}
 DEFAULTS = {
     "design": "gated",
     "kernel_size": 5,
-    "epochs": 20,
+    "epochs": 10,
     "steps_per_epoch": 110,
     "batch_size": 16,
     "crop": 64,

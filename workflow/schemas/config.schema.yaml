@@ -178,7 +178,7 @@ properties:
       full_resolution_convs: {type: integer, enum: [1, 2], description: "Convolutions of the U-Net's first encoder and last decoder level (the full-resolution ones, ≈ half of its cost per pixel): 2 as Chaitanya et al.; 1 as OIDN (default: the design's)."}
       space_to_depth: {type: integer, minimum: 1, description: "The U-Net runs at 1/f resolution on f×f blocks of the input (pixel-unshuffle; default: the design's, 2 for gated_half, else 1)."}
       kernel_size: {type: integer, minimum: 1, default: 5, description: Side of the kpcn head's per-pixel kernels (odd).}
-      epochs: {type: integer, minimum: 1, default: 20, description: "Training epochs of the configured design (validation and a checkpoint after each). Default 20 × 110 steps: the gated design's validation views and unseen rooms score as after 35 (docs/decisions.md, section Run budget)."}
+      epochs: {type: integer, minimum: 1, default: 10, description: "Training epochs of the configured design (validation and a checkpoint after each). Default 10 × 110 steps: the gated design's validation views and unseen rooms score as after 20 (and 20 as after 35; docs/decisions.md, sections Run budget and Gated training: 10 epochs), its validation loss flat from epoch 8."}
       steps_per_epoch: {type: integer, minimum: 1, default: 110, description: "Optimizer steps per epoch."}
       batch_size: {type: integer, minimum: 1, default: 16, description: Crops per step.}
       crop: {type: integer, minimum: 16, default: 64, description: Side of the square training and validation crops in pixels; sets the MS-SSIM window and scales (see specdenoise.train.ms_ssim_settings).}
@@ -207,7 +207,7 @@ properties:
         default: {}
         description: "The glass expert's fine-tune of the srd model (only where a scene has usage glass_expert): its epochs (of steps_per_epoch steps) and one-cycle peak learning rate; the other training settings are srd's."
         properties:
-          epochs: {type: integer, minimum: 1, default: 7, description: "Fine-tune epochs (7 × 110 = 770 steps, ≈ 3 min on one thread here)."}
+          epochs: {type: integer, minimum: 1, default: 4, description: "Fine-tune epochs (4 × 110 = 440 steps, ≈ 2 min on one thread here; 7 scored alike on unseen glass rooms, docs/decisions.md, section Gated training: 10 epochs)."}
           lr: {type: number, exclusiveMinimum: 0, default: 1.0e-4, description: "Peak learning rate (a tenth of what training from scratch needs: the fine-tune starts from srd's weights)."}
       device: {type: string, enum: [cpu, cuda, auto], default: cpu, description: "Training device: cpu; cuda (fails clearly where torch sees no CUDA device); auto: cuda where there is one. On a cluster, ask for a GPU in the SLURM profile's train_srd resources."}
       threads: {type: integer, minimum: 1, default: 1, description: "Torch threads of one training job. The default run trains two models (srd, srd_poster) side by side on one thread each: torch's thread pool spin-waits, and two threads on a core shared with another job ran over 5× slower here (docs/decisions.md)."}

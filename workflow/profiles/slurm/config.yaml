@@ -64,7 +64,7 @@ set-resources:
     # gpu_model: "a100"
     # slurm_partition: "<gpu partition>"
     # slurm_extra: "'--gres=gpu:1'"
-  # The glass expert's fine-tune (7 epochs, a third of train_srd's 20): the same lines apply.
+  # The glass expert's fine-tune (4 epochs, 0.4 of train_srd's 10): the same lines apply.
   train_glass_expert:
     runtime: 240
 
