@@ -12,6 +12,7 @@ from specdenoise.features import (
     DEFAULT_TRANSFORM,
     GATED_FEATURES,
     GATED_LUMA_FEATURES,
+    GATED_NARROW_FEATURES,
     GATED_WIDE_FEATURES,
     GUIDED_FEATURES,
     POSTER_FEATURES,
@@ -77,6 +78,10 @@ DESIGNS["gated_wide"] = {**DESIGNS["gated"], "features": list(GATED_WIDE_FEATURE
 # not the default: its oracle gains, the trained gate lost on validation views and unseen
 # rooms (docs/decisions.md).
 DESIGNS["gated_luma"] = {**DESIGNS["gated"], "features": list(GATED_LUMA_FEATURES)}
+# The gated design with a second candidate: the transfer at the narrow σ of the models
+# before train.transfer_sigmas (features.NARROW_TRANSFER_SIGMAS), for the chroma detail
+# that the default's wide window averages away.
+DESIGNS["gated_narrow"] = {**DESIGNS["gated"], "features": list(GATED_NARROW_FEATURES)}
 # The gated design with its U-Net at half resolution (specdenoise.model, space_to_depth):
 # the blend weights come per 2×2 block, the network costs ≈ ¼ per pixel.
 DESIGNS["gated_half"] = {**DESIGNS["gated"], "space_to_depth": 2}

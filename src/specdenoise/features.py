@@ -25,6 +25,10 @@ L1/MS-SSIM loss on linear values would be dominated by the few brightest pixels.
 * **chroma_transfer_wide** → :class:`specdenoise.chroma_transfer.WideChromaTransfer`:
   the same transfer over a window twice as wide (computed at half resolution), the
   gate's second candidate in the ``gated_wide`` design.
+* **chroma_transfer_narrow** → the same transfer at fixed narrow σ
+  (:data:`NARROW_TRANSFER_SIGMAS`, those of the models before ``transfer_sigmas``),
+  whatever the model's own: it keeps chroma detail that the wide window averages away
+  (thin-film fringes, metals); the gate's second candidate in the ``gated_narrow`` design.
 * **chroma_transfer_luma** → the same transfer with OIDN's log *luminance* as its
   range guide instead of its log color (``range_guide="luminance"``), so that OIDN's
   own chroma noise (blotches behind dispersive glass) stops no window; the gate's
@@ -65,6 +69,7 @@ FEATURE_SIZES = {
     "chroma_transfer": 3,
     "chroma_transfer_wide": 3,
     "chroma_transfer_luma": 3,
+    "chroma_transfer_narrow": 3,
     "albedo": 3,
     "normal": 3,
     "depth": 1,
@@ -81,6 +86,15 @@ GATED_WIDE_FEATURES = (
     "normal",
     "depth",
 )
+GATED_NARROW_FEATURES = (
+    "color",
+    "oidn",
+    "chroma_transfer",
+    "chroma_transfer_narrow",
+    "albedo",
+    "normal",
+    "depth",
+)
 GATED_LUMA_FEATURES = (
     "color",
     "oidn",
@@ -91,7 +105,12 @@ GATED_LUMA_FEATURES = (
     "depth",
 )
 # The gate head's candidates (blended with OIDN's output), in input order.
-CANDIDATE_FEATURES = ("chroma_transfer", "chroma_transfer_wide", "chroma_transfer_luma")
+CANDIDATE_FEATURES = (
+    "chroma_transfer",
+    "chroma_transfer_wide",
+    "chroma_transfer_luma",
+    "chroma_transfer_narrow",
+)
 # Features that are colors: the same curve and scale, and the same R,G,B permutation
 # in training augmentation.
 COLOR_FEATURES = ("color", "oidn", *CANDIDATE_FEATURES)
@@ -128,6 +147,11 @@ def transfer_albedo(transform: dict) -> str:
 # spatial px, OIDN's log color, albedo and normal). A model's transform may set any of them;
 # those it does not set (all, for the models before the key) are the transfer's defaults.
 TRANSFER_SIGMAS = ("sigma_spatial", "sigma_range", "sigma_aux")
+
+
+# The chroma_transfer_narrow candidate's σ: the transfer's own defaults (5 px, 0.5, 0.3),
+# here so that reading a model loads no compiled kernel (test_features checks they agree).
+NARROW_TRANSFER_SIGMAS = {"sigma_spatial": 5.0, "sigma_range": 0.5, "sigma_aux": 0.3}
 
 
 def transfer_sigmas(transform: dict) -> dict[str, float]:
@@ -303,6 +327,7 @@ class NetworkInput:
                 "chroma_transfer": (ChromaTransfer, {}),
                 "chroma_transfer_wide": (WideChromaTransfer, {}),
                 "chroma_transfer_luma": (ChromaTransfer, {"range_guide": "luminance"}),
+                "chroma_transfer_narrow": (ChromaTransfer, NARROW_TRANSFER_SIGMAS),
             }
             for f in CANDIDATE_FEATURES:
                 if f in self.features:
@@ -312,8 +337,7 @@ class NetworkInput:
                         *sources,
                         negatives=transfer_negatives(transform),
                         albedo_mode=transfer_albedo(transform),
-                        **transfer_sigmas(transform),
-                        **settings,
+                        **(transfer_sigmas(transform) | settings),
                     )
 
     def rows(self, top: int, bottom: int) -> np.ndarray:

@@ -277,6 +277,50 @@ def test_the_models_transform_sets_the_transfers_sigmas():
     assert not np.array_equal(wide, network_input(data, GATED_FEATURES, DEFAULT_TRANSFORM)[0])
 
 
+def test_the_narrow_candidate_keeps_its_sigmas_whatever_the_models():
+    """``chroma_transfer_narrow`` is the transfer at the σ of the models before
+    ``transfer_sigmas`` (the transfer's own defaults), while ``chroma_transfer`` beside
+    it follows the model's σ."""
+    from specdenoise import chroma_transfer as ct
+    from specdenoise.features import (
+        GATED_NARROW_FEATURES,
+        NARROW_TRANSFER_SIGMAS,
+        color_forward,
+    )
+
+    assert NARROW_TRANSFER_SIGMAS == {
+        "sigma_spatial": ct.SIGMA_SPATIAL,
+        "sigma_range": ct.SIGMA_RANGE,
+        "sigma_aux": ct.SIGMA_AUX,
+    }
+    rng = np.random.default_rng(8)
+    h, w = 17, 23
+    albedo = rng.uniform(0.3, 0.7, (h, w, 3)).astype(np.float32)
+    data = {
+        "color": (albedo * rng.exponential(1.0, (h, w, 3))).astype(np.float32),
+        "oidn": np.clip(albedo + rng.normal(0, 0.05, (h, w, 3)), 0, None).astype(np.float32),
+        "albedo": albedo,
+        "normal": np.dstack([np.zeros((h, w, 2)), np.ones((h, w, 1))]).astype(np.float32),
+        "depth": np.ones((h, w, 1), np.float32),
+    }
+    inputs = [data[f] for f in ("color", "oidn", "albedo", "normal")]
+    wide = {"sigma_spatial": 12.0, "sigma_range": 0.7, "sigma_aux": 0.7}
+    x, scale = network_input(
+        data, GATED_NARROW_FEATURES, {**DEFAULT_TRANSFORM, "transfer_sigmas": wide}
+    )
+    for feature, expected in (
+        ("chroma_transfer", ct.chroma_transfer(*inputs, **wide)),
+        ("chroma_transfer_narrow", ct.chroma_transfer(*inputs)),
+    ):
+        first = channel_offset(GATED_NARROW_FEATURES, feature)
+        np.testing.assert_allclose(
+            x[..., first : first + 3], color_forward(expected, scale), rtol=1e-6, atol=1e-7
+        )
+    narrow = channel_offset(GATED_NARROW_FEATURES, "chroma_transfer_narrow")
+    default = channel_offset(GATED_NARROW_FEATURES, "chroma_transfer")
+    assert not np.allclose(x[..., narrow : narrow + 3], x[..., default : default + 3])
+
+
 def test_the_models_transform_says_whether_the_transfer_demodulates_by_albedo():
     """A model trained with ``transfer_albedo: demodulate`` gets the demodulated transfer
     as its input, models without the key (trained before it) the plain one."""

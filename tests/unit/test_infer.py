@@ -123,7 +123,7 @@ def test_a_gated_model_stays_between_oidn_and_the_chroma_transfer(tmp_path, desi
     assert t.std() > 0.01  # the random weights do move it
 
 
-@pytest.mark.parametrize("design", ["gated_wide", "gated_luma"])
+@pytest.mark.parametrize("design", ["gated_wide", "gated_luma", "gated_narrow"])
 def test_a_model_with_two_candidates_stays_inside_the_hull_of_oidn_and_both(tmp_path, design):
     from specdenoise.chroma_transfer import ChromaTransfer, WideChromaTransfer, chroma_transfer
     from specdenoise.features import color_forward, input_scale, transfer_sigmas
@@ -134,7 +134,11 @@ def test_a_model_with_two_candidates_stays_inside_the_hull_of_oidn_and_both(tmp_
     torch.save(state, folder / "model.pt")
     export(folder, folder / "srd.onnx")  # the exported (ONNX) softmax gate
     model = load_srd(folder / "srd.onnx", threads=1)
-    second = {"gated_wide": "chroma_transfer_wide", "gated_luma": "chroma_transfer_luma"}[design]
+    second = {
+        "gated_wide": "chroma_transfer_wide",
+        "gated_luma": "chroma_transfer_luma",
+        "gated_narrow": "chroma_transfer_narrow",
+    }[design]
     assert model.features[2:4] == ("chroma_transfer", second)
     inputs = scene(21, 34)
     inputs["oidn"] = np.abs(inputs["color"] * 0.5 + 0.1).astype(np.float32)
@@ -147,11 +151,11 @@ def test_a_model_with_two_candidates_stays_inside_the_hull_of_oidn_and_both(tmp_
         for e in (
             inputs["oidn"],
             chroma_transfer(*sources, **sigmas),
-            (
-                WideChromaTransfer(*sources, **sigmas)
-                if design == "gated_wide"
-                else ChromaTransfer(*sources, range_guide="luminance", **sigmas)
-            ).rows(0, 21),
+            {
+                "gated_wide": lambda: WideChromaTransfer(*sources, **sigmas),
+                "gated_luma": lambda: ChromaTransfer(*sources, range_guide="luminance", **sigmas),
+                "gated_narrow": lambda: ChromaTransfer(*sources),  # the transfer's own σ
+            }[design]().rows(0, 21),
         )
     ]
     lo, hi = np.minimum.reduce(estimates), np.maximum.reduce(estimates)
