@@ -80,7 +80,8 @@ DESIGNS["gated_wide"] = {**DESIGNS["gated"], "features": list(GATED_WIDE_FEATURE
 DESIGNS["gated_luma"] = {**DESIGNS["gated"], "features": list(GATED_LUMA_FEATURES)}
 # The gated design with a second candidate: the transfer at the narrow σ of the models
 # before train.transfer_sigmas (features.NARROW_TRANSFER_SIGMAS), for the chroma detail
-# that the default's wide window averages away.
+# that the default's wide window averages away. Measured, not the default: small losses on
+# validation views and unseen glass rooms, no gain (docs/decisions.md).
 DESIGNS["gated_narrow"] = {**DESIGNS["gated"], "features": list(GATED_NARROW_FEATURES)}
 # The gated design with its U-Net at half resolution (specdenoise.model, space_to_depth):
 # the blend weights come per 2×2 block, the network costs ≈ ¼ per pixel.

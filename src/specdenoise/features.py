@@ -27,7 +27,7 @@ L1/MS-SSIM loss on linear values would be dominated by the few brightest pixels.
   gate's second candidate in the ``gated_wide`` design.
 * **chroma_transfer_narrow** → the same transfer at fixed narrow σ
   (:data:`NARROW_TRANSFER_SIGMAS`, those of the models before ``transfer_sigmas``),
-  whatever the model's own: it keeps chroma detail that the wide window averages away
+  whatever the model's own, for the chroma detail that the wide window averages away
   (thin-film fringes, metals); the gate's second candidate in the ``gated_narrow`` design.
 * **chroma_transfer_luma** → the same transfer with OIDN's log *luminance* as its
   range guide instead of its log color (``range_guide="luminance"``), so that OIDN's
