@@ -244,22 +244,27 @@ def test_network_input_is_the_same_in_any_number_of_threads():
         assert np.array_equal(many, one), threads
 
 
-def test_the_models_transform_sets_the_transfers_sigmas():
-    """A model's ``transfer_sigmas`` reach its chroma transfer; the σ it does not set (all,
-    for models before the key) are the transfer's defaults."""
-    from specdenoise.chroma_transfer import chroma_transfer
-    from specdenoise.features import GATED_FEATURES, color_forward, transfer_sigmas
-
-    rng = np.random.default_rng(7)
-    h, w = 18, 21
+def textured_inputs(seed: int, h: int, w: int) -> dict[str, np.ndarray]:
+    """A textured albedo under noisy light, OIDN's output near the albedo, flat normals and
+    depth: the inputs of a gated model's chroma transfers."""
+    rng = np.random.default_rng(seed)
     albedo = rng.uniform(0.3, 0.7, (h, w, 3)).astype(np.float32)
-    data = {
+    return {
         "color": (albedo * rng.exponential(1.0, (h, w, 3))).astype(np.float32),
         "oidn": np.clip(albedo + rng.normal(0, 0.05, (h, w, 3)), 0, None).astype(np.float32),
         "albedo": albedo,
         "normal": np.dstack([np.zeros((h, w, 2)), np.ones((h, w, 1))]).astype(np.float32),
         "depth": np.ones((h, w, 1), np.float32),
     }
+
+
+def test_the_models_transform_sets_the_transfers_sigmas():
+    """A model's ``transfer_sigmas`` reach its chroma transfer; the σ it does not set (all,
+    for models before the key) are the transfer's defaults."""
+    from specdenoise.chroma_transfer import chroma_transfer
+    from specdenoise.features import GATED_FEATURES, color_forward, transfer_sigmas
+
+    data = textured_inputs(7, 18, 21)
     first = channel_offset(GATED_FEATURES, "chroma_transfer")
     assert transfer_sigmas(DEFAULT_TRANSFORM) == {}
     inputs = [data[f] for f in ("color", "oidn", "albedo", "normal")]
@@ -293,16 +298,7 @@ def test_the_narrow_candidate_keeps_its_sigmas_whatever_the_models():
         "sigma_range": ct.SIGMA_RANGE,
         "sigma_aux": ct.SIGMA_AUX,
     }
-    rng = np.random.default_rng(8)
-    h, w = 17, 23
-    albedo = rng.uniform(0.3, 0.7, (h, w, 3)).astype(np.float32)
-    data = {
-        "color": (albedo * rng.exponential(1.0, (h, w, 3))).astype(np.float32),
-        "oidn": np.clip(albedo + rng.normal(0, 0.05, (h, w, 3)), 0, None).astype(np.float32),
-        "albedo": albedo,
-        "normal": np.dstack([np.zeros((h, w, 2)), np.ones((h, w, 1))]).astype(np.float32),
-        "depth": np.ones((h, w, 1), np.float32),
-    }
+    data = textured_inputs(8, 17, 23)
     inputs = [data[f] for f in ("color", "oidn", "albedo", "normal")]
     wide = {"sigma_spatial": 12.0, "sigma_range": 0.7, "sigma_aux": 0.7}
     x, scale = network_input(
@@ -327,23 +323,15 @@ def test_the_models_transform_says_whether_the_transfer_demodulates_by_albedo():
     from specdenoise.chroma_transfer import chroma_transfer
     from specdenoise.features import GATED_FEATURES, color_forward, transfer_albedo
 
-    rng = np.random.default_rng(6)
-    h, w = 20, 24
-    albedo = rng.uniform(0.3, 0.7, (h, w, 3)).astype(np.float32)  # a texture
-    data = {
-        "color": (albedo * rng.exponential(1.0, (h, w, 3))).astype(np.float32),
-        "oidn": albedo.copy(),
-        "albedo": albedo,
-        "normal": np.dstack([np.zeros((h, w, 2)), np.ones((h, w, 1))]).astype(np.float32),
-        "depth": np.ones((h, w, 1), np.float32),
-    }
+    data = textured_inputs(6, 20, 24)
+    data["oidn"] = data["albedo"].copy()  # OIDN exact: only the transfer's albedo handling differs
     first = channel_offset(GATED_FEATURES, "chroma_transfer")
     old = {k: v for k, v in DEFAULT_TRANSFORM.items() if k != "transfer_albedo"}
     assert transfer_albedo(old) == "ignore"
     for mode in ("ignore", "demodulate"):
         x, scale = network_input(data, GATED_FEATURES, {**old, "transfer_albedo": mode})
         expected = chroma_transfer(
-            data["color"], data["oidn"], albedo, data["normal"], albedo_mode=mode
+            data["color"], data["oidn"], data["albedo"], data["normal"], albedo_mode=mode
         )
         np.testing.assert_allclose(
             x[..., first : first + 3], color_forward(expected, scale), rtol=1e-6, atol=1e-7
