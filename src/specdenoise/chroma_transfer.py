@@ -325,3 +325,52 @@ def _bilinear_taps(start: int, stop: int, coarse_size: int):
     second = np.clip(first + 1, 0, coarse_size - 1)
     first = np.clip(first, 0, coarse_size - 1)
     return first, second, weight
+
+
+class TransferConfidence:
+    """Two planes that say how far a pixel's transfer can be trusted, from its window's
+    own weights (those of ``transfer``, a :class:`ChromaTransfer`):
+
+    * support: Σw over the window's pixels inside the image, over Σ of the spatial
+      weights alone (1: every tap is like the pixel; small: an edge or a thin feature,
+      few samples behind the ratio);
+    * spread: the weighted standard deviation of OIDN's chromaticity rgb / (r + g + b)
+      in the window, summed over the channels' variances (large: the window holds chroma
+      structure, interference fringes or colored light, which the ratio averages away).
+
+    Both are invariant to a permutation of R, G, B and to the image's scale. Computed
+    once, on the whole frame, in numpy (an experiment: ≈ 10 s per megapixel)."""
+
+    def __init__(self, transfer: ChromaTransfer):
+        t = transfer
+        h, w = t.noisy.shape[:2]
+        r = t.radius
+        guides = np.concatenate(
+            [t.log_guide, t.albedo * t.aux_scale, t.normal * t.aux_scale], axis=-1
+        ).astype(np.float32)
+        oidn = np.maximum(np.asarray(t.oidn, np.float32), 0.0)
+        total = oidn.sum(-1, keepdims=True)
+        offset = np.float32(LOG_OFFSET * max(float(total.mean()), 1e-30))
+        rho = oidn / (total + offset)
+        padded_guides = np.pad(guides, ((r, r), (r, r), (0, 0)))
+        padded_rho = np.pad(rho, ((r, r), (r, r), (0, 0)))
+        inside = np.pad(np.ones((h, w), np.float32), r)
+        sw = np.zeros((h, w), np.float32)
+        s1 = np.zeros((h, w, 3), np.float32)
+        s2 = np.zeros((h, w, 3), np.float32)
+        for dy in range(2 * r + 1):
+            for dx in range(2 * r + 1):
+                q = padded_guides[dy : dy + h, dx : dx + w]
+                z = t.spatial_exponent[dy, dx] + np.square(q - guides).sum(-1)
+                weight = np.exp(-z) * inside[dy : dy + h, dx : dx + w]
+                rq = padded_rho[dy : dy + h, dx : dx + w]
+                sw += weight
+                s1 += weight[..., None] * rq
+                s2 += weight[..., None] * np.square(rq)
+        support = sw / np.exp(-t.spatial_exponent.astype(np.float64)).sum()
+        mean = s1 / sw[..., None]
+        spread = np.sqrt(np.maximum(s2 / sw[..., None] - np.square(mean), 0.0).sum(-1))
+        self.planes = np.stack([support, spread], axis=-1).astype(np.float32)
+
+    def rows(self, top: int, bottom: int, threads: int = 1) -> np.ndarray:
+        return self.planes[top:bottom]
