@@ -10,7 +10,6 @@ from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
     CANDIDATE_FEATURES,
     DEFAULT_TRANSFORM,
-    GATED_CONFIDENCE_FEATURES,
     GATED_FEATURES,
     GATED_LUMA_FEATURES,
     GATED_NARROW_FEATURES,
@@ -84,10 +83,6 @@ DESIGNS["gated_luma"] = {**DESIGNS["gated"], "features": list(GATED_LUMA_FEATURE
 # that the default's wide window averages away. Measured, not the default: small losses on
 # validation views and unseen glass rooms, no gain (docs/decisions.md).
 DESIGNS["gated_narrow"] = {**DESIGNS["gated"], "features": list(GATED_NARROW_FEATURES)}
-# The gated design with two more inputs, how far each pixel's transfer can be trusted
-# (specdenoise.chroma_transfer.TransferConfidence: its window's support and OIDN's chroma
-# spread in it).
-DESIGNS["gated_confidence"] = {**DESIGNS["gated"], "features": list(GATED_CONFIDENCE_FEATURES)}
 # The gated design with its U-Net at half resolution (specdenoise.model, space_to_depth):
 # the blend weights come per 2×2 block, the network costs ≈ ¼ per pixel.
 DESIGNS["gated_half"] = {**DESIGNS["gated"], "space_to_depth": 2}

@@ -70,7 +70,6 @@ FEATURE_SIZES = {
     "chroma_transfer_wide": 3,
     "chroma_transfer_luma": 3,
     "chroma_transfer_narrow": 3,
-    "transfer_confidence": 2,
     "albedo": 3,
     "normal": 3,
     "depth": 1,
@@ -96,15 +95,6 @@ GATED_NARROW_FEATURES = (
     "normal",
     "depth",
 )
-GATED_CONFIDENCE_FEATURES = (
-    "color",
-    "oidn",
-    "chroma_transfer",
-    "transfer_confidence",
-    "albedo",
-    "normal",
-    "depth",
-)
 GATED_LUMA_FEATURES = (
     "color",
     "oidn",
@@ -125,9 +115,7 @@ CANDIDATE_FEATURES = (
 # in training augmentation.
 COLOR_FEATURES = ("color", "oidn", *CANDIDATE_FEATURES)
 # Features computed by network_input from other inputs, and what each needs.
-DERIVED_FEATURES = {
-    f: ("color", "oidn", "albedo", "normal") for f in (*CANDIDATE_FEATURES, "transfer_confidence")
-}
+DERIVED_FEATURES = {f: ("color", "oidn", "albedo", "normal") for f in CANDIDATE_FEATURES}
 # Rows of the network input per thread at least (fewer are not worth a thread).
 MIN_ROWS_PER_THREAD = 16
 # Largest linear magnitude the inverse color curve returns.
@@ -332,7 +320,7 @@ class NetworkInput:
         if "depth" in self.features:
             self.depth_top = float(np.maximum(self.finite["depth"], 0.0).max(initial=0.0))
         self.transfers = {}
-        if any(f in DERIVED_FEATURES for f in self.features):
+        if any(f in CANDIDATE_FEATURES for f in self.features):
             from specdenoise.chroma_transfer import ChromaTransfer, WideChromaTransfer
 
             kinds = {
@@ -351,14 +339,6 @@ class NetworkInput:
                         albedo_mode=transfer_albedo(transform),
                         **(transfer_sigmas(transform) | settings),
                     )
-        if "transfer_confidence" in self.features:
-            from specdenoise.chroma_transfer import TransferConfidence
-
-            if "chroma_transfer" not in self.transfers:
-                raise SpecdenoiseError("the transfer_confidence feature needs chroma_transfer")
-            self.transfers["transfer_confidence"] = TransferConfidence(
-                self.transfers["chroma_transfer"]
-            )
 
     def rows(self, top: int, bottom: int) -> np.ndarray:
         """Rows top … bottom−1, (bottom−top)×W×C float32: an H×W×C view of channel-first
@@ -385,8 +365,6 @@ class NetworkInput:
                     part = depth_forward(a, self.depth_top)
                 elif f == "albedo":
                     part = albedo_forward(a)
-                elif f == "transfer_confidence":
-                    part = a
                 else:
                     part = normal_forward(a)
                 planes[first : first + part.shape[-1], first_row:last_row] = np.moveaxis(

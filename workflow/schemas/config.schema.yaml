@@ -141,7 +141,7 @@ properties:
     properties:
       design:
         type: string
-        enum: [gated, gated_confidence, gated_half, gated_luma, gated_narrow, gated_wide, guided, poster]
+        enum: [gated, gated_half, gated_luma, gated_narrow, gated_wide, guided, poster]
         default: gated
         description: "SRd's design (specdenoise.design). gated (chosen on validation views and unseen rooms): a per-pixel blend of OIDN's output and the noisy render's edge-aware chroma transfer, loss with a chroma term; gated_half: the same with the U-Net at half resolution (space_to_depth 2); gated_wide: the same with a second candidate, the transfer over a window twice as wide; gated_luma: the same with a second candidate, the transfer whose windows only OIDN's luminance (not its color), albedo and normal stop; gated_narrow: the same with a second candidate, the transfer at the narrow σ of the models before train.transfer_sigmas (5 px, 0.5, 0.3); guided: also fed OIDN's output, predicts an unbounded correction to it; poster: the published design (noisy color + albedo + normal + depth, full RGB out, 0.8·(1−MS-SSIM)+0.2·L1). features, head, loss, lr, widths, space_to_depth and full_resolution_convs override parts of it."
       poster_baseline:
@@ -155,7 +155,7 @@ properties:
         description: "Epochs of the srd_poster model. Its wider U-Net costs 2.5× more per step than the gated design's: 14 epochs take ≈ 3.5× the gated design's 10, and the poster's validation loss still falls at 14 (docs/decisions.md, section Run budget)."
       features:
         type: array
-        items: {type: string, enum: [color, oidn, chroma_transfer, chroma_transfer_wide, chroma_transfer_luma, chroma_transfer_narrow, transfer_confidence, albedo, normal, depth]}
+        items: {type: string, enum: [color, oidn, chroma_transfer, chroma_transfer_wide, chroma_transfer_luma, chroma_transfer_narrow, albedo, normal, depth]}
         minItems: 1
         uniqueItems: true
         description: "Network input features, in order; must start with color (default: the design's). oidn is OIDN's output of the same noisy color; chroma_transfer the noisy color's local chromaticity on OIDN's luminance (needs oidn, albedo, normal); chroma_transfer_wide the same over a window twice as wide, at half resolution; chroma_transfer_luma the same with OIDN's luminance as its range guide; chroma_transfer_narrow the same at σ 5 px, 0.5, 0.3 whatever train.transfer_sigmas says. Recorded in the model (config.json and ONNX metadata); resuming with another set is refused."
