@@ -103,6 +103,7 @@ DEFAULTS = {
     # Wider than the transfer's own defaults (5 px, 0.5, 0.3), which the models before this
     # key used (docs/decisions.md, "The chroma transfer's σ, re-chosen after the demodulation").
     "transfer_sigmas": {"sigma_spatial": 12.0, "sigma_range": 0.7, "sigma_aux": 0.7},
+    "transfer_radius": 7,
     "oidn_quality": "high",
     "replicate": 0,
 }

@@ -159,6 +159,20 @@ def transfer_sigmas(transform: dict) -> dict[str, float]:
     return {k: float(v) for k, v in transform.get("transfer_sigmas", {}).items()}
 
 
+# The chroma transfer's window radius (px) that a model's transform may set; absent (the
+# models before the key) is the transfer's own default, 7. Here, kernel-free.
+MAX_TRANSFER_RADIUS = 16
+
+
+def transfer_window(transform: dict) -> dict[str, float | int]:
+    """The keyword arguments of a model's chroma transfer window: its σ and its radius
+    (:class:`specdenoise.chroma_transfer.ChromaTransfer`), those it sets."""
+    window = transfer_sigmas(transform)
+    if "transfer_radius" in transform:
+        window["radius"] = int(transform["transfer_radius"])
+    return window
+
+
 DEFAULT_TRANSFORM = {
     "color": "signed_log1p",
     "exposure": 1.0,
@@ -321,13 +335,17 @@ class NetworkInput:
             self.depth_top = float(np.maximum(self.finite["depth"], 0.0).max(initial=0.0))
         self.transfers = {}
         if any(f in CANDIDATE_FEATURES for f in self.features):
+            from specdenoise import chroma_transfer
             from specdenoise.chroma_transfer import ChromaTransfer, WideChromaTransfer
 
             kinds = {
                 "chroma_transfer": (ChromaTransfer, {}),
                 "chroma_transfer_wide": (WideChromaTransfer, {}),
                 "chroma_transfer_luma": (ChromaTransfer, {"range_guide": "luminance"}),
-                "chroma_transfer_narrow": (ChromaTransfer, NARROW_TRANSFER_SIGMAS),
+                "chroma_transfer_narrow": (
+                    ChromaTransfer,
+                    {**NARROW_TRANSFER_SIGMAS, "radius": chroma_transfer.RADIUS},
+                ),
             }
             for f in CANDIDATE_FEATURES:
                 if f in self.features:
@@ -337,7 +355,7 @@ class NetworkInput:
                         *sources,
                         negatives=transfer_negatives(transform),
                         albedo_mode=transfer_albedo(transform),
-                        **(transfer_sigmas(transform) | settings),
+                        **(transfer_window(transform) | settings),
                     )
 
     def rows(self, top: int, bottom: int) -> np.ndarray:

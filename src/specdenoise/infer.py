@@ -38,6 +38,7 @@ from onnxruntime.capi import onnxruntime_pybind11_state as ort_state
 from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE, DOWNSAMPLING
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
+    MAX_TRANSFER_RADIUS,
     TRANSFER_ALBEDO,
     TRANSFER_NEGATIVES,
     TRANSFER_SIGMAS,
@@ -201,6 +202,11 @@ def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> No
     ):
         fail(
             f"transform transfer_sigmas={sigmas!r}; expected positive numbers for {TRANSFER_SIGMAS}"
+        )
+    radius = transform.get("transfer_radius")  # absent: the transfer's default
+    if radius is not None and (type(radius) is not int or not 1 <= radius <= MAX_TRANSFER_RADIUS):
+        fail(
+            f"transform transfer_radius={radius!r}; expected an integer in 1 … {MAX_TRANSFER_RADIUS}"
         )
     albedo = transfer_albedo(transform)
     if albedo not in TRANSFER_ALBEDO:

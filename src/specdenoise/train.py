@@ -228,6 +228,7 @@ def run_config(
             "autoexposure": bool(cfg["autoexposure"]),
             "transfer_albedo": cfg["transfer_albedo"],
             "transfer_sigmas": {k: float(v) for k, v in cfg["transfer_sigmas"].items()},
+            "transfer_radius": int(cfg["transfer_radius"]),
         },
         "guide": {"method": "oidn", "quality": cfg["oidn_quality"]} if "oidn" in features else None,
         "architecture": architecture,

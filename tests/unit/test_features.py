@@ -282,10 +282,38 @@ def test_the_models_transform_sets_the_transfers_sigmas():
     assert not np.array_equal(wide, network_input(data, GATED_FEATURES, DEFAULT_TRANSFORM)[0])
 
 
+def test_the_models_transform_sets_the_transfers_radius():
+    """A model's ``transfer_radius`` is its chroma transfer's window; absent (the models
+    before the key), the transfer's own radius."""
+    from specdenoise import chroma_transfer as ct
+    from specdenoise.features import GATED_FEATURES, color_forward, transfer_window
+
+    data = textured_inputs(9, 19, 22)
+    inputs = [data[f] for f in ("color", "oidn", "albedo", "normal")]
+    first = channel_offset(GATED_FEATURES, "chroma_transfer")
+    assert transfer_window(DEFAULT_TRANSFORM) == {}
+    channels = {}
+    for radius in (None, 3, 10):
+        transform = {**DEFAULT_TRANSFORM, "transfer_sigmas": {"sigma_spatial": 12.0}}
+        if radius is not None:
+            transform["transfer_radius"] = radius
+        assert transfer_window(transform).get("radius") == radius
+        x, scale = network_input(data, GATED_FEATURES, transform)
+        expected = ct.chroma_transfer(
+            *inputs, sigma_spatial=12.0, radius=ct.RADIUS if radius is None else radius
+        )
+        channels[radius] = x[..., first : first + 3]
+        np.testing.assert_allclose(
+            channels[radius], color_forward(expected, scale), rtol=1e-6, atol=1e-7
+        )
+    assert not np.allclose(channels[3], channels[None])
+    assert not np.allclose(channels[10], channels[None])
+
+
 def test_the_narrow_candidate_keeps_its_sigmas_whatever_the_models():
-    """``chroma_transfer_narrow`` is the transfer at the σ of the models before
+    """``chroma_transfer_narrow`` is the transfer at the σ and radius of the models before
     ``transfer_sigmas`` (the transfer's own defaults), while ``chroma_transfer`` beside
-    it follows the model's σ."""
+    it follows the model's σ and radius."""
     from specdenoise import chroma_transfer as ct
     from specdenoise.features import (
         GATED_NARROW_FEATURES,
@@ -302,10 +330,12 @@ def test_the_narrow_candidate_keeps_its_sigmas_whatever_the_models():
     inputs = [data[f] for f in ("color", "oidn", "albedo", "normal")]
     wide = {"sigma_spatial": 12.0, "sigma_range": 0.7, "sigma_aux": 0.7}
     x, scale = network_input(
-        data, GATED_NARROW_FEATURES, {**DEFAULT_TRANSFORM, "transfer_sigmas": wide}
+        data,
+        GATED_NARROW_FEATURES,
+        {**DEFAULT_TRANSFORM, "transfer_sigmas": wide, "transfer_radius": 9},
     )
     for feature, expected in (
-        ("chroma_transfer", ct.chroma_transfer(*inputs, **wide)),
+        ("chroma_transfer", ct.chroma_transfer(*inputs, **wide, radius=9)),
         ("chroma_transfer_narrow", ct.chroma_transfer(*inputs)),
     ):
         first = channel_offset(GATED_NARROW_FEATURES, feature)

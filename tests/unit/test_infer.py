@@ -92,7 +92,7 @@ def test_an_untrained_guided_model_returns_its_guide(tmp_path):
 @pytest.mark.parametrize("design", ["gated", "gated_half"])
 def test_a_gated_model_stays_between_oidn_and_the_chroma_transfer(tmp_path, design):
     from specdenoise.chroma_transfer import chroma_transfer
-    from specdenoise.features import color_forward, input_scale, transfer_sigmas
+    from specdenoise.features import color_forward, input_scale, transfer_window
 
     folder = make_model_dir(tmp_path, design=design)
     # Random decoder weights, not the zero start: whatever the network says, the output
@@ -111,7 +111,7 @@ def test_a_gated_model_stays_between_oidn_and_the_chroma_transfer(tmp_path, desi
     candidate = color_forward(
         chroma_transfer(
             inputs["color"], inputs["oidn"], inputs["albedo"], inputs["normal"],
-            **transfer_sigmas(model.transform),
+            **transfer_window(model.transform),
         ),
         scale,
     )  # fmt: skip
@@ -126,7 +126,7 @@ def test_a_gated_model_stays_between_oidn_and_the_chroma_transfer(tmp_path, desi
 @pytest.mark.parametrize("design", ["gated_wide", "gated_luma", "gated_narrow"])
 def test_a_model_with_two_candidates_stays_inside_the_hull_of_oidn_and_both(tmp_path, design):
     from specdenoise.chroma_transfer import ChromaTransfer, WideChromaTransfer, chroma_transfer
-    from specdenoise.features import color_forward, input_scale, transfer_sigmas
+    from specdenoise.features import color_forward, input_scale, transfer_window
 
     folder = make_model_dir(tmp_path, design=design)
     state = torch.load(folder / "model.pt", weights_only=True)
@@ -145,7 +145,7 @@ def test_a_model_with_two_candidates_stays_inside_the_hull_of_oidn_and_both(tmp_
     scale = input_scale(inputs["color"])
     out = color_forward(model.denoise(inputs), scale)
     sources = [inputs[f] for f in ("color", "oidn", "albedo", "normal")]
-    sigmas = transfer_sigmas(model.transform)  # the model's, as its input has them
+    sigmas = transfer_window(model.transform)  # the model's, as its input has them
     estimates = [
         color_forward(e, scale)
         for e in (
@@ -154,7 +154,7 @@ def test_a_model_with_two_candidates_stays_inside_the_hull_of_oidn_and_both(tmp_
             {
                 "gated_wide": lambda: WideChromaTransfer(*sources, **sigmas),
                 "gated_luma": lambda: ChromaTransfer(*sources, range_guide="luminance", **sigmas),
-                "gated_narrow": lambda: ChromaTransfer(*sources),  # the transfer's own σ
+                "gated_narrow": lambda: ChromaTransfer(*sources),  # the transfer's own window
             }[design]().rows(0, 21),
         )
     ]

@@ -628,6 +628,18 @@ CASES = [
         "bad.onnx: not a usable SRd model: transform transfer_sigmas=",
     ),
     model_case(
+        "model-bad-transfer-radius",
+        "a chroma transfer radius that is not a small positive integer",
+        transform_with(transfer_radius=0),
+        "bad.onnx: not a usable SRd model: transform transfer_radius=0",
+    ),
+    model_case(
+        "model-fractional-transfer-radius",
+        "a chroma transfer radius of 7.5",
+        transform_with(transfer_radius=7.5),
+        "bad.onnx: not a usable SRd model: transform transfer_radius=7.5",
+    ),
+    model_case(
         "model-bad-guide",
         "a guide that is not OIDN's",
         set_meta("guide", '{"method": "optix"}'),

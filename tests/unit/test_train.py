@@ -169,6 +169,7 @@ def test_training_writes_the_model_folder(views, tmp_path):
     }
     assert cfg["guide"] == {"method": "oidn", "quality": "high"}
     assert cfg["transform"]["autoexposure"] is True
+    assert cfg["transform"]["transfer_radius"] == DEFAULTS["transfer_radius"]
     rows = list(csv.DictReader((tmp_path / "loss.csv").open()))
     assert [int(r["epoch"]) for r in rows] == [1, 2]
     assert all(np.isfinite(float(r["val_loss"])) for r in rows)

@@ -201,6 +201,7 @@ properties:
           sigma_spatial: {type: number, exclusiveMinimum: 0}
           sigma_range: {type: number, exclusiveMinimum: 0}
           sigma_aux: {type: number, exclusiveMinimum: 0}
+      transfer_radius: {type: integer, minimum: 1, maximum: 16, default: 7, description: "The chroma transfer's window radius in px ((2r + 1)² taps; the kernel's cost grows with them), stored with the model; the models before this key used 7."}
       glass_expert:
         type: object
         additionalProperties: false
