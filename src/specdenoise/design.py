@@ -101,8 +101,10 @@ DEFAULTS = {
     "autoexposure": True,
     "transfer_albedo": DEFAULT_TRANSFORM["transfer_albedo"],
     # Wider than the transfer's own defaults (5 px, 0.5, 0.3), which the models before this
-    # key used (docs/decisions.md, "The chroma transfer's σ, re-chosen after the demodulation").
-    "transfer_sigmas": {"sigma_spatial": 12.0, "sigma_range": 0.7, "sigma_aux": 0.7},
+    # key used (docs/decisions.md, "The chroma transfer's σ, re-chosen after the
+    # demodulation"); the albedo/normal σ narrowed to 0.45 for the typical unseen room
+    # ("The transfer's albedo/normal σ 0.45 instead of 0.7").
+    "transfer_sigmas": {"sigma_spatial": 12.0, "sigma_range": 0.7, "sigma_aux": 0.45},
     "transfer_radius": 7,
     "oidn_quality": "high",
     "replicate": 0,
@@ -118,6 +120,10 @@ TRAINING_KEYS = (
     "loss",
     "replicate",
 )
+# The chroma transfer's config keys: they matter only to designs with a transfer feature,
+# so the workflow leaves them out of the poster's training parameters (changing one must
+# not retrain the poster).
+TRANSFER_KEYS = ("transfer_albedo", "transfer_sigmas", "transfer_radius")
 # The config keys a design sets; the config may override each.
 DESIGN_KEYS = (
     "features",

@@ -276,3 +276,32 @@ def test_asking_for_one_file_runs_its_jobs_only(run_snakemake, tmp_path):
     target = "results/renders/cornell_lamp/v000/aux.exr"
     jobs = dry_run_plan(run_snakemake, tmp_path, GLASS_CONFIG, *PROFILE, target)
     assert [(r, w["view"]) for r, w, _ in jobs] == [("render_aux", "v000")]
+
+
+def train_commands(run_snakemake, tmp_path, config) -> dict[str, str]:
+    """Each model's planned `specdenoise train` command line, by model name."""
+    path = tmp_path / "config.yaml"
+    path.write_text(yaml.safe_dump(config))
+    proc = run_snakemake(
+        tmp_path, "-n", "-p", "--cores", "2", configfile=path, check=False, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    commands = {
+        re.search(r"--out results/models/(\w+)", line).group(1): line
+        for line in proc.stdout.splitlines()
+        if "specdenoise train " in line
+    }
+    assert set(commands) == {"srd", "srd_poster"}, proc.stdout[-3000:]
+    return commands
+
+
+def test_a_transfer_setting_retrains_the_gated_model_and_not_the_poster(run_snakemake, tmp_path):
+    # Snakemake reruns a job whose params changed: the poster, which has no chroma
+    # transfer, must not carry the transfer's keys in its params.
+    scenes = {"scenes": {"cornell_lamp": {"views": {"count": 3}}}}
+    before = train_commands(run_snakemake, tmp_path, BASE | scenes)
+    changed = BASE | scenes | {"train": {"transfer_sigmas": {"sigma_aux": 0.3}}}
+    after = train_commands(run_snakemake, tmp_path, changed)
+    assert after["srd"] != before["srd"] and '"sigma_aux": 0.3' in after["srd"]
+    assert after["srd_poster"] == before["srd_poster"]
+    assert "transfer" not in after["srd_poster"]

@@ -8,7 +8,12 @@ import sys
 
 from snakemake.utils import validate
 
-from specdenoise.design import DESIGN_KEYS, aux_features, needs_oidn_guide
+from specdenoise.design import (
+    DESIGN_KEYS,
+    TRANSFER_KEYS,
+    aux_features,
+    needs_oidn_guide,
+)
 from specdenoise.render import check_sample_count
 from specdenoise.scenes import get_scene
 from specdenoise.seeds import seed_for
@@ -246,7 +251,7 @@ def srd_train_config(model):
         "glass_expert", None
     )  # the expert's own settings (glass_expert_config_json)
     if model == "srd_poster":
-        cfg = {k: v for k, v in cfg.items() if k not in DESIGN_KEYS}
+        cfg = {k: v for k, v in cfg.items() if k not in DESIGN_KEYS + TRANSFER_KEYS}
         cfg["design"] = "poster"
         cfg["epochs"] = cfg["poster_epochs"]
     return cfg

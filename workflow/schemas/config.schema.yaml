@@ -195,8 +195,8 @@ properties:
       transfer_sigmas:
         type: object
         additionalProperties: false
-        default: {sigma_spatial: 12.0, sigma_range: 0.7, sigma_aux: 0.7}
-        description: "The chroma transfer's window σ, stored with the model: sigma_spatial (px), sigma_range (of OIDN's log color) and sigma_aux (of albedo and normal); a σ not given is the transfer's own default (5, 0.5, 0.3: the models before this key). The default, wider, was chosen on validation views and unseen rooms after the albedo demodulation (docs/decisions.md, The chroma transfer's σ, re-chosen after the demodulation)."
+        default: {sigma_spatial: 12.0, sigma_range: 0.7, sigma_aux: 0.45}
+        description: "The chroma transfer's window σ, stored with the model: sigma_spatial (px), sigma_range (of OIDN's log color) and sigma_aux (of albedo and normal); a σ not given is the transfer's own default (5, 0.5, 0.3: the models before this key). The default, wider, was chosen on validation views and unseen rooms after the albedo demodulation (docs/decisions.md, The chroma transfer's σ, re-chosen after the demodulation), its sigma_aux narrowed from 0.7 to 0.45 for the typical unseen room (The transfer's albedo/normal σ 0.45 instead of 0.7)."
         properties:
           sigma_spatial: {type: number, exclusiveMinimum: 0}
           sigma_range: {type: number, exclusiveMinimum: 0}
