@@ -2,8 +2,9 @@
 seed: 20261214
 image: {width: 128, height: 96}
 render:
-  # 1024: every method's equal-error point interpolated, not extrapolated, except
-  # dispersion's (≈ 1600 spp); ≈ 1.5 min of the run.
+  # 1024: the equal-error points of metals and thin_film interpolated, cornell_lamp's
+  # (≈ 1100 spp) just beyond it. dispersion and thin_film leave it out: their reference
+  # halves (independent sampler) are the ladder's top rung at 2048 spp, for free.
   spp_ladder: [16, 64, 256, 1024]
   input_spp: 64
   reference_spp: 2048
@@ -25,6 +26,7 @@ scenes:
     exposure: 0.7
     reference_spp: 4096
     reference_sampler: independent
+    spp_ladder: [16, 64, 256]
   metals:
     views: {count: 10}
     # Halves of 1024 spp: a square (stratified) and a power of two (bit-reproducible on 2 threads).
@@ -34,6 +36,7 @@ scenes:
     exposure: 2.5
     reference_spp: 4096  # as dispersion: stratified gains nothing here
     reference_sampler: independent
+    spp_ladder: [16, 64, 256]
   # Procedural training rooms, each view its own (docs/decisions.md: training on them
   # too made unseen rooms' worst view −0.10 dB instead of −0.29). Training targets may
   # be noisier than test references (render.train_reference_spp).

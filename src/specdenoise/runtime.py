@@ -24,6 +24,14 @@ Equal-error speedup: the spp (and time, on each basis) at which the noisy render
 reach the method's error, interpolated piecewise-linearly in log–log space along the
 ladder; outside the ladder, extrapolated from the nearest rung with the least-squares
 log–log slope of the whole ladder, and flagged.
+
+A reference half rendered with the ``independent`` sampler is a render of the ladder's
+own estimator (same integrator, its own seed) at half the reference's spp, so the plan
+may name it as the ladder's top rung (``reference_rung``) at no extra render cost. Its
+error on a dual metric's basis comes from its plain error against the reference, the
+mean of the halves: ``a − (a + b)/2 = (a − b)/2`` exactly, so twice that plain error is
+half the halves' mutual error, normalized by the reference as the dual estimates are.
+The reference's own error is then the plain error itself (¼ of the mutual one).
 """
 
 from __future__ import annotations
@@ -41,7 +49,18 @@ from specdenoise.metrics import NOISE_FLOOR, load_metrics, merge_views
 from specdenoise.timing import read_compute_seconds
 
 DENOISED = ("srd", "oidn", "final")
-LABELS = {"srd": "SRd", "oidn": "Intel (OIDN)", "final": "Final", "reference": "Reference"}
+# The metrics files' name of reference_a scored against the reference (the halves' mean).
+REFERENCE_HALF = "reference_half"
+# Linear dual metrics: their plain form of reference_a against the halves' mean is exactly
+# ¼ of the halves' mutual error, on the same normalization.
+DUAL_LINEAR = ("relmse_dual", "chroma_relmse_dual")
+LABELS = {
+    "srd": "SRd",
+    "oidn": "Intel (OIDN)",
+    "final": "Final",
+    "reference": "Reference",
+    REFERENCE_HALF: "Reference half (a ladder rung)",
+}
 COLUMNS = (
     "scene",
     "method",
@@ -68,6 +87,11 @@ BASES = {
 
 def noisy_method(spp: int) -> str:
     return f"noisy_{spp}spp"
+
+
+def is_rung(row: dict) -> bool:
+    """Whether a runtime row is a point of the noisy render's convergence curve."""
+    return row["method"].startswith("noisy_") or row["method"] == REFERENCE_HALF
 
 
 def read_benchmark_seconds(path: str) -> float:
@@ -134,14 +158,19 @@ def interpolate_loglog(xs, ys, x_new: float) -> float:
     return float(y[anchor] * (x_new / x[anchor]) ** loglog_fit_slope(x, y))
 
 
+def has_method(views: list[dict], method: str) -> bool:
+    return bool(views) and all(method in v["methods"] for v in views)
+
+
 def runtime_rows(
     scene: str, plan: dict, views: list[dict], floor: list[dict], metric: str
 ) -> list[dict]:
     """Rows of the runtime table: the ladder, the reference, and each denoised method."""
 
     def mean_error(entries, method, key=metric):
-        values = [v["methods"][method][key] for v in entries if method in v["methods"]]
-        if not values:
+        scored = [v["methods"][method] for v in entries if method in v["methods"]]
+        values = [m[key] for m in scored if key in m]
+        if not values or len(values) < len(scored):
             raise SpecdenoiseError(
                 f"runtime: no {key} of {method} for scene {scene} in the metrics files"
             )
@@ -169,17 +198,51 @@ def runtime_rows(
                 "note": "",
             }
         )
-    ladder_spp = [r["spp"] for r in rows]
-    ladder_err = [r["error"] for r in rows]
-    if "reference" in times and floor:
+    half_spp = plan.get("reference_rung")
+    if half_spp:
+        if metric not in DUAL_LINEAR:
+            raise SpecdenoiseError(
+                f"runtime: a reference half is a ladder rung for the linear dual metrics "
+                f"{DUAL_LINEAR} only, not {metric}"
+            )
+        if half_spp in ladder:
+            raise SpecdenoiseError(
+                f"runtime: the reference half's {half_spp} spp is a rung already"
+            )
+        rows.append(
+            {
+                **base,
+                "method": REFERENCE_HALF,
+                "spp": half_spp,
+                **both_times(REFERENCE_HALF),
+                "error": 2.0 * mean_error(views, REFERENCE_HALF, metric.removesuffix("_dual")),
+                "note": "reference_a: an independent-sampler render like the ladder's; "
+                "½ of its mutual error with reference_b",
+            }
+        )
+    rungs = sorted(rows, key=lambda r: r["spp"])
+    ladder_spp = [r["spp"] for r in rungs]
+    ladder_err = [r["error"] for r in rungs]
+    if "reference" in times and metric in DUAL_LINEAR and has_method(views, REFERENCE_HALF):
         rows.append(
             {
                 **base,
                 "method": "reference",
                 "spp": plan["reference_spp"],
                 **both_times("reference"),
-                # The mean of two independent halves has ¼ of their mutual squared error.
-                # (A dual-reference metric has no halves to use here: its plain form.)
+                "error": mean_error(views, REFERENCE_HALF, metric.removesuffix("_dual")),
+                "note": "¼ of reference_a against reference_b: the reference's own error",
+            }
+        )
+    elif "reference" in times and floor:
+        rows.append(
+            {
+                **base,
+                "method": "reference",
+                "spp": plan["reference_spp"],
+                **both_times("reference"),
+                # The mean of two independent halves has ¼ of their mutual squared error,
+                # here normalized by reference_b (a dual metric's plain form).
                 "error": mean_error(floor, NOISE_FLOOR, metric.removesuffix("_dual")) / 4.0,
                 "note": "¼ of reference_a against reference_b: the reference's own error",
             }
@@ -192,12 +255,12 @@ def runtime_rows(
         spp_needed, extrapolated = equal_error(ladder_spp, ladder_err, error)
         equal = {}
         for key, needed_key, speedup_key in BASES.values():
-            ladder_seconds = [r[key] for r in rows[: len(ladder)]]
+            ladder_seconds = [r[key] for r in rungs]
             needed = interpolate_loglog(ladder_spp, ladder_seconds, spp_needed)
             equal[needed_key] = needed
             equal[speedup_key] = needed / spent[key] if spent[key] > 0 else math.nan
         note = ""
-        if len(ladder) < 2:
+        if len(rungs) < 2:
             note = "one-rung ladder: no convergence curve"
         elif math.isnan(spp_needed):
             note = "error does not fall along the ladder"
@@ -288,7 +351,7 @@ def plot(rows: list[dict], scene: str, png: str, svg: str) -> None:
 def plot_basis(ax, rows: list[dict], key: str, needed_key: str, speedup_key: str) -> None:
     import matplotlib.ticker
 
-    ladder = [r for r in rows if r["method"].startswith("noisy_")]
+    ladder = sorted((r for r in rows if is_rung(r)), key=lambda r: r["spp"])
     ax.plot(
         [r[key] for r in ladder],
         [r["error"] for r in ladder],
@@ -297,11 +360,13 @@ def plot_basis(ax, rows: list[dict], key: str, needed_key: str, speedup_key: str
         label="noisy (spp ladder)",
     )
     for r in ladder:
+        half = r["method"] == REFERENCE_HALF
         ax.annotate(
-            f"{r['spp']} spp",
+            f"{r['spp']} spp" + (" (a reference half)" if half else ""),
             (r[key], r["error"]),
             textcoords="offset points",
-            xytext=(4, 4),
+            xytext=(-6, -12) if half else (4, 4),  # the top rung: inside the axes
+            ha="right" if half else "left",
             fontsize=8,
         )
     markers = {
@@ -355,7 +420,9 @@ def add_parser(sub) -> None:
         "--plan",
         required=True,
         help='JSON {"input_spp", "reference_spp", "ladder": [...], "times": {method: {view:'
-        ' [benchmark TSV, ...]}}, "compute": {method: {view: [timing JSON, ...]}}}',
+        ' [benchmark TSV, ...]}}, "compute": {method: {view: [timing JSON, ...]}}}; optional'
+        ' "reference_rung": the spp of reference_a, a ladder rung (times and compute then list'
+        f" {REFERENCE_HALF!r}, and the metrics files score it)",
     )
     p.add_argument(
         "--metrics", nargs="+", required=True, help="metrics JSON of the scene's test views"

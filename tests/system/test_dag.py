@@ -1,5 +1,6 @@
 """The DAG leaves out what a scene does not need (dry runs only: seconds)."""
 
+import json
 import re
 from collections import Counter
 
@@ -305,3 +306,34 @@ def test_a_transfer_setting_retrains_the_gated_model_and_not_the_poster(run_snak
     assert after["srd"] != before["srd"] and '"sigma_aux": 0.3' in after["srd"]
     assert after["srd_poster"] == before["srd_poster"]
     assert "transfer" not in after["srd_poster"]
+
+
+def test_an_independent_reference_half_replaces_the_top_rung_where_configured(
+    run_snakemake, tmp_path
+):
+    # dispersion's halves (64 spp, independent sampler) are its ladder's top rung, so its
+    # own ladder leaves out 64; cornell_lamp's stratified halves are not ladder renders.
+    dispersion = {
+        "views": {"count": 2},
+        "usage": "evaluation",
+        "reference_sampler": "independent",
+        "spp_ladder": [4, 16],
+    }
+    config = BASE | {"scenes": {"cornell_lamp": {"views": {"count": 3}}, "dispersion": dispersion}}
+    path = tmp_path / "config.yaml"
+    path.write_text(yaml.safe_dump(config))
+    proc = run_snakemake(tmp_path, "-n", "-p", "--cores", "2", configfile=path, timeout=300)
+    noisy = re.findall(r"renders/(\w+)/v\d+/noisy_(\d+)spp\.exr --timing", proc.stdout)
+    assert {int(spp) for scene, spp in noisy if scene == "dispersion"} == {4, 16}
+    assert 64 in {int(spp) for scene, spp in noisy if scene == "cornell_lamp"}
+    plans = dict(re.findall(r"runtime --scene (\w+) --plan '(\{.*?\})'", proc.stdout))
+    assert json.loads(plans["dispersion"])["reference_rung"] == 64
+    assert json.loads(plans["cornell_lamp"])["reference_rung"] is None
+    assert "reference_half=" in proc.stdout  # the ladder's metrics score reference_a
+
+    # A scene ladder that already has the half's spp, or lacks the input rung, is refused.
+    for ladder, message in (([4, 16, 64], "is a rung already"), ([4], "lacks render.input_spp")):
+        bad = BASE | {"scenes": {"dispersion": dispersion | {"spp_ladder": ladder}}}
+        path.write_text(yaml.safe_dump(bad))
+        proc = run_snakemake(tmp_path, "-n", "--cores", "2", configfile=path, check=False)
+        assert proc.returncode != 0 and message in proc.stderr + proc.stdout

@@ -2,13 +2,15 @@ import csv
 import json
 import math
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from specdenoise import runtime
+from specdenoise import color, metrics, runtime
 from specdenoise.__main__ import main
 from specdenoise.errors import SpecdenoiseError
+from specdenoise.metrics import RELMSE_EPSILON
 from specdenoise.timing import read_compute_seconds, write_timing
 
 HEADER = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
@@ -202,3 +204,84 @@ def test_bad_plan_is_a_clear_error(tmp_path, capsys):
         ]
     )
     assert rc == 2 and "--plan" in capsys.readouterr().err
+
+
+def rung_plan(tmp_path, reference_rung):
+    b = tmp_path / "benchmarks"
+    ladder = {4: 1.0, 16: 4.0}
+    times = {
+        f"noisy_{spp}spp": {"v0": [tsv(b / f"noisy_{spp}.tsv", sec)]} for spp, sec in ladder.items()
+    }
+    halves = [tsv(b / f"reference_{h}.tsv", 16.0) for h in "ab"]
+    times["reference"] = {"v0": halves}
+    times["reference_half"] = {"v0": halves[:1]}
+    times["final"] = {"v0": [times["noisy_16spp"]["v0"][0], tsv(b / "final.tsv", 1.0)]}
+    compute = {
+        m: {v: [timing(p, 0.5) for p in ps] for v, ps in vs.items()} for m, vs in times.items()
+    }
+    return {
+        "input_spp": 16,
+        "reference_spp": 2 * reference_rung,
+        "ladder": list(ladder),
+        "reference_rung": reference_rung,
+        "times": times,
+        "compute": compute,
+    }
+
+
+def test_an_independent_reference_half_is_the_ladders_top_rung(tmp_path):
+    # Error = 0.4·4/spp on the ladder; reference_a against the halves' mean scores ¼ of the
+    # halves' mutual error, 0.0125, so the half itself (64 spp) has 0.025: on the same law.
+    views = [
+        {
+            "view": "v0",
+            "methods": {
+                "noisy_4spp": {"relmse_dual": 0.4},
+                "noisy_16spp": {"relmse_dual": 0.1},
+                "reference_half": {"relmse": 0.0125, "relmse_dual": 0.0},
+                "final": {"relmse_dual": 0.04},
+            },
+        }
+    ]
+    plan = rung_plan(tmp_path, 64)
+    rows = {r["method"]: r for r in runtime.runtime_rows("s", plan, views, [], "relmse_dual")}
+    assert rows["reference_half"]["error"] == pytest.approx(0.025)
+    assert rows["reference_half"]["spp"] == 64 and rows["reference_half"]["seconds"] == 16.0
+    assert rows["reference"]["error"] == pytest.approx(0.0125)  # the mean of both halves
+    final = rows["final"]
+    assert final["equal_error_spp"] == pytest.approx(40.0) and not final["extrapolated"]
+    # Time along the ladder, log–log between 16 spp (4 s) and the half's 64 spp (16 s).
+    assert final["equal_error_seconds"] == pytest.approx(10.0)
+    # Without the rung the same error lies beyond the ladder.
+    plan.pop("reference_rung")
+    rows = {r["method"]: r for r in runtime.runtime_rows("s", plan, views, [], "relmse_dual")}
+    assert "reference_half" not in rows and rows["final"]["extrapolated"]
+
+
+def test_a_reference_half_rung_needs_a_linear_dual_metric_and_a_new_spp(tmp_path):
+    scores = {"mse": 1.0, "relmse_dual": 0.1}
+    views = [{"view": "v0", "methods": {"noisy_4spp": scores, "noisy_16spp": scores}}]
+    with pytest.raises(SpecdenoiseError, match="linear dual metrics"):
+        runtime.runtime_rows("s", rung_plan(tmp_path, 64), views, [], "mse")
+    with pytest.raises(SpecdenoiseError, match="16 spp is a rung already"):
+        runtime.runtime_rows("s", rung_plan(tmp_path, 16), views, [], "relmse_dual")
+    # A metrics file that lacks the metric for a method it scores is named as such.
+    with pytest.raises(SpecdenoiseError, match="no chroma_relmse_dual of noisy_4spp"):
+        runtime.runtime_rows("s", rung_plan(tmp_path, 64), views, [], "chroma_relmse_dual")
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(1e-3, 1e3))
+def test_reference_a_against_the_mean_is_a_quarter_of_the_halves_mutual_error(seed, scale):
+    # The rung's premise, on the metrics' own functions: a − (a + b)/2 = (a − b)/2, and
+    # both forms are normalized by the halves' mean (the reference).
+    rng = np.random.default_rng(seed)
+    a, b = (scale * rng.gamma(2.0, size=(6, 5, 3)).astype(np.float32) for _ in range(2))
+    mean = ((a.astype(np.float64) + b) / 2).astype(np.float32)
+    mutual = (a.astype(np.float64) - b) ** 2 / (mean.astype(np.float64) ** 2 + RELMSE_EPSILON)
+    assert metrics.relmse(a, mean) == pytest.approx(np.mean(mutual) / 4, rel=1e-4)
+    chroma = metrics.linear_yuv_error_maps(a, mean)["chroma_relmse"]
+    uv = color.rgb_to_yuv(a.astype(np.float64) - b)[..., 1:]
+    y_ref = color.rgb_to_yuv(mean.astype(np.float64))[..., 0]
+    expected = np.sum(uv**2, axis=-1) / (y_ref**2 + RELMSE_EPSILON) / 4
+    np.testing.assert_allclose(chroma, expected, rtol=1e-4, atol=1e-12)

@@ -15,6 +15,7 @@ from specdenoise.design import (
     needs_oidn_guide,
 )
 from specdenoise.render import check_sample_count
+from specdenoise.runtime import DUAL_LINEAR, REFERENCE_HALF
 from specdenoise.scenes import get_scene
 from specdenoise.seeds import seed_for
 from specdenoise.split import split_validation
@@ -109,6 +110,16 @@ def _check_config():
         )
     for scene in config["scenes"]:
         get_scene(scene)  # unknown names fail here, with the list of known scenes
+        scene_ladder = scene_config(scene).get("spp_ladder", ladder)
+        if config["render"]["input_spp"] not in scene_ladder:
+            raise ValueError(
+                f"config: scene {scene}: spp_ladder={scene_ladder} lacks render.input_spp"
+            )
+        if reference_rung(scene) in scene_ladder:
+            raise ValueError(
+                f"config: scene {scene}: spp_ladder={scene_ladder} has the reference half's"
+                f" {reference_rung(scene)} spp, which is a rung already"
+            )
         for key, spp in reference_spp_settings(scene):
             _check_reference_spp(scene, key, spp)
 
@@ -157,14 +168,33 @@ def camera_json(wildcards):
     return json.dumps(cameras(wildcards.scene)[view_index(wildcards.view)].to_dict())
 
 
-def spp_ladder_of(scene):
-    """Convergence scenes get the full ladder; the others only the denoisers' input."""
-    if (
+def has_ladder(scene):
+    return (
         scene_config(scene)["convergence"]
         and scene_config(scene)["usage"] not in TRAINING_USAGES
-    ):
-        return sorted(config["render"]["spp_ladder"])
+    )
+
+
+def spp_ladder_of(scene):
+    """Convergence scenes get the full ladder; the others only the denoisers' input."""
+    if has_ladder(scene):
+        return sorted(
+            scene_config(scene).get("spp_ladder", config["render"]["spp_ladder"])
+        )
     return [config["render"]["input_spp"]]
+
+
+def reference_rung(scene):
+    """The spp at which reference_a is the ladder's top rung, or None: an
+    independent-sampler half renders the ladder's own estimator (specdenoise.runtime).
+    """
+    if (
+        has_ladder(scene)
+        and reference_sampler_of(scene) == "independent"
+        and config["evaluate"]["runtime_metric"] in DUAL_LINEAR
+    ):
+        return reference_spp_of(scene) // 2
+    return None
 
 
 def noisy_seed(wildcards):
@@ -541,10 +571,17 @@ def get_ladder_renders(wildcards):
 
 
 def ladder_images(wildcards, input):
-    """NAME=PATH arguments of the noisy ladder, e.g. noisy_64spp=…/noisy_64spp.exr."""
+    """NAME=PATH arguments of the noisy ladder, e.g. noisy_64spp=…/noisy_64spp.exr, and
+    reference_a, whose error against the halves' mean is ¼ of theirs (runtime's rung).
+    """
     return " ".join(
-        f"noisy_{spp}spp={path}"
-        for spp, path in zip(spp_ladder_of(wildcards.scene), input.noisy, strict=True)
+        [
+            f"noisy_{spp}spp={path}"
+            for spp, path in zip(
+                spp_ladder_of(wildcards.scene), input.noisy, strict=True
+            )
+        ]
+        + [f"{REFERENCE_HALF}={input.halves[0]}"]
     )
 
 
@@ -630,6 +667,10 @@ def runtime_plan(scene):
         v: [bench(rules.render_reference, v, half=h) for h in "ab"]
         for v in test_views(scene)
     }
+    if reference_rung(scene):
+        times[REFERENCE_HALF] = {
+            v: [bench(rules.render_reference, v, half="a")] for v in test_views(scene)
+        }
     compute = {
         method: {v: [timing_of(p) for p in paths] for v, paths in views.items()}
         for method, views in times.items()
@@ -638,6 +679,7 @@ def runtime_plan(scene):
         "input_spp": spp_in,
         "reference_spp": reference_spp_of(scene),
         "ladder": spp_ladder_of(scene),
+        "reference_rung": reference_rung(scene),
         "times": times,
         "compute": compute,
     }

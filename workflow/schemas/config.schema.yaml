@@ -115,6 +115,12 @@ properties:
           type: boolean
           default: true
           description: Render the full spp_ladder for the error-vs-run-time study; false renders only input_spp.
+        spp_ladder:
+          type: array
+          items: {type: integer, minimum: 1}
+          minItems: 1
+          uniqueItems: true
+          description: "Override of render.spp_ladder for this scene (must contain input_spp). Where the scene's reference halves use the independent sampler and evaluate.runtime_metric is a linear dual metric, reference_a is the ladder's top rung at reference_spp/2 at no render cost (specdenoise.runtime), so a rung between the ladder's and that one can be left out."
         usage:
           type: string
           enum: [train_test, evaluation, training, glass_expert]
