@@ -12,8 +12,12 @@ Three domains, chosen by ``denoise.compose_domain``:
   chroma (``metrics`` reports the chromaticity swap next to it).
 * ``chromaticity``: SRd's pixel scaled to OIDN's luminance, ``srd · Y_oidn / Y_srd``:
   Y from OIDN, chromaticity (U/Y, V/Y) from SRd, whatever each one's brightness. Where
-  either luminance is not positive (black, or out-of-gamut light) the pixel is composed
-  as in ``linear``. For a SRd whose luminance is OIDN's (the gated design) it equals
+  SRd's luminance is not positive, or OIDN's is negative, or SRd's chromaticity is more
+  extreme than any in-gamut light's (a channel above Y / K_B, the smallest luma weight:
+  out-of-gamut light whose luminance is near 0 and its chroma not), the pixel is
+  composed as in ``linear``. So no output channel exceeds OIDN's Y / K_B there; without
+  that bound the poster's SRd had ratios up to 1e6 and a relMSE of 18 in Table 1
+  (docs/decisions.md). For a SRd whose luminance is OIDN's (the gated design) it equals
   ``linear``.
 * ``display``: YUV of display-encoded values, recombined, then decoded back to
   linear, so the output is still a linear EXR. The display encoding is the
@@ -133,10 +137,13 @@ def compose_pixels(srd: np.ndarray, oidn: np.ndarray, domain: str, exposure: flo
 
 
 def compose_chromaticity(srd: np.ndarray, oidn: np.ndarray) -> np.ndarray:
-    """``srd · Y_oidn / Y_srd`` where both luminances are positive, else linear YUV."""
+    """``srd · Y_oidn / Y_srd`` where SRd's luminance is positive, OIDN's not negative
+    and SRd's chromaticity within what in-gamut light can have; else linear YUV."""
     y_srd = color.luminance(srd.astype(np.float64))
     y_oidn = color.luminance(oidn.astype(np.float64))
-    scalable = (y_srd > 0) & (y_oidn >= 0)
+    # In-gamut light (every channel ≥ 0) has max(r, g, b) ≤ Y / K_B.
+    bounded = np.max(np.abs(srd), axis=-1) <= y_srd / color.KB
+    scalable = (y_srd > 0) & (y_oidn >= 0) & bounded
     ratio = np.divide(y_oidn, y_srd, out=np.zeros_like(y_srd), where=scalable)
     rgb = np.where(
         scalable[..., None], srd * ratio[..., None], compose_pixels(srd, oidn, "linear", 1.0)

@@ -125,13 +125,35 @@ def test_chromaticity_output_has_oidn_luminance_and_srd_chromaticity(pair):
     np.testing.assert_allclose(
         color.luminance(out), y_oidn, rtol=1e-5, atol=1e-6 * scale_of(srd, oidn, out)
     )
-    # Where both luminances are positive the pixel is SRd's, scaled: the same U/Y, V/Y.
-    both = (y_srd > 1e-3 * scale_of(srd)) & (y_oidn > 1e-3 * scale_of(oidn))
+    # Where both luminances are positive and SRd's chromaticity is one that in-gamut light
+    # can have (no channel above Y / K_B), the pixel is SRd's, scaled: the same U/Y, V/Y.
+    bounded = np.max(np.abs(srd.astype(np.float64)), axis=-1) <= y_srd / color.KB
+    both = (y_srd > 1e-3 * scale_of(srd)) & (y_oidn > 1e-3 * scale_of(oidn)) & bounded
     ratio = (y_oidn / np.where(both, y_srd, 1.0))[..., None]
     np.testing.assert_allclose(out[both], (srd * ratio)[both], rtol=1e-5, atol=1e-30)
     # Elsewhere it is composed in linear YUV.
-    rest = ~((y_srd > 0) & (y_oidn >= 0))
+    rest = ~((y_srd > 0) & (y_oidn >= 0) & bounded)
     np.testing.assert_array_equal(out[rest], compose(srd, oidn, "linear")[rest])
+    # So no channel exceeds OIDN's Y / K_B, or what linear YUV gives.
+    limit = np.maximum(y_oidn / color.KB, np.max(np.abs(compose(srd, oidn, "linear")), -1))
+    assert np.all(np.max(np.abs(out), axis=-1) <= limit * (1 + 1e-5) + 1e-30)
+
+
+def test_an_out_of_gamut_pixel_near_black_is_not_blown_up_by_its_chromaticity():
+    # Luminance ≈ 1e-7 from a red of +0.5 against a green of ≈ −0.15: its ratio to OIDN's
+    # luminance would be ≈ 3e6. Composed in linear YUV instead: bounded.
+    near_black = [0.5, -0.5 * 0.2126 / 0.7152 + 1e-7 / 0.7152, 0.0]
+    # Slightly out of gamut with a healthy luminance: still scaled, its chromaticity kept.
+    mild = [0.5, 0.3, -0.01]
+    srd = np.array([[near_black, mild]], np.float32)
+    oidn = np.full((1, 2, 3), 0.3, np.float32)
+    out = compose(srd, oidn, "chromaticity")
+    np.testing.assert_array_equal(out[0, 0], compose(srd, oidn, "linear")[0, 0])
+    assert np.max(np.abs(out[0, 0])) < 1.0
+    y_mild = color.luminance(srd[0, 1].astype(np.float64))
+    np.testing.assert_allclose(
+        out[0, 1], srd[0, 1] * (color.luminance(oidn[0, 1]) / y_mild), rtol=1e-5
+    )
 
 
 def test_chromaticity_composition_ignores_the_brightness_of_srd():
