@@ -209,6 +209,12 @@ def runtime_rows(
             raise SpecdenoiseError(
                 f"runtime: the reference half's {half_spp} spp is a rung already"
             )
+        if not has_method(views, REFERENCE_HALF):
+            raise SpecdenoiseError(
+                f"runtime: scene {scene}: the plan takes reference_a as a ladder rung, but the "
+                f"metrics files do not score {REFERENCE_HALF!r} (made before it?): rerun them, "
+                "e.g. snakemake --forcerun metrics_noisy"
+            )
         rows.append(
             {
                 **base,

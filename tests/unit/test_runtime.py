@@ -265,6 +265,9 @@ def test_a_reference_half_rung_needs_a_linear_dual_metric_and_a_new_spp(tmp_path
         runtime.runtime_rows("s", rung_plan(tmp_path, 64), views, [], "mse")
     with pytest.raises(SpecdenoiseError, match="16 spp is a rung already"):
         runtime.runtime_rows("s", rung_plan(tmp_path, 16), views, [], "relmse_dual")
+    # Metrics files made before the rung existed: the error says what to rerun.
+    with pytest.raises(SpecdenoiseError, match="forcerun metrics_noisy"):
+        runtime.runtime_rows("s", rung_plan(tmp_path, 64), views, [], "relmse_dual")
     # A metrics file that lacks the metric for a method it scores is named as such.
     with pytest.raises(SpecdenoiseError, match="no chroma_relmse_dual of noisy_4spp"):
         runtime.runtime_rows("s", rung_plan(tmp_path, 64), views, [], "chroma_relmse_dual")
