@@ -198,6 +198,7 @@ def runtime_rows(
                 "note": "",
             }
         )
+    plain = metric.removesuffix("_dual")  # a dual metric's form against one reference
     half_spp = plan.get("reference_rung")
     if half_spp:
         if metric not in DUAL_LINEAR:
@@ -221,7 +222,7 @@ def runtime_rows(
                 "method": REFERENCE_HALF,
                 "spp": half_spp,
                 **both_times(REFERENCE_HALF),
-                "error": 2.0 * mean_error(views, REFERENCE_HALF, metric.removesuffix("_dual")),
+                "error": 2.0 * mean_error(views, REFERENCE_HALF, plain),
                 "note": "reference_a: an independent-sampler render like the ladder's; "
                 "½ of its mutual error with reference_b",
             }
@@ -229,27 +230,22 @@ def runtime_rows(
     rungs = sorted(rows, key=lambda r: r["spp"])
     ladder_spp = [r["spp"] for r in rungs]
     ladder_err = [r["error"] for r in rungs]
-    if "reference" in times and metric in DUAL_LINEAR and has_method(views, REFERENCE_HALF):
+    # The mean of two independent halves has ¼ of their mutual squared error: exactly
+    # reference_a's plain error against it (a linear dual metric), else ¼ of the noise
+    # floor's, which is normalized by reference_b.
+    exact = metric in DUAL_LINEAR and has_method(views, REFERENCE_HALF)
+    if "reference" in times and (exact or floor):
+        if exact:
+            error = mean_error(views, REFERENCE_HALF, plain)
+        else:
+            error = mean_error(floor, NOISE_FLOOR, plain) / 4.0
         rows.append(
             {
                 **base,
                 "method": "reference",
                 "spp": plan["reference_spp"],
                 **both_times("reference"),
-                "error": mean_error(views, REFERENCE_HALF, metric.removesuffix("_dual")),
-                "note": "¼ of reference_a against reference_b: the reference's own error",
-            }
-        )
-    elif "reference" in times and floor:
-        rows.append(
-            {
-                **base,
-                "method": "reference",
-                "spp": plan["reference_spp"],
-                **both_times("reference"),
-                # The mean of two independent halves has ¼ of their mutual squared error,
-                # here normalized by reference_b (a dual metric's plain form).
-                "error": mean_error(floor, NOISE_FLOOR, metric.removesuffix("_dual")) / 4.0,
+                "error": error,
                 "note": "¼ of reference_a against reference_b: the reference's own error",
             }
         )

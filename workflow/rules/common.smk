@@ -110,7 +110,7 @@ def _check_config():
         )
     for scene in config["scenes"]:
         get_scene(scene)  # unknown names fail here, with the list of known scenes
-        scene_ladder = scene_config(scene).get("spp_ladder", ladder)
+        scene_ladder = spp_ladder_of(scene)
         if config["render"]["input_spp"] not in scene_ladder:
             raise ValueError(
                 f"config: scene {scene}: spp_ladder={scene_ladder} lacks render.input_spp"
