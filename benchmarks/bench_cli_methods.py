@@ -14,12 +14,10 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import subprocess
-import sys
 import tempfile
-import time
 from pathlib import Path
 
+from bench_frames import denoise_command, timed
 from bench_srd_vs_oidn import synthetic_frame
 
 from specdenoise import exr
@@ -33,16 +31,6 @@ def write_frame(path: Path, width: int, height: int) -> None:
     exr.write_exr(path, channels)
 
 
-def seconds(args, method: str, color: str, aux: str, out: Path) -> float:
-    command = [
-        *(sys.executable, "-m", "specdenoise", "denoise", "--model", args.model),
-        *("--method", method, "--color", color, "--aux", aux, "--out", str(out)),
-    ]
-    start = time.perf_counter()
-    subprocess.run(command, check=True, capture_output=True)
-    return time.perf_counter() - start
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", required=True, help="SRd ONNX model")
@@ -50,6 +38,7 @@ def main() -> None:
     parser.add_argument("--color", help="noisy EXR instead of the synthetic frame")
     parser.add_argument("--aux", help="aux EXR of --color")
     parser.add_argument("--pairs", type=int, default=5)
+    parser.add_argument("--threads", type=int, default=0, help="as denoise's (0: all cores)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -59,12 +48,17 @@ def main() -> None:
             width, height = (int(v) for v in args.size.lower().split("x"))
             color = aux = str(tmp / "frame.exr")
             write_frame(Path(color), width, height)
-        run = {
-            m: (lambda m=m: seconds(args, m, color, aux, tmp / f"{m}.exr"))
+        commands = {
+            m: denoise_command(
+                argparse.Namespace(model=args.model, method=m, threads=args.threads),
+                [color],
+                [aux],
+                [str(tmp / f"{m}.exr")],
+            )
             for m in ("oidn", "final")
         }
-        run["oidn"](), run["final"]()  # warm-up: file cache, first-run costs
-        pairs = [(run["oidn"](), run["final"]()) for _ in range(args.pairs)]
+        timed(commands["oidn"]), timed(commands["final"])  # warm-up: file cache, first runs
+        pairs = [(timed(commands["oidn"]), timed(commands["final"])) for _ in range(args.pairs)]
     oidn, final = zip(*pairs, strict=True)
     ratios = [f / o for o, f in pairs]
     print(
