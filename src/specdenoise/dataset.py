@@ -55,23 +55,15 @@ def view_files(view_dir: str | Path, spp: int, realizations: int) -> dict:
 
 
 def load_view(
-    view_dir,
-    spp: int,
-    realizations: int,
-    features,
-    transform: dict,
-    oidn_quality: str = "high",
-    pooled: bool = False,
+    view_dir, spp: int, realizations: int, features, transform: dict, oidn_quality: str = "high"
 ) -> View:
-    """The view's pairs: one per noisy realization, and with ``pooled`` one more whose
-    input is the mean of the realizations (a render of realizations × spp samples)."""
     files = view_files(view_dir, spp, realizations)
     aux_features = tuple(f for f in source_features(features) if f not in ("color", "oidn"))
     aux = read_features(files["aux"], aux_features) if aux_features else {}
     target_rgb = sanitize(
         stack(read_exr(files["reference"]), COLOR, files["reference"]), str(files["reference"])
     )[0]
-    colors = []
+    inputs, targets = [], []
     for path in files["noisy"]:
         color = stack(read_exr(path), COLOR, path)
         for name, image in [("aux", next(iter(aux.values()), color)), ("reference", target_rgb)]:
@@ -79,17 +71,13 @@ def load_view(
                 raise SpecdenoiseError(
                     f"{path}: size {color.shape[:2]} differs from the {name} file's {image.shape[:2]}"
                 )
-        colors.append((color, str(path)))
-    if pooled and len(colors) > 1:
-        mean = np.mean([c for c, _ in colors], axis=0, dtype=np.float64).astype(np.float32)
-        colors.append((mean, f"mean of {len(colors)} realizations of {view_dir}"))
-    inputs, targets = [], []
-    for color, source in colors:
         features_of_view = {"color": color, **aux}
         if "oidn" in source_features(features):
             from specdenoise.oidn import denoise_oidn
 
-            features_of_view["oidn"] = denoise_oidn(color, quality=oidn_quality, source=source)[0]
+            features_of_view["oidn"] = denoise_oidn(color, quality=oidn_quality, source=str(path))[
+                0
+            ]
         x, scale = network_input(features_of_view, features, transform)
         inputs.append(x)
         targets.append(color_forward(target_rgb, scale))

@@ -108,7 +108,6 @@ DEFAULTS = {
     "transfer_radius": 7,
     "oidn_quality": "high",
     "replicate": 0,
-    "pooled_input": False,
 }
 TRAINING_KEYS = (
     "epochs",
@@ -125,8 +124,6 @@ TRAINING_KEYS = (
 # so the workflow leaves them out of the poster's training parameters (changing one must
 # not retrain the poster).
 TRANSFER_KEYS = ("transfer_albedo", "transfer_sigmas", "transfer_radius")
-# Training-data keys of the chosen design only; the poster trains on its published data.
-NON_POSTER_KEYS = (*TRANSFER_KEYS, "pooled_input")
 # The config keys a design sets; the config may override each.
 DESIGN_KEYS = (
     "features",

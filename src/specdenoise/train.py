@@ -234,13 +234,7 @@ def run_config(
         "architecture": architecture,
         "training": {k: cfg[k] for k in TRAINING_KEYS},
         "seed": int(seed),
-        "data": {
-            "spp": int(spp),
-            "realizations": int(realizations),
-            "views": sorted(views),
-            # Recorded only where on, so that the models before the key keep their record.
-            **({"pooled": True} if cfg["pooled_input"] else {}),
-        },
+        "data": {"spp": int(spp), "realizations": int(realizations), "views": sorted(views)},
         "init": init_record(init),
     }
 
@@ -300,13 +294,10 @@ def load_views(cfg: dict, view_dirs: list[str], seed: int):
     features, transform, tcfg = cfg["features"], cfg["transform"], cfg["training"]
     train_dirs, val_dirs = split_validation(view_dirs, tcfg["val_views"], seed)
     quality = (cfg["guide"] or {}).get("quality", "high")
-    data = cfg["data"]
-    spp, realizations, pooled = data["spp"], data["realizations"], data.get("pooled", False)
+    spp, realizations = cfg["data"]["spp"], cfg["data"]["realizations"]
 
     def load(dirs):
-        return [
-            load_view(v, spp, realizations, features, transform, quality, pooled) for v in dirs
-        ]
+        return [load_view(v, spp, realizations, features, transform, quality) for v in dirs]
 
     train_views, val_views = load(train_dirs), load(val_dirs)
     check_crop(train_views + val_views, tcfg["crop"])

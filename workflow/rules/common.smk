@@ -10,7 +10,7 @@ from snakemake.utils import validate
 
 from specdenoise.design import (
     DESIGN_KEYS,
-    NON_POSTER_KEYS,
+    TRANSFER_KEYS,
     aux_features,
     needs_oidn_guide,
 )
@@ -281,7 +281,7 @@ def srd_train_config(model):
         "glass_expert", None
     )  # the expert's own settings (glass_expert_config_json)
     if model == "srd_poster":
-        cfg = {k: v for k, v in cfg.items() if k not in DESIGN_KEYS + NON_POSTER_KEYS}
+        cfg = {k: v for k, v in cfg.items() if k not in DESIGN_KEYS + TRANSFER_KEYS}
         cfg["design"] = "poster"
         cfg["epochs"] = cfg["poster_epochs"]
     return cfg
