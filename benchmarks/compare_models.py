@@ -113,9 +113,11 @@ def main() -> None:
         print(f"| {view_dir} | " + " | ".join(f"{g:+.2f}" for g in gains) + " |", flush=True)
 
     hand_made = [v for key, views in scored.items() if "(unseen)" not in key for v in views]
+    # Scopes with views only: a run on unseen rooms alone has no hand-made scope.
+    scopes = [(k, v) for k, v in [*sorted(scored.items()), ("all but unseen", hand_made)] if v]
     print("\n| scope | views | " + " | ".join(label for label, _, _ in CLAIMS) + " |")
     print("|---|---|" + "---|" * len(CLAIMS))
-    for scope, views in [*sorted(scored.items()), ("all but unseen", hand_made)]:
+    for scope, views in scopes:
         cells = []
         for _, method, metric in CLAIMS:
             tiles_a = [v["A"][method]["tiles"][metric] for v in views]
@@ -131,7 +133,7 @@ def main() -> None:
         + " |"
     )
     print("|---|---|" + "---|" * len(CLAIMS))
-    for scope, views in [*sorted(scored.items()), ("all but unseen", hand_made)]:
+    for scope, views in scopes:
         per_view = np.array([view_gains(v) for v in views])
         cells = [
             f"{np.mean(g):+.2f} / {np.median(g):+.2f}, {np.sum(g > 0)} of {len(g)}"
