@@ -94,9 +94,10 @@ def read_inputs(
             try:
                 inputs[feature] = exr.stack(aux_channels, exr.FEATURE_CHANNELS[feature], aux_source)
             except exr.ExrError as exc:
-                hint = (
-                    "" if aux_path else "; pass --aux FILE if the aux features are in another file"
-                )
+                # Without aux, SRd loses to OIDN on most unseen views (docs/decisions.md,
+                # "SRd without aux features"): point to the method that needs none.
+                hint = "" if aux_path else "; pass --aux FILE if the aux features are in another file"
+                hint += ", or use --method oidn (no aux needed)"
                 raise exr.ExrError(f"{exc}; needed for the '{feature}' feature{hint}") from None
         require_same_size({color_path: inputs["color"], aux_source: inputs[aux_features[0]]})
     return inputs

@@ -440,7 +440,7 @@ CASES = [
         lambda d: write_exr(d / "color.exr", color_channels()),
         final("color.exr"),
         2,
-        "pass --aux FILE",
+        "pass --aux FILE if the aux features are in another file, or use --method oidn",
     ),
     file_case(
         "aux-no-albedo",
