@@ -96,7 +96,9 @@ def read_inputs(
             except exr.ExrError as exc:
                 # Without aux, SRd loses to OIDN on most unseen views (docs/decisions.md,
                 # "SRd without aux features"): point to the method that needs none.
-                hint = "" if aux_path else "; pass --aux FILE if the aux features are in another file"
+                hint = (
+                    "" if aux_path else "; pass --aux FILE if the aux features are in another file"
+                )
                 hint += ", or use --method oidn (no aux needed)"
                 raise exr.ExrError(f"{exc}; needed for the '{feature}' feature{hint}") from None
         require_same_size({color_path: inputs["color"], aux_source: inputs[aux_features[0]]})
