@@ -113,6 +113,28 @@ def test_final_takes_luminance_from_oidn_and_chroma_from_srd(tmp_path, untrained
     assert timing["compute_seconds"] == pytest.approx(sum(parts.values()))
 
 
+def test_the_color_file_named_again_as_aux_is_read_once(tmp_path, monkeypatch):
+    from specdenoise import denoise as denoise_module
+
+    _, color, aux = scene_channels()
+    write_by_hand(tmp_path / "c.exr", {**color, **aux})
+    features = ("color", "albedo", "normal", "depth")
+    alone = denoise_module.read_inputs(str(tmp_path / "c.exr"), None, features)
+    reads = []
+    real = denoise_module.exr.read_exr
+    monkeypatch.setattr(denoise_module.exr, "read_exr", lambda p: reads.append(p) or real(p))
+    # Another spelling of the same file still counts as the same file.
+    again = denoise_module.read_inputs(str(tmp_path / "c.exr"), f"{tmp_path}/./c.exr", features)
+    assert len(reads) == 1
+    assert set(again) == set(alone)
+    for feature in features:
+        np.testing.assert_array_equal(again[feature], alone[feature])
+    # A second file is read.
+    write_by_hand(tmp_path / "a.exr", aux)
+    denoise_module.read_inputs(str(tmp_path / "c.exr"), str(tmp_path / "a.exr"), features)
+    assert len(reads) == 3
+
+
 def test_srd_method_matches_the_model_and_reads_aux_from_a_second_file(tmp_path, untrained_srd):
     from specdenoise.infer import load_srd
 
