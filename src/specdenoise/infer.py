@@ -302,6 +302,10 @@ def load_srd(onnx_path: str | Path, threads: int = 0, optimization: str = "all")
     options = ort.SessionOptions()
     options.intra_op_num_threads = threads
     options.inter_op_num_threads = 1
+    # Idle intra-op threads sleep instead of spinning: between a frame's network runs
+    # the chroma transfer and the input transforms need those cores (docs/decisions.md,
+    # "onnxruntime's threads do not spin").
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     options.graph_optimization_level = OPTIMIZATION_LEVELS[optimization]
     try:
         session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
