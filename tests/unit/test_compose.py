@@ -203,7 +203,9 @@ def test_1e6_radiance_composes_finite_with_oidn_luminance(domain):
 def test_extreme_mix_is_clipped_not_infinite():
     srd = np.full((1, 1, 3), [1e30, 0.0, 0.0], np.float32)
     oidn = np.full((1, 1, 3), 1e30, np.float32)
-    assert np.isfinite(compose(srd, oidn, "display")).all()
+    out = compose(srd, oidn, "display")
+    assert np.isfinite(out).all()
+    assert np.abs(out).max() == np.float32(MAX_ABS)  # clipped, not squashed or wrapped
 
 
 @pytest.mark.parametrize("domain", DOMAINS)

@@ -1,3 +1,5 @@
+import os
+
 import numpy as np
 import OpenEXR
 import pytest
@@ -90,7 +92,7 @@ def test_threads_change_no_byte_of_a_file(tmp_path):
     try:
         for threads in (1, 2, 0):
             exr.set_threads(threads)
-            assert OpenEXR.global_thread_count() >= threads
+            assert OpenEXR.global_thread_count() == (threads or os.cpu_count())
             path = tmp_path / f"t{threads}.exr"
             exr.write_exr(path, exr.unstack(image, exr.AUX))
             np.testing.assert_array_equal(exr.stack(exr.read_exr(path), exr.AUX, path), image)

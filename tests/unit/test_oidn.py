@@ -125,9 +125,10 @@ def test_denoise_cli_oidn_writes_exr_with_its_quality_and_a_timing_json(tmp_path
 
 def test_optix_probe_answers_truthfully():
     status = optix_available()
-    assert status.reason  # always says why
+    expected = "mi.OptixDenoiser built" if status else "not available on this machine"
+    assert status.reason.startswith(expected), status.reason
     if not os.path.exists("/dev/nvidiactl"):  # no NVIDIA driver: OptiX cannot be there
-        assert not status and status.reason.startswith("not available on this machine")
+        assert not status
 
 
 def test_denoise_cli_imports_no_torch(tmp_path, cli_loads_torch):

@@ -196,14 +196,14 @@ def test_thin_film_sample_conserves_energy(cos_theta, thickness):
 
 
 def test_thin_film_rejects_unphysical_parameters():
-    with pytest.raises(Exception, match="film_ior"):
+    with pytest.raises(RuntimeError, match="film_ior"):
         mi.load_dict({"type": "thin_film", "film_ior": 0.9})
-    with pytest.raises(Exception, match="thickness"):
+    with pytest.raises(RuntimeError, match="thickness"):
         mi.load_dict({"type": "thin_film", "thickness_v0": -1.0})
 
 
 def test_hero_path_rejects_bad_depth():
-    with pytest.raises(Exception, match="max_depth"):
+    with pytest.raises(RuntimeError, match="max_depth"):
         mi.load_dict({"type": "hero_path", "max_depth": 0})
 
 

@@ -8,7 +8,7 @@ import pytest
 from specdenoise import color, exr
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.render import render
-from specdenoise.scenes import SCENES, get_scene, register
+from specdenoise.scenes import SCENES, UnknownSceneError, get_scene, register
 from specdenoise.scenes.materials import diffuse
 from specdenoise.views import Camera
 
@@ -138,7 +138,7 @@ def test_line_lamp_gives_real_color_noise():
 
 
 def test_scene_registry_names_known_scenes():
-    with pytest.raises(Exception, match="known scenes: .*cornell_lamp"):
+    with pytest.raises(UnknownSceneError, match="known scenes: .*cornell_lamp"):
         get_scene("no_such_scene")
 
 

@@ -11,6 +11,7 @@ have their own tests, named in the table's last column.
 from __future__ import annotations
 
 import json
+import logging
 import re
 import shutil
 import signal
@@ -990,7 +991,11 @@ def test_hostile_case(case, case_folder, capsys, caplog):
         outputs = {Path(argv[i + 1]) for i, a in enumerate(argv) if a in ("--out", "--preview")}
         assert set(after) - set(before) == outputs
         assert np.isfinite(exr.read_rgb(case_folder / argv[argv.index("--out") + 1])).all()
-        assert case.message in caplog.text
+        warnings = [r.getMessage() for r in caplog.records if r.levelno >= logging.WARNING]
+        if case.message:
+            assert any(case.message in w for w in warnings), warnings
+        else:  # docs/robustness.md: a warning only where the message column has one
+            assert warnings == []
 
 
 def doc_rows() -> dict[str, list[str]]:

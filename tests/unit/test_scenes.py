@@ -56,6 +56,7 @@ def test_tiny_render_is_finite(name, role):
 def test_one_pixel_render_of_a_plugin_scene():
     cam = scene_cameras(get_scene("dispersion").camera, {"count": 1})[0]
     channels, _, _ = render("dispersion", cam, 1, 1, 4, seed=1, role="reference_a")
+    assert sorted(channels) == ["B", "G", "R"]
     assert all(np.isfinite(c).all() and c.shape == (1, 1) for c in channels.values())
 
 

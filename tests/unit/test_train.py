@@ -8,6 +8,7 @@ import pytest
 import pytorch_msssim
 import torch
 
+from specdenoise.dataset import sample_batch
 from specdenoise.design import DEFAULTS, DESIGN_KEYS, DESIGNS
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.exr import ExrError, write_exr
@@ -86,15 +87,6 @@ def test_ms_ssim_settings_arithmetic():
     assert sum(ms_ssim_settings(64)[1]) == pytest.approx(1.0)
     with pytest.raises(SpecdenoiseError):
         ms_ssim_settings(6)
-
-
-def test_ms_ssim_matches_pytorch_msssim_where_it_applies():
-    torch.manual_seed(0)
-    x = torch.rand(2, 3, 176, 176)
-    y = (x + 0.1 * torch.randn_like(x)).clamp(0, 1)
-    ours = ms_ssim(x, y, 11, list(MS_SSIM_WEIGHTS))
-    theirs = pytorch_msssim.ms_ssim(x, y, data_range=1.0, win_size=11)
-    assert ours.item() == pytest.approx(theirs.item(), rel=1e-5)
 
 
 def test_loss_is_zero_for_a_perfect_output_and_finite_on_extremes():
@@ -368,9 +360,7 @@ def test_training_is_deterministic_across_processes(views, tmp_path, venv_env):
 def test_our_ms_ssim_is_pytorch_msssims_where_that_one_applies():
     """Above 160 px the standard setting holds and pytorch-msssim's public ms_ssim runs:
     our composition of the scales gives its value."""
-    import pytorch_msssim
-
-    from specdenoise.train import MS_SSIM_WEIGHTS, SSIM_DATA_RANGE, ms_ssim, ms_ssim_settings
+    from specdenoise.train import SSIM_DATA_RANGE
 
     torch.manual_seed(0)
     x = torch.rand(2, 3, 176, 176)
@@ -397,11 +387,23 @@ def test_a_fine_tune_starts_from_its_init_and_records_it(views, tmp_path):
     assert json.loads((tmp_path / "start" / "config.json").read_text())["init"] is None
 
 
-def test_a_fine_tune_draws_its_own_batches_and_refuses_other_starts(views, tmp_path):
+def test_a_fine_tune_draws_its_own_batches_and_refuses_other_starts(views, tmp_path, monkeypatch):
     cfg = {**CONFIG, "epochs": 1, "steps_per_epoch": 2}
+    batches = []
+
+    def recording(*args, **kwargs):
+        x, y = sample_batch(*args, **kwargs)
+        batches.append(x.clone())
+        return x, y
+
+    monkeypatch.setattr("specdenoise.train.sample_batch", recording)
     run(views, tmp_path / "a", cfg=cfg)
+    first_of_a = batches[0]
     run(views, tmp_path / "b", cfg={**cfg, "replicate": 1})
+    batches.clear()
     run(views, tmp_path / "ft", cfg=cfg, init=tmp_path / "a", max_steps=1)
+    # Step 0 of the fine-tune is not step 0 of the run it starts from.
+    assert len(batches) == 1 and not torch.equal(batches[0], first_of_a)
     # Resuming the fine-tune from other weights would mix two runs: refused.
     with pytest.raises(SpecdenoiseError, match="init"):
         run(views, tmp_path / "ft", cfg=cfg, init=tmp_path / "b")
