@@ -1038,31 +1038,45 @@ def table() -> str:
 # --- signals and file systems: each its own test (rows in OTHER_TESTS) ---
 
 
-def large_render(folder: Path) -> Path:
-    """Big enough that OIDN and the EXR write take seconds: a signal lands mid-run."""
-    rng = np.random.default_rng(0)
-    rgb = rng.gamma(2.0, 0.5, (1200, 1600, 3)).astype(np.float32)
-    return write_exr(folder / "big.exr", color_channels(rgb=rgb))
+# The child's entry point: Python's own SIGINT handler back (a shell without job control
+# starts background jobs, e.g. `make test &`, with SIGINT ignored, and a child keeps
+# that), and the output's writer made to say when its temporary file is written, then
+# wait a minute before the rename: the signal lands mid-write however fast or loaded the
+# machine is.
+INTERRUPTIBLE_DENOISE = """
+import contextlib, pathlib, runpy, signal, sys, time
+signal.signal(signal.SIGINT, signal.default_int_handler)
+import specdenoise.exr as exr
+real, written = exr.atomic_path, pathlib.Path(sys.argv.pop(1))
+@contextlib.contextmanager
+def written_then_slow(*args, **kwargs):
+    with real(*args, **kwargs) as tmp:
+        yield tmp
+        written.touch()
+        time.sleep(60)
+exr.atomic_path = written_then_slow
+runpy.run_module("specdenoise", run_name="__main__", alter_sys=True)
+"""
 
 
 def interrupt_mid_run(folder, venv_env, signum) -> tuple[int, str]:
-    src = large_render(folder)
+    src = write_exr(folder / "in.exr", color_channels())
     before = snapshot(folder)
-    # A shell without job control starts background jobs (e.g. `make test &`) with SIGINT
-    # ignored, and a child keeps that: the signal would never arrive. So the child first
-    # puts Python's own SIGINT handler back, as an interactive start would have it.
-    start = (
-        "import runpy, signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
-        "runpy.run_module('specdenoise', run_name='__main__', alter_sys=True)"
-    )
-    cmd = [sys.executable, "-c", start, "denoise", "--method", "oidn", "--threads", "1"]
+    written = folder.parent / f"{folder.name}.tmp-written"
+    cmd = [sys.executable, "-c", INTERRUPTIBLE_DENOISE, str(written), "denoise"]
     proc = subprocess.Popen(
-        [*cmd, "--color", str(src), "--out", str(folder / "out.exr")],
+        [*cmd, "--method", "oidn", "--color", str(src), "--out", str(folder / "out.exr")],
         env=venv_env,
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(4.0)  # imports ≈ 1 s; OIDN on 1.9 MP with one thread ≈ 4 s
+    deadline = time.monotonic() + 120
+    while not written.exists():
+        assert proc.poll() is None, f"the denoise ended before its write: {proc.stderr.read()}"
+        assert time.monotonic() < deadline, "no output written within 120 s"
+        time.sleep(0.05)
+    temporaries = [p.name for p in folder.iterdir() if Path(p.name) not in before]
+    assert temporaries and not (folder / "out.exr").exists(), temporaries  # mid-write
     proc.send_signal(signum)
     _, err = proc.communicate(timeout=120)
     assert snapshot(folder) == before, "an output or temporary file was left"
