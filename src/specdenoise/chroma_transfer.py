@@ -26,7 +26,7 @@ a specular lobe); pixels without albedo (delta surfaces, background) keep the ra
 The noisy color's negative channels (out-of-gamut spectral samples) are summed as they
 are: the mean of signed samples is unbiased, while clamping each pixel first biased
 every window's chroma (``negatives="clamp"`` keeps that for models trained with it).
-The 225-tap window is compiled C (``_transfer.c``, built at install) that weighs each pair
+The (2r+1)²-tap window (225 taps at r = 7) is compiled C (``_transfer.c``, built at install) that weighs each pair
 of pixels once (the weight is symmetric) and adds it to both, eight pixels of a row per
 vector (docs/decisions.md, "Chroma transfer kernel in C").
 """
@@ -45,8 +45,9 @@ from specdenoise.features import TRANSFER_ALBEDO, TRANSFER_NEGATIVES
 LUMA_WEIGHTS = RGB_TO_YUV[0].astype(np.float32)
 # As the kernel takes them.
 KERNEL_LUMA_WEIGHTS = tuple(float(c) for c in LUMA_WEIGHTS)
-# Chosen on validation views (docs/decisions.md): radius 7 px, σ 5 px, OIDN log-color σ 0.5,
-# albedo/normal σ 0.3.
+# The transfer's own defaults, those of the models trained before ``train.transfer_sigmas``
+# (chosen then on validation views, docs/decisions.md); today's models carry their σ and
+# radius in their transform (12 px, 0.7, 0.45, radius 7 by default).
 RADIUS = 7
 SIGMA_SPATIAL = 5.0
 SIGMA_RANGE = 0.5

@@ -156,7 +156,8 @@ def add_parser(sub) -> None:
         "compose",
         help="combine SRd (chroma) and OIDN (luminance) outputs in BT.709 YUV",
         description="Write R,G,B whose Y comes from --oidn and whose U,V come from --srd, "
-        "composed in the linear or the (invertible) display domain.",
+        "composed in the linear or the (invertible) display domain, or by chromaticity "
+        "(--srd's chromaticity on --oidn's luminance).",
     )
     p.add_argument("--srd", required=True, help="SRd output EXR (R,G,B): supplies chroma U,V")
     p.add_argument("--oidn", required=True, help="OIDN output EXR (R,G,B): supplies luminance Y")
@@ -164,7 +165,7 @@ def add_parser(sub) -> None:
         "--domain",
         choices=DOMAINS,
         default=DEFAULT_DOMAIN,
-        help=f"YUV of linear or display-encoded values (default: {DEFAULT_DOMAIN})",
+        help=f"YUV of linear or display-encoded values, or chromaticity (default: {DEFAULT_DOMAIN})",
     )
     p.add_argument(
         "--exposure",

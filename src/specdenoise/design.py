@@ -31,7 +31,7 @@ DEFAULT_TILE = 512
 DEFAULT_OVERLAP = 32
 
 # A design fixes what the network sees, how it predicts and what it is trained for;
-# the config's ``features``, ``head``, ``loss`` and ``lr`` keys override single parts.
+# the config's keys of the same names (``DESIGN_KEYS``) override single parts.
 DESIGNS = {
     # The published design: noisy color + aux, full RGB out, 0.8·(1 − MS-SSIM) + 0.2·L1.
     "poster": {

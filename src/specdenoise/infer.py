@@ -3,11 +3,11 @@
 ::
 
     model = load_srd("srd.onnx", threads=0)   # features/transform from the ONNX metadata
-    model.features                            # ("color", "albedo", "normal", "depth")
-    rgb = model.denoise({"color": …, "albedo": …, "normal": …, "depth": …})
+    model.features     # ("color", "oidn", "chroma_transfer", "albedo", "normal", "depth")
+    rgb = model.denoise({"color": …, "oidn": …, "albedo": …, "normal": …, "depth": …})
 
 Inputs are H×W×3 (depth H×W×1 or H×W) float32 linear HDR; the output is H×W×3
-float32 linear HDR. A model with the ``oidn`` feature (the guided design) also
+float32 linear HDR. A model with the ``oidn`` feature (the gated and guided designs) also
 needs OIDN's output of the same noisy color under ``"oidn"``; ``model.guide``
 says with which OIDN quality it was trained. Large frames go through the network in overlapping tiles whose
 outputs are blended with weights that ramp linearly across the overlap (never at

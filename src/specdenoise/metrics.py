@@ -38,7 +38,8 @@ Two families, both against the high-spp reference:
   of 1024 spp they rank denoisers without the reference's own noise.
 
 Per-tile errors (16×16 px, :func:`specdenoise.stats.tile_means`) of ``mse``,
-``chroma_mse`` and, with halves, ``chroma_relmse_dual`` are kept under ``tiles``,
+``chroma_mse`` and, with halves, ``mse_dual``, ``chroma_mse_dual`` and ``chroma_relmse_dual``
+are kept under ``tiles``,
 for the tables' paired confidence intervals.
 
 A method that emits NaN/Inf must lose visibly without crashing the tables:

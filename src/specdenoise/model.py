@@ -17,7 +17,8 @@ Heads:
   blend). The decoder predicts n weights per pixel and cannot leave the convex hull
   of the estimates. Each candidate starts at a logit of −3 (σ(−3) ≈ 5 % for one).
 
-Five encoder levels (32, 43, 57, 76, 101 channels: ≈ ×4/3 per level), 3×3 convs with
+Five encoder levels of the design's widths (the poster's 32, 43, 57, 76, 101: ≈ ×4/3 per
+level; the gated design's 16, 24, 32, 48, 64), 3×3 convs with
 LeakyReLU, 2×2 max-pool, nearest ×2 upsampling and skip concatenation. Four pools
 need H and W divisible by 16: the forward pass pads (replicate) and crops back, so
 any size works, 1×1 included. Built from tiny export-friendly helpers, as OIDN's

@@ -14,18 +14,17 @@ enough that no channel is negative: its BT.709 luminance is kept exactly, only
 saturation is lost, and only OIDN's output (whose chroma the composition drops)
 sees it (measured against a plain clamp: ``docs/decisions.md``).
 
-OptiX: Mitsuba's ``mi.OptixDenoiser`` exists only in ``cuda_*`` variants;
-:func:`optix_available` probes for it honestly so that tables can say so.
+OptiX (the poster's third denoiser) is not a stage of this workflow: Mitsuba's
+``mi.OptixDenoiser`` exists only in ``cuda_*`` variants, on an NVIDIA GPU; the tables keep
+its row and say so.
 """
 
 from __future__ import annotations
 
 import logging
 import os
-import subprocess
 import sys
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -153,49 +152,6 @@ def import_pyoidn():
     finally:
         del sys.modules["torch"]
     return pyoidn
-
-
-@dataclass(frozen=True)
-class Availability:
-    """Whether a denoiser can run on this machine, and why (truthy when it can)."""
-
-    available: bool
-    reason: str
-
-    def __bool__(self) -> bool:
-        return self.available
-
-
-OPTIX_PROBE = (
-    "from specdenoise.variant import mitsuba\n"
-    "mi = mitsuba('cuda_ad_rgb')\n"
-    "mi.OptixDenoiser(input_size=[8, 8])\n"
-)
-
-
-def optix_available(timeout: float = 120.0) -> Availability:
-    """Can Mitsuba's OptiX denoiser (``cuda_*`` variants only) be built here?
-
-    Probed in a child process: a failed CUDA initialisation must not leave this
-    process's Mitsuba variant or Dr.Jit state half set.
-    """
-    try:
-        probe = subprocess.run(
-            [sys.executable, "-c", OPTIX_PROBE],
-            check=False,
-            capture_output=True,
-            text=True,
-            timeout=timeout,
-        )
-    except subprocess.TimeoutExpired:
-        return Availability(
-            False, f"not available on this machine: the OptiX probe timed out after {timeout:g} s"
-        )
-    if probe.returncode == 0:
-        return Availability(True, "mi.OptixDenoiser built in Mitsuba's cuda_ad_rgb variant")
-    lines = probe.stderr.strip().splitlines()
-    why = lines[-1] if lines else f"probe exited with code {probe.returncode}"
-    return Availability(False, f"not available on this machine (Mitsuba cuda_ad_rgb: {why})")
 
 
 def set_threads(threads: int) -> None:

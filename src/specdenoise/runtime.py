@@ -17,8 +17,9 @@ their times are what it took, not core-seconds.
 
 A method's time is the sum of the jobs that made it, per view, averaged over views
 (the plan below lists them): e.g. Final = noisy input render + aux render + SRd + OIDN
-+ composition. Its error is the mean of one metric (``relmse`` by default) over the
-same views.
++ composition. Its error is the mean of one metric over the same views (``--metric``:
+``relmse`` by default; the workflow passes ``evaluate.runtime_metric``, ``relmse_dual`` by
+default).
 
 Equal-error speedup: the spp (and time, on each basis) at which the noisy render would
 reach the method's error, interpolated piecewise-linearly in log–log space along the

@@ -37,7 +37,7 @@ from specdenoise.metrics import (
 from specdenoise.stats import paired_gain
 
 ALL = "all"
-OPTIX_MISSING = "not available on this machine (no CUDA OptiX output)"
+OPTIX_MISSING = "not run: the workflow has no OptiX stage (Mitsuba's OptiX denoiser needs CUDA)"
 
 TABLE1 = [
     ("GT.L + Intel.C", swap_names("oidn")[0]),

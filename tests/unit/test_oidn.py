@@ -2,7 +2,6 @@
 
 import json
 import logging
-import os
 
 import numpy as np
 import pytest
@@ -12,7 +11,7 @@ from hypothesis.extra.numpy import arrays
 
 from specdenoise import color, exr
 from specdenoise.__main__ import main
-from specdenoise.oidn import denoise_oidn, into_nonnegative_gamut, optix_available
+from specdenoise.oidn import denoise_oidn, into_nonnegative_gamut
 
 pixels = st.integers(1, 40).flatmap(
     lambda n: arrays(np.float32, (1, n, 3), elements=st.floats(-50, 1e6, width=32))
@@ -121,14 +120,6 @@ def test_denoise_cli_oidn_writes_exr_with_its_quality_and_a_timing_json(tmp_path
     recorded = json.loads(timing.read_text())
     assert recorded["stage"] == "denoise_oidn"
     assert recorded["compute_seconds"] == recorded["parts"]["oidn_seconds"] > 0
-
-
-def test_optix_probe_answers_truthfully():
-    status = optix_available()
-    expected = "mi.OptixDenoiser built" if status else "not available on this machine"
-    assert status.reason.startswith(expected), status.reason
-    if not os.path.exists("/dev/nvidiactl"):  # no NVIDIA driver: OptiX cannot be there
-        assert not status
 
 
 def test_denoise_cli_imports_no_torch(tmp_path, cli_loads_torch):

@@ -426,9 +426,9 @@ SRD_MODEL_FILES = [
 ]
 SRD_ONNX = f"{SRD_MODEL}/srd.onnx"
 INPUT_SPP = config["render"]["input_spp"]
-# The glass expert: SRd ("srd") fine-tuned on its training views plus the glass_expert
-# scenes' views, exported into srd.onnx beside the model (specdenoise.infer). Only in the
-# DAG when a scene has usage glass_expert.
+# The glass expert: SRd ("srd") fine-tuned on the glass_expert scenes' views alone,
+# exported into srd.onnx beside the model (specdenoise.infer). Only in the DAG when a
+# scene has usage glass_expert.
 GLASS_EXPERT = f"{RESULTS}/models/srd_glass_expert"
 GLASS_EXPERT_FILES = [f"{GLASS_EXPERT}/{os.path.basename(f)}" for f in SRD_MODEL_FILES]
 HAS_GLASS_EXPERT = any(scene_config(s)["usage"] == "glass_expert" for s in SCENES)

@@ -34,7 +34,7 @@ rule train_srd:
         " --threads {threads} --device {params.device} --out {params.model_dir} > {log} 2>&1"
 
 
-# The glass expert: "srd" fine-tuned on its training views plus the glass_expert scenes'
+# The glass expert: "srd" fine-tuned on the glass_expert scenes' views alone
 # (common.smk); export_srd puts it into srd.onnx.
 rule train_glass_expert:
     input:
