@@ -7,6 +7,9 @@ weights are the ones under which ``Y`` is the CIE luminance of a linear pixel.
 
 from __future__ import annotations
 
+import argparse
+import math
+
 import numpy as np
 
 KR, KB = 0.2126, 0.0722
@@ -75,3 +78,15 @@ def luma_mse(image: np.ndarray, reference: np.ndarray, exposure: float = 1.0) ->
     y = rgb_to_yuv(tonemap(image, exposure))[..., 0]
     y_ref = rgb_to_yuv(tonemap(reference, exposure))[..., 0]
     return float(np.mean((y - y_ref) ** 2))
+
+
+def exposure_value(text: str) -> float:
+    """argparse type of a display exposure: a finite number > 0 (0, a negative, NaN or
+    inf would make every display value black, or NaN)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value

@@ -47,12 +47,14 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import time
 
 import numpy as np
 
 from specdenoise import color, exr
 from specdenoise.errors import SpecdenoiseError
+from specdenoise.files import check_output_paths
 from specdenoise.sanitize import MAX_ABS, sanitize
 from specdenoise.timing import add_timing_option, write_timing
 
@@ -106,9 +108,9 @@ def compose(
     ``sources`` name the two inputs in warnings and errors.
     """
     if domain not in DOMAINS:
-        raise ValueError(f"composition domain {domain!r} is not one of {DOMAINS}")
-    if not exposure > 0:
-        raise ValueError(f"exposure must be > 0, got {exposure}")
+        raise SpecdenoiseError(f"composition domain {domain!r} is not one of {DOMAINS}")
+    if not (exposure > 0 and math.isfinite(exposure)):
+        raise SpecdenoiseError(f"exposure must be a finite number > 0, got {exposure}")
     require_same_size(dict(zip(sources, (srd, oidn), strict=True)))
     srd, _ = sanitize(srd, sources[0])
     oidn, _ = sanitize(oidn, sources[1])
@@ -169,7 +171,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--exposure",
-        type=float,
+        type=color.exposure_value,
         default=1.0,
         help="exposure of the display encoding (display domain only; default 1)",
     )
@@ -179,8 +181,9 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    if not args.exposure > 0:
-        raise SpecdenoiseError(f"--exposure must be > 0, got {args.exposure}")
+    check_output_paths(
+        {"--out": args.out, "--timing": args.timing}, {"--srd": args.srd, "--oidn": args.oidn}
+    )
     srd, oidn = exr.read_rgb(args.srd), exr.read_rgb(args.oidn)
     start = time.perf_counter()
     final = compose(srd, oidn, args.domain, args.exposure, sources=(args.srd, args.oidn))

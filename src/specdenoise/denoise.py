@@ -37,7 +37,7 @@ from specdenoise.compose import DEFAULT_DOMAIN, DOMAINS, compose, require_same_s
 from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import autoexposure, source_features
-from specdenoise.files import atomic_path, check_output_paths
+from specdenoise.files import atomic_path, check_output_paths, write_error_reason
 from specdenoise.oidn import QUALITIES, denoise_oidn, set_threads
 from specdenoise.sanitize import clamp_fireflies, sanitize
 from specdenoise.timing import add_timing_option, write_timing
@@ -185,7 +185,7 @@ def write_outputs(
             imsave(tmp, color.to_uint8(color.tonemap(rgb, exposure)), format="png")
             exr.write_exr(out_path, channels, meta, attributes)
     except OSError as exc:
-        reason = exr.write_error_reason(exc)
+        reason = write_error_reason(exc)
         raise SpecdenoiseError(f"{preview_path}: cannot write ({reason})") from None
 
 
@@ -324,12 +324,10 @@ def exposure_option(text: str) -> str | float:
     if text == "auto":
         return text
     try:
-        value = float(text)
+        float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number or 'auto', got {text!r}") from None
-    if not (value > 0 and np.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
-    return value
+    return color.exposure_value(text)
 
 
 # The command's per-frame paths: --color and --out name the frames, the others are given

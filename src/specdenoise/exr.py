@@ -23,7 +23,7 @@ import numpy as np
 import OpenEXR
 
 from specdenoise.errors import SpecdenoiseError
-from specdenoise.files import atomic_path
+from specdenoise.files import atomic_path, write_error_reason
 
 COLOR = ("R", "G", "B")
 ALBEDO = ("albedo.R", "albedo.G", "albedo.B")
@@ -114,13 +114,6 @@ def write_exr(
             OpenEXR.File(header, payload).write(str(tmp))
     except (OSError, RuntimeError) as exc:  # OpenEXR reports a full disk as RuntimeError
         raise ExrError(f"{path}: cannot write ({write_error_reason(exc)})") from None
-
-
-def write_error_reason(exc: Exception) -> str:
-    """One line: the OS's words for an OSError (read-only, full, a directory …)."""
-    if isinstance(exc, OSError) and exc.strerror:
-        return exc.strerror
-    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
 
 
 def read_exr(path: str | os.PathLike) -> dict[str, np.ndarray]:

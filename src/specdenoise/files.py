@@ -79,9 +79,21 @@ def atomic_path(path: str | os.PathLike, suffix: str = ""):
         raise
 
 
+def write_error_reason(exc: Exception) -> str:
+    """One line: the OS's words for an OSError (read-only, full, a directory …)."""
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:
-    with atomic_path(path) as tmp:
-        tmp.write_text(text)
+    from specdenoise.errors import SpecdenoiseError
+
+    try:
+        with atomic_path(path) as tmp:
+            tmp.write_text(text)
+    except OSError as exc:
+        raise SpecdenoiseError(f"{path}: cannot write ({write_error_reason(exc)})") from None
 
 
 def write_json_atomic(path: str | os.PathLike, data) -> None:

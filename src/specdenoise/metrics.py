@@ -61,7 +61,7 @@ from skimage.metrics import structural_similarity
 from specdenoise import color, exr
 from specdenoise.compose import DEFAULT_DOMAIN, DOMAINS, compose
 from specdenoise.errors import SpecdenoiseError
-from specdenoise.files import write_json_atomic
+from specdenoise.files import check_output_paths, write_json_atomic
 from specdenoise.stats import tile_means
 
 log = logging.getLogger(__name__)
@@ -345,7 +345,9 @@ def add_parser(sub) -> None:
         metavar=("A", "B"),
         help="the reference's two independent halves (reference = their mean): dual-reference metrics",
     )
-    p.add_argument("--exposure", type=float, default=1.0, help="display tonemap exposure")
+    p.add_argument(
+        "--exposure", type=color.exposure_value, default=1.0, help="display tonemap exposure"
+    )
     p.add_argument(
         "--compose-domain", choices=DOMAINS, default=DEFAULT_DOMAIN, help="YUV domain of the swaps"
     )
@@ -394,6 +396,9 @@ def merge_views(views: list[dict]) -> list[dict]:
 
 def run(args: argparse.Namespace) -> None:
     images = parse_named(args.image, "--image")
+    inputs = {"--reference": args.reference, **{f"--image {n}": p for n, p in images.items()}}
+    inputs |= dict(zip(("--halves A", "--halves B"), args.halves or (), strict=False))
+    check_output_paths({"--out": args.out}, inputs)
     results = view_metrics(
         args.reference, images, args.swap, args.exposure, args.compose_domain, args.halves
     )

@@ -226,10 +226,44 @@ def test_size_mismatch_names_both_inputs():
 
 def test_bad_domain_and_exposure_are_refused():
     x = np.zeros((1, 1, 3), np.float32)
-    with pytest.raises(ValueError, match="domain"):
+    with pytest.raises(SpecdenoiseError, match="domain"):
         compose(x, x, "log")
-    with pytest.raises(ValueError, match="exposure"):
-        compose(x, x, "display", 0.0)
+    for exposure in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(SpecdenoiseError, match="exposure"):
+            compose(x, x, "display", exposure)
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--exposure", "inf"], "--exposure: must be a finite number > 0, got inf"),
+        (["--exposure", "0"], "--exposure: must be a finite number > 0, got 0"),
+        (["--out", "{srd}"], "is the --srd input; refusing to overwrite an input"),
+        (["--out", "{dir}"], "is a directory, not a file path"),
+        (["--timing", "{oidn}"], "is the --oidn input"),
+    ],
+)
+def test_compose_cli_refuses_bad_exposure_and_outputs_that_destroy_inputs(
+    tmp_path, capsys, extra, message
+):
+    exr.write_rgb(tmp_path / "srd.exr", np.ones((4, 4, 3)))
+    exr.write_rgb(tmp_path / "oidn.exr", np.ones((4, 4, 3)))
+    (tmp_path / "d").mkdir()
+    paths = {"srd": tmp_path / "srd.exr", "oidn": tmp_path / "oidn.exr", "dir": tmp_path / "d"}
+    before = {p: p.read_bytes() for p in tmp_path.glob("*.exr")}
+    argv = ["compose", "--srd", str(paths["srd"]), "--oidn", str(paths["oidn"])]
+    argv += ["--out", str(tmp_path / "final.exr")]
+    argv += [e.format(**paths) for e in extra]
+    if "exposure" in message:  # refused by argparse, before any file is read
+        with pytest.raises(SystemExit) as exit_info:
+            main(argv)
+        rc = exit_info.value.code
+    else:
+        rc = main(argv)
+    assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
+    assert {p: p.read_bytes() for p in tmp_path.glob("*.exr")} == before  # nothing written
 
 
 def test_compose_cli_writes_composed_exr_with_metadata_and_a_timing_json(tmp_path):

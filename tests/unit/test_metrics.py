@@ -259,3 +259,35 @@ def test_tiles_average_to_the_image_metric():
     assert np.average(m["tiles"]["chroma_mse"], weights=sizes) == pytest.approx(
         m["chroma_mse"], rel=1e-9
     )
+
+
+@pytest.mark.parametrize(
+    ("out", "extra", "message"),
+    [
+        ("{ref}", [], "is the --reference input; refusing to overwrite an input"),
+        ("{x}", [], "is the --image x input"),
+        ("{file}/m.json", [], "m.json: cannot write"),
+        ("m.json", ["--exposure", "nan"], "--exposure: must be a finite number > 0, got nan"),
+        ("m.json", ["--exposure", "-2"], "--exposure: must be a finite number > 0, got -2"),
+    ],
+)
+def test_cli_refuses_bad_exposure_and_outputs_it_cannot_or_must_not_write(
+    tmp_path, capsys, out, extra, message
+):
+    exr.write_rgb(tmp_path / "ref.exr", smooth())
+    exr.write_rgb(tmp_path / "x.exr", smooth() * 0.8)
+    (tmp_path / "file").write_text("not a folder")
+    paths = {"ref": tmp_path / "ref.exr", "x": tmp_path / "x.exr", "file": tmp_path / "file"}
+    before = {p: p.read_bytes() for p in tmp_path.iterdir()}
+    argv = ["metrics", "--reference", str(paths["ref"]), "--image", f"x={paths['x']}"]
+    argv += ["--scene", "s", "--view", "v", "--out", str(tmp_path / out.format(**paths)), *extra]
+    if "exposure" in message:  # refused by argparse, before any file is read
+        with pytest.raises(SystemExit) as exit_info:
+            main(argv)
+        rc = exit_info.value.code
+    else:
+        rc = main(argv)
+    assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err and "Traceback" not in err, err
+    assert {p: p.read_bytes() for p in tmp_path.iterdir()} == before  # nothing written
