@@ -3,7 +3,6 @@
 
 import subprocess
 import threading
-import time
 
 import pytest
 from snakemake.scheduling.job_scheduler import JobScheduler
@@ -32,33 +31,49 @@ def reevaluate():
     return JobScheduler._schedule_reevalutation
 
 
-def test_many_requests_while_one_is_pending_give_one_pass(reevaluate):
+@pytest.fixture
+def timers(monkeypatch):
+    """threading.Timer replaced by one that only records: the test fires it, so no
+    assertion waits on a real clock (a loaded machine fires real timers late)."""
+    created = []
+
+    class RecordedTimer:
+        def __init__(self, interval, function):
+            self.interval, self.function = interval, function
+            self.daemon = self.started = False
+            created.append(self)
+
+        def start(self):
+            self.started = True
+
+    monkeypatch.setattr(threading, "Timer", RecordedTimer)
+    return created
+
+
+def test_many_requests_while_one_is_pending_give_one_pass(reevaluate, timers):
     scheduler = FakeScheduler()
-    threads = threading.active_count()
     for _ in range(50):
         reevaluate(scheduler, 0.2)
-    assert threading.active_count() <= threads + 1
-    time.sleep(0.6)
+    assert len(timers) == 1 and timers[0].started and timers[0].interval == 0.2
+    timers[0].function()
     assert scheduler.passes() == 1
     reevaluate(scheduler, 0.1)  # once it has fired, a new request arms a new timer
-    time.sleep(0.4)
-    assert scheduler.passes() == 1
+    assert len(timers) == 2 and timers[1].interval == 0.1
 
 
-def test_a_sooner_request_is_not_held_back_by_a_later_timer(reevaluate):
+def test_a_sooner_request_is_not_held_back_by_a_later_timer(reevaluate, timers):
     scheduler = FakeScheduler()
     reevaluate(scheduler, 5.0)
     reevaluate(scheduler, 0.05)
-    time.sleep(0.5)
+    assert [t.interval for t in timers] == [5.0, 0.05]
+    timers[1].function()
     assert scheduler.passes() == 1
 
 
-def test_timers_are_daemon_threads(reevaluate):
+def test_timers_are_daemon_threads(reevaluate, timers):
     """A run's end must not wait for a timer nobody needs any more."""
-    scheduler = FakeScheduler()
-    reevaluate(scheduler, 5.0)
-    timers = [t for t in threading.enumerate() if isinstance(t, threading.Timer)]
-    assert timers and all(t.daemon for t in timers)
+    reevaluate(FakeScheduler(), 5.0)
+    assert len(timers) == 1 and timers[0].daemon
 
 
 SNAKEFILE = """
