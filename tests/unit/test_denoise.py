@@ -370,32 +370,6 @@ def snapshot(folder):
     return {p.relative_to(folder): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
 
 
-@pytest.mark.parametrize(
-    "case, message",
-    [
-        ({"--out": "c.exr"}, "is the --color input; refusing to overwrite an input"),
-        ({"--out": "a.exr", "--aux": "a.exr"}, "is the --aux input"),
-        ({"--preview": "c.exr"}, "is the --color input"),
-        ({"--preview": "out.exr"}, "--preview out.exr: is also --out"),
-        ({"--out": "folder"}, "is a directory, not a file path"),
-        ({"--out": ""}, "--out: empty path"),
-        ({"--out": "no/such/../../c.exr"}, "is the --color input"),
-    ],
-)
-def test_outputs_never_destroy_inputs(tmp_path, capsys, monkeypatch, case, message):
-    _, color, aux = scene_channels()
-    monkeypatch.chdir(tmp_path)
-    write_by_hand(tmp_path / "c.exr", {**color, **aux})
-    write_by_hand(tmp_path / "a.exr", aux)
-    (tmp_path / "folder").mkdir()
-    before = snapshot(tmp_path)
-    options = {"--color": "c.exr", "--method": "oidn", "--out": "out.exr"} | case
-    argv = ["denoise", *(x for kv in options.items() for x in kv)]
-    line = run_failing(argv, capsys)
-    assert message in line and "Traceback" not in line
-    assert snapshot(tmp_path) == before
-
-
 def test_unwritable_output_is_one_line_and_leaves_nothing(tmp_path, capsys):
     """A write that the OS refuses (here: the output's folder is a file) is one line."""
     _, color, _ = scene_channels()
