@@ -134,3 +134,18 @@ def planted_bug_dielectric():
 
     mi.register_bsdf("planted_bug_dielectric", lambda props: PlantedBug(props))
     return "planted_bug_dielectric"
+
+
+@pytest.fixture
+def cli_exit():
+    """Run ``specdenoise`` in-process: (exit code, whether argparse refused the command
+    line, which raises SystemExit, rather than the stage returning its code)."""
+    from specdenoise.__main__ import main
+
+    def run(argv: list[str]) -> tuple[int, bool]:
+        try:
+            return main(argv), False
+        except SystemExit as refused:
+            return refused.code, True
+
+    return run

@@ -244,7 +244,7 @@ def test_bad_domain_and_exposure_are_refused():
     ],
 )
 def test_compose_cli_refuses_bad_exposure_and_outputs_that_destroy_inputs(
-    tmp_path, capsys, extra, message
+    tmp_path, capsys, cli_exit, extra, message
 ):
     exr.write_rgb(tmp_path / "srd.exr", np.ones((4, 4, 3)))
     exr.write_rgb(tmp_path / "oidn.exr", np.ones((4, 4, 3)))
@@ -254,13 +254,8 @@ def test_compose_cli_refuses_bad_exposure_and_outputs_that_destroy_inputs(
     argv = ["compose", "--srd", str(paths["srd"]), "--oidn", str(paths["oidn"])]
     argv += ["--out", str(tmp_path / "final.exr")]
     argv += [e.format(**paths) for e in extra]
-    if "exposure" in message:  # refused by argparse, before any file is read
-        with pytest.raises(SystemExit) as exit_info:
-            main(argv)
-        rc = exit_info.value.code
-    else:
-        rc = main(argv)
-    assert rc == 2
+    rc, by_argparse = cli_exit(argv)
+    assert rc == 2 and by_argparse == ("exposure" in message)  # exposure: before any read
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and message in err, err
     assert {p: p.read_bytes() for p in tmp_path.glob("*.exr")} == before  # nothing written

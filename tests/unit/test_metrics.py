@@ -272,7 +272,7 @@ def test_tiles_average_to_the_image_metric():
     ],
 )
 def test_cli_refuses_bad_exposure_and_outputs_it_cannot_or_must_not_write(
-    tmp_path, capsys, out, extra, message
+    tmp_path, capsys, cli_exit, out, extra, message
 ):
     exr.write_rgb(tmp_path / "ref.exr", smooth())
     exr.write_rgb(tmp_path / "x.exr", smooth() * 0.8)
@@ -281,13 +281,8 @@ def test_cli_refuses_bad_exposure_and_outputs_it_cannot_or_must_not_write(
     before = {p: p.read_bytes() for p in tmp_path.iterdir()}
     argv = ["metrics", "--reference", str(paths["ref"]), "--image", f"x={paths['x']}"]
     argv += ["--scene", "s", "--view", "v", "--out", str(tmp_path / out.format(**paths)), *extra]
-    if "exposure" in message:  # refused by argparse, before any file is read
-        with pytest.raises(SystemExit) as exit_info:
-            main(argv)
-        rc = exit_info.value.code
-    else:
-        rc = main(argv)
-    assert rc == 2
+    rc, by_argparse = cli_exit(argv)
+    assert rc == 2 and by_argparse == ("exposure" in message)  # exposure: before any read
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and message in err and "Traceback" not in err, err
     assert {p: p.read_bytes() for p in tmp_path.iterdir()} == before  # nothing written
