@@ -103,7 +103,7 @@ def main() -> None:
                 break
         metrics = {}
         for name, model in models.items():
-            images = denoise_view(model, views_of[name], exposure, compose_domain(config))
+            images = denoise_view(model, views_of[name], exposure, compose_domain(config), args.spp)
             metrics[name] = {
                 method: image_metrics(images[method], view["reference"], exposure, view["halves"])
                 for method in ("srd", "final", "gt_l+srd_c")

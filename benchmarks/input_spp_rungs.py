@@ -95,7 +95,7 @@ def main() -> None:
             scene = view_dir.parent.name
             exposure = config["scenes"].get(scene, {}).get("exposure", 1.0)
             view = load_validation_view(view_dir, spp)
-            images = denoise_view(model, view, exposure, domain)
+            images = denoise_view(model, view, exposure, domain, spp)
             scored[f"{scene}/{view_dir.name}"] = {
                 m: image_metrics(im, view["reference"], exposure, view["halves"])
                 for m, im in images.items()

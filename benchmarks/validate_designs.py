@@ -80,10 +80,11 @@ def training_views(config: dict, results: Path) -> tuple[dict, list[str], list[s
     return views, dirs, val_dirs
 
 
-def denoise_view(model, view: dict, exposure: float, domain: str) -> dict:
-    """SRd, OIDN, Final and the two GT.L swaps of one view."""
+def denoise_view(model, view: dict, exposure: float, domain: str, spp: int | None = None) -> dict:
+    """SRd, OIDN, Final and the two GT.L swaps of one view; ``spp``: its noisy input's
+    sample count, for a model told it."""
     oidn, _ = denoise_image(view["inputs"], "oidn", exposure=exposure)
-    srd, _ = denoise_image(view["inputs"], "srd", model, oidn=oidn)
+    srd, _ = denoise_image(view["inputs"], "srd", model, oidn=oidn, spp=spp)
     ref = view["reference"]
     return {
         "srd": srd,

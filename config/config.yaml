@@ -43,6 +43,13 @@ scenes:
   random_rooms:
     views: {count: 24}
     usage: training
+    # Pairs at 16 and 1024 spp for a design told the sample count (gated_spp; with the
+    # default design they are not rendered): 1024-spp inputs need cleaner targets than the
+    # training references, so those 12 rooms get 2048-spp ones (docs/decisions.md, "The
+    # gate told the input's sample count").
+    extra_input_spp:
+      - {spp: 16, views: 12}
+      - {spp: 1024, views: 12, reference_spp: 2048}
   # Rooms with dispersive glass, for SRd's glass expert only (a fine-tune of srd used
   # inside the glass mask; docs/decisions.md: +0.8 dB of chroma on unseen glass rooms,
   # ±0.05 elsewhere). ≈ 2.5 min of renders and ≈ 3 min of fine-tune.

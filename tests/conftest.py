@@ -95,25 +95,35 @@ def cli_loads_torch(fresh_python):
     return run
 
 
-@pytest.fixture(scope="session")
-def untrained_srd(tmp_path_factory):
-    """An untrained SRd model of the default (gated) design, exported through the SRd
-    stage's own API. Its gate gets random weights: at zero it would return an almost
-    constant blend, and SRd, OIDN and Final could hardly be told apart."""
+def export_untrained(folder: pathlib.Path, train_cfg: dict, spp: int = 1) -> pathlib.Path:
+    """An untrained SRd model of ``train_cfg``'s design, exported through the SRd stage's
+    own API into ``folder``/srd.onnx. Its gate gets random weights: at zero it would
+    return an almost constant blend, and SRd, OIDN and Final could hardly be told apart."""
     import torch
 
     from specdenoise.export import export
     from specdenoise.model import build_model
     from specdenoise.train import run_config, save_model
 
-    folder = tmp_path_factory.mktemp("model")
-    cfg = run_config({}, seed=0, spp=1, realizations=1, views=[])
+    cfg = run_config(train_cfg, seed=0, spp=spp, realizations=1, views=[])
     torch.manual_seed(0)
     model = build_model(cfg["architecture"])
     torch.nn.init.normal_(model.output.weight, std=0.05)
     save_model(folder, model, cfg)
     export(folder, folder / "srd.onnx")
     return folder / "srd.onnx"
+
+
+@pytest.fixture(scope="session")
+def untrained_srd(tmp_path_factory):
+    """An untrained SRd model of the default design (:func:`export_untrained`)."""
+    return export_untrained(tmp_path_factory.mktemp("model"), {})
+
+
+@pytest.fixture(scope="session")
+def untrained_srd_told_spp(tmp_path_factory):
+    """An untrained SRd model told the sample count (gated_spp), trained "at" 64 spp."""
+    return export_untrained(tmp_path_factory.mktemp("model_spp"), {"design": "gated_spp"}, 64)
 
 
 @pytest.fixture

@@ -7,7 +7,9 @@ reference, so one expensive reference yields several training pairs. Each pair's
 target goes through the color curve with the scale of *its* noisy input (the
 autoexposure of :mod:`specdenoise.features`), exactly as inference will. The
 ``oidn`` guide feature is OIDN's output of each noisy realization, computed here
-with the same call (:func:`specdenoise.oidn.denoise_oidn`) that inference uses.
+with the same call (:func:`specdenoise.oidn.denoise_oidn`) that inference uses. A view
+may also be loaded at another sample count (``noisy_1024spp.exr``, the same reference):
+a model with the ``spp_level`` feature is told each pair's count.
 
 Augmentation (:func:`sample_batch`): random crops, the 8 flips/90° rotations of the
 image grid, and a random permutation of the color channels applied to color,
@@ -78,7 +80,7 @@ def load_view(
             features_of_view["oidn"] = denoise_oidn(color, quality=oidn_quality, source=str(path))[
                 0
             ]
-        x, scale = network_input(features_of_view, features, transform)
+        x, scale = network_input(features_of_view, features, transform, spp=spp)
         inputs.append(x)
         targets.append(color_forward(target_rgb, scale))
     return View(Path(view_dir).name, inputs, targets)

@@ -3,7 +3,9 @@
 Input channels (OpenEXR names): color ``R, G, B`` (linear, HDR); aux ``albedo.R,
 albedo.G, albedo.B``, ``N.X, N.Y, N.Z`` (unit shading normals), ``Z`` (distance
 along the ray), in the color file or in a second file (``--aux``). The SRd
-model's ONNX metadata says which aux features it needs.
+model's ONNX metadata says which aux features it needs. A model told the sample
+count (the ``spp_level`` feature) gets it from ``--spp``, else from the color file's
+header (specdenoise's renders record it), else it assumes the count it was trained at.
 
 Methods: ``oidn`` (OIDN alone), ``srd`` (the network alone), ``final`` (Y from
 OIDN, U, V from SRd; see :mod:`specdenoise.compose`). A gated or guided SRd model
@@ -26,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import os
 import time
 from pathlib import Path
@@ -123,9 +126,11 @@ def denoise_image(
     oidn: np.ndarray | None = None,
     keep_fireflies: bool = False,
     max_memory_mb: int = DEFAULT_MAX_MEMORY_MB,
+    spp: float | None = None,
 ) -> tuple[np.ndarray, dict[str, float]]:
     """The denoised H×W×3 image and the seconds each step took. ``oidn``: OIDN's
     output of this color, if the caller has it (else it is computed when needed).
+    ``spp``: the color's sample count, for a model told it (None: as trained).
     ``max_memory_mb``: the process's memory budget (0: none); OIDN gets what the
     process does not hold yet when it starts."""
     seconds = {}
@@ -145,7 +150,7 @@ def denoise_image(
     if method in ("srd", "final"):
         start = time.perf_counter()
         features = {f: oidn if f == "oidn" else finite[f] for f in source_features(model.features)}
-        srd = model.denoise(features, **(tiling or {}))
+        srd = model.denoise(features, **(tiling or {}), spp=spp)
         seconds["srd_seconds"] = time.perf_counter() - start
         if model.expert is not None:
             log.info("%s: the glass expert ran on %d tile(s)", source, model.expert_tiles)
@@ -251,6 +256,14 @@ def add_parser(sub) -> None:
         help="exposure of the preview and of the display composition domain: a number > 0, "
         "or auto (default): OIDN's autoexposure of --color, so that a brighter render gives "
         "the same result scaled",
+    )
+    p.add_argument(
+        "--spp",
+        type=positive_int,
+        default=None,
+        help="samples per pixel of --color (every frame), for an SRd model told the sample "
+        "count; default: the count in the file's header (specdenoise's renders record it), "
+        "else the count the model was trained at",
     )
     p.add_argument(
         "--domain",
@@ -425,6 +438,9 @@ def denoise_frame(args: argparse.Namespace, frame: dict, model, features) -> Non
     if frame["oidn"]:
         oidn = exr.read_rgb(frame["oidn"])
         require_same_size({frame["color"]: inputs["color"], frame["oidn"]: oidn})
+    spp = None
+    if model is not None and "spp_level" in model.features:
+        spp = sample_count(args.spp, frame["color"], model)
     out, seconds = denoise_image(
         inputs,
         args.method,
@@ -438,6 +454,7 @@ def denoise_frame(args: argparse.Namespace, frame: dict, model, features) -> Non
         oidn=oidn,
         keep_fireflies=args.keep_fireflies,
         max_memory_mb=args.max_memory_mb,
+        spp=spp,
     )
     meta = {"method": args.method, "source": Path(frame["color"]).name}
     if "oidn_seconds" in seconds:
@@ -449,3 +466,32 @@ def denoise_frame(args: argparse.Namespace, frame: dict, model, features) -> Non
     compute = sum(seconds.values())
     write_timing(frame["timing"], f"denoise_{args.method}", compute, **seconds)
     log.info("%s: %s in %.3f s -> %s", frame["color"], args.method, compute, frame["out"])
+
+
+def sample_count(option: int | None, color_path: str, model) -> float:
+    """The sample count a model told it gets: ``--spp``, else the color file's header
+    ``specdenoise:spp``, else the count the model was trained at (said in the log)."""
+    if option is not None:
+        return option
+    recorded = exr.read_metadata(color_path).get("spp")
+    try:
+        spp = float(recorded)
+    except (TypeError, ValueError):
+        spp = math.nan
+    if math.isfinite(spp) and spp > 0:
+        return spp
+    trained = model.transform["spp_default"]
+    if recorded is not None:
+        log.warning(
+            "%s: its header's spp %r is not a sample count; taken as %s (as trained)",
+            color_path,
+            recorded,
+            trained,
+        )
+    else:
+        log.info(
+            "%s: no sample count in its header nor --spp; taken as %s (as trained)",
+            color_path,
+            trained,
+        )
+    return trained

@@ -13,6 +13,7 @@ from specdenoise.features import (
     GATED_FEATURES,
     GATED_LUMA_FEATURES,
     GATED_NARROW_FEATURES,
+    GATED_SPP_FEATURES,
     GATED_WIDE_FEATURES,
     GUIDED_FEATURES,
     POSTER_FEATURES,
@@ -86,6 +87,11 @@ DESIGNS["gated_narrow"] = {**DESIGNS["gated"], "features": list(GATED_NARROW_FEA
 # The gated design with its U-Net at half resolution (specdenoise.model, space_to_depth):
 # the blend weights come per 2×2 block, the network costs ≈ ¼ per pixel.
 DESIGNS["gated_half"] = {**DESIGNS["gated"], "space_to_depth": 2}
+# The gated design told the input's sample count (features, spp_level), trained on pairs at
+# other sample counts too (specdenoise.train's extra inputs; the workflow's scene key
+# extra_input_spp). SPP_RANGE: the sample counts its level covers; others are clamped.
+DESIGNS["gated_spp"] = {**DESIGNS["gated"], "features": list(GATED_SPP_FEATURES)}
+SPP_RANGE = (16, 1024)
 # The schema's defaults (workflow/schemas/config.schema.yaml, section ``train``);
 # tests/unit/test_train.py checks that the two agree.
 DEFAULTS = {
@@ -160,6 +166,11 @@ def resolve_design(train_cfg: dict) -> dict:
 
 def needs_oidn_guide(train_cfg: dict) -> bool:
     return "oidn" in source_features(resolve_design(train_cfg)["features"])
+
+
+def told_spp(train_cfg: dict) -> bool:
+    """Whether the design is told the input's sample count (the spp_level feature)."""
+    return "spp_level" in resolve_design(train_cfg)["features"]
 
 
 def aux_features(train_cfg: dict) -> list[str]:

@@ -41,6 +41,12 @@ L1/MS-SSIM loss on linear values would be dominated by the few brightest pixels.
 * **depth** → ``z / max z of the image`` in [0, 1], per image, so the network sees the
   same relative depth whatever the scene's units (a log would not be scale-free);
   background (z = 0) is 0.
+* **spp_level** → one plane, constant over the image: :func:`spp_level` of the input's
+  sample count, ``log2(spp / 64) / 4`` (0 at 64 spp, 1 at 1024), clamped to the range the
+  model was trained on (``transform["spp_range"]``). At one brightness a 1024-spp render
+  and a 64-spp one look alike to the network; the gate needs to know which it has
+  (docs/decisions.md, "The gate told the input's sample count"). Not a file's channel: the
+  caller passes the sample count (:class:`NetworkInput`'s ``spp``).
 
 * **the glass mask** (:func:`glass_mask`, not a network input): where a model with a
   glass expert (:mod:`specdenoise.infer`) takes the expert's output instead of its own.
@@ -52,6 +58,7 @@ line that counts them).
 
 from __future__ import annotations
 
+import math
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -73,6 +80,7 @@ FEATURE_SIZES = {
     "albedo": 3,
     "normal": 3,
     "depth": 1,
+    "spp_level": 1,
 }
 POSTER_FEATURES = ("color", "albedo", "normal", "depth")
 GUIDED_FEATURES = ("color", "oidn", "albedo", "normal", "depth")
@@ -104,6 +112,7 @@ GATED_LUMA_FEATURES = (
     "normal",
     "depth",
 )
+GATED_SPP_FEATURES = (*GATED_FEATURES, "spp_level")
 # The gate head's candidates (blended with OIDN's output), in input order.
 CANDIDATE_FEATURES = (
     "chroma_transfer",
@@ -114,8 +123,10 @@ CANDIDATE_FEATURES = (
 # Features that are colors: the same curve and scale, and the same R,G,B permutation
 # in training augmentation.
 COLOR_FEATURES = ("color", "oidn", *CANDIDATE_FEATURES)
-# Features computed by network_input from other inputs, and what each needs.
+# Features computed by network_input from other inputs, and what each needs (spp_level:
+# nothing from a file, the sample count alone).
 DERIVED_FEATURES = {f: ("color", "oidn", "albedo", "normal") for f in CANDIDATE_FEATURES}
+DERIVED_FEATURES["spp_level"] = ()
 # Rows of the network input per thread at least (fewer are not worth a thread).
 MIN_ROWS_PER_THREAD = 16
 # Largest linear magnitude the inverse color curve returns.
@@ -171,6 +182,21 @@ def transfer_window(transform: dict) -> dict[str, float | int]:
     if "transfer_radius" in transform:
         window["radius"] = int(transform["transfer_radius"])
     return window
+
+
+# spp_level: the sample count that is level 0 (the default run's input) and the octaves
+# that make level 1 (1024 spp); the range a model clamps to is its transform's spp_range.
+SPP_LEVEL_REFERENCE = 64
+SPP_LEVEL_OCTAVES = 4
+
+
+def spp_level(spp: float, spp_range) -> float:
+    """``log2(spp / 64) / 4`` with ``spp`` clamped to ``spp_range`` (min, max): inputs
+    outside what a model was trained on are given the nearest trained level."""
+    low, high = (float(v) for v in spp_range)
+    if not (math.isfinite(spp) and spp > 0):
+        raise SpecdenoiseError(f"sample count {spp!r}: expected a positive number")
+    return math.log2(min(max(float(spp), low), high) / SPP_LEVEL_REFERENCE) / SPP_LEVEL_OCTAVES
 
 
 DEFAULT_TRANSFORM = {
@@ -306,11 +332,13 @@ def network_input(
     features,
     transform: dict = DEFAULT_TRANSFORM,
     threads: int = 1,
+    spp: float | None = None,
 ) -> tuple[np.ndarray, float]:
     """Sanitize, transform and stack the features into one H×W×C float32 array;
     also returns the color curve's scale, which the output's inverse needs.
-    ``threads``: of the derived features' numpy code (bit-identical for any count)."""
-    frame = NetworkInput(inputs, features, transform, threads)
+    ``threads``: of the derived features' numpy code (bit-identical for any count);
+    ``spp``: the input's sample count (:class:`NetworkInput`)."""
+    frame = NetworkInput(inputs, features, transform, threads, spp)
     return np.ascontiguousarray(frame.rows(0, frame.height)), frame.scale
 
 
@@ -319,9 +347,19 @@ class NetworkInput:
     frame then never holds its whole C-channel input. The image-wide quantities (the
     color curve's scale, the largest depth, the chroma transfer's planes) come from
     the whole frame first, and every pixel's arithmetic is the same whatever the
-    bands, so the rows are bit-identical to one whole-frame pass."""
+    bands, so the rows are bit-identical to one whole-frame pass.
 
-    def __init__(self, inputs, features, transform: dict = DEFAULT_TRANSFORM, threads: int = 1):
+    ``spp``: the noisy color's sample count, for a model with the ``spp_level`` feature;
+    None is the sample count the model was trained at (``transform["spp_default"]``)."""
+
+    def __init__(
+        self,
+        inputs,
+        features,
+        transform: dict = DEFAULT_TRANSFORM,
+        threads: int = 1,
+        spp: float | None = None,
+    ):
         sources = source_features(features)
         self.height, self.width = check_shapes(inputs, sources)
         self.features, self.threads = tuple(features), threads
@@ -330,6 +368,10 @@ class NetworkInput:
             a = sanitize(inputs[f], f"SRd input {f}")[0]
             self.finite[f] = a[..., None] if a.ndim == 2 else a
         self.scale = input_scale(self.finite["color"], transform)
+        self.spp_level = None
+        if "spp_level" in self.features:
+            spp = transform["spp_default"] if spp is None else spp
+            self.spp_level = spp_level(spp, transform["spp_range"])
         self.depth_top = None
         if "depth" in self.features:
             self.depth_top = float(np.maximum(self.finite["depth"], 0.0).max(initial=0.0))
@@ -371,11 +413,16 @@ class NetworkInput:
             if f in self.transfers
             else self.finite[f][top:bottom]
             for f in self.features
+            if f != "spp_level"
         }
 
         def transform_rows(first_row: int, last_row: int) -> None:
             first = 0
             for f in self.features:
+                if f == "spp_level":
+                    planes[first, first_row:last_row] = np.float32(self.spp_level)
+                    first += 1
+                    continue
                 a = sources[f][first_row:last_row]
                 if f in COLOR_FEATURES:
                     part = color_forward(a, self.scale)

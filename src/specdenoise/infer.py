@@ -7,7 +7,9 @@
     rgb = model.denoise({"color": …, "oidn": …, "albedo": …, "normal": …, "depth": …})
 
 Inputs are H×W×3 (depth H×W×1 or H×W) float32 linear HDR; the output is H×W×3
-float32 linear HDR. A model with the ``oidn`` feature (the gated and guided designs) also
+float32 linear HDR. A model with the ``spp_level`` feature is also told the noisy
+color's sample count (``model.denoise(…, spp=1024)``; without it, the count it was
+trained at). A model with the ``oidn`` feature (the gated and guided designs) also
 needs OIDN's output of the same noisy color under ``"oidn"``; ``model.guide``
 says with which OIDN quality it was trained. Large frames go through the network in overlapping tiles whose
 outputs are blended with weights that ramp linearly across the overlap (never at
@@ -211,6 +213,17 @@ def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> No
     albedo = transfer_albedo(transform)
     if albedo not in TRANSFER_ALBEDO:
         fail(f"transform transfer_albedo={albedo!r}; expected one of {TRANSFER_ALBEDO}")
+    if "spp_level" in meta["features"]:
+        spp_range, spp_default = transform.get("spp_range"), transform.get("spp_default")
+        if not (
+            isinstance(spp_range, list)
+            and len(spp_range) == 2
+            and all(isinstance(v, int | float) and 0 < v < math.inf for v in spp_range)
+            and spp_range[0] <= spp_range[1]
+        ):
+            fail(f"transform spp_range={spp_range!r}; expected [min, max] sample counts")
+        if not isinstance(spp_default, int | float) or not 0 < spp_default < math.inf:
+            fail(f"transform spp_default={spp_default!r}; expected a positive sample count")
     guide = meta["guide"]
     if guide is not None and (
         not isinstance(guide, dict)
@@ -265,8 +278,11 @@ class SRd:
         inputs: dict[str, np.ndarray],
         tile: int = DEFAULT_TILE,
         overlap: int = DEFAULT_OVERLAP,
+        spp: float | None = None,
     ) -> np.ndarray:
-        frame = NetworkInput(inputs, self.features, self.transform, self.threads)
+        """``spp``: the noisy color's sample count, for a model told it (the
+        ``spp_level`` feature; None: the sample count it was trained at); others ignore it."""
+        frame = NetworkInput(inputs, self.features, self.transform, self.threads, spp)
         mask = None
         if self.expert is not None:
             mask = glass_mask(*(frame.finite[f] for f in EXPERT_MASKS[self.expert["mask"]]))

@@ -40,7 +40,7 @@ from tqdm import tqdm
 
 from specdenoise.color import RGB_TO_YUV
 from specdenoise.dataset import centre_batch, check_crop, load_view, sample_batch
-from specdenoise.design import DEFAULTS, DESIGN_KEYS, TRAINING_KEYS, resolve_design
+from specdenoise.design import DEFAULTS, DESIGN_KEYS, SPP_RANGE, TRAINING_KEYS, resolve_design
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
     CANDIDATE_FEATURES,
@@ -193,12 +193,38 @@ def init_record(init) -> dict | None:
     return {"model": str(init), "sha256": digest}
 
 
+def check_extra_inputs(extra_inputs, features) -> list[list]:
+    """``[spp, view folder]`` pairs, sorted: training pairs at other input sample counts,
+    which only a model told the sample count (the ``spp_level`` feature) can tell apart."""
+    extra = sorted([int(spp), str(view)] for spp, view in extra_inputs or ())
+    if extra and "spp_level" not in features:
+        raise SpecdenoiseError(
+            "training inputs at other sample counts need a design with the 'spp_level' "
+            f"feature (e.g. gated_spp); features are {list(features)}"
+        )
+    outside = sorted({spp for spp, _ in extra if not SPP_RANGE[0] <= spp <= SPP_RANGE[1]})
+    if outside:
+        raise SpecdenoiseError(
+            f"training inputs at {outside} spp lie outside the spp_level range "
+            f"{SPP_RANGE[0]} … {SPP_RANGE[1]}"
+        )
+    return extra
+
+
 def run_config(
-    train_cfg: dict, seed: int, spp: int, realizations: int, views: list[str], init=None
+    train_cfg: dict,
+    seed: int,
+    spp: int,
+    realizations: int,
+    views: list[str],
+    init=None,
+    extra_inputs=None,
 ) -> dict:
-    """Everything that determines the result of a training run (resume must match it)."""
+    """Everything that determines the result of a training run (resume must match it).
+    ``extra_inputs``: (spp, view folder) pairs besides the ``spp``-spp views."""
     cfg = resolve_design(train_cfg)
     features = list(check_features(cfg["features"]))
+    extra = check_extra_inputs(extra_inputs, features)
     architecture = {
         "in_channels": input_channels(features),
         "head": cfg["head"],
@@ -219,22 +245,29 @@ def run_config(
             architecture["candidate_offset"] = offsets[0]
         else:
             architecture["candidate_offsets"] = offsets
+    transform = {
+        **DEFAULT_TRANSFORM,
+        "exposure": float(cfg["exposure"]),
+        "autoexposure": bool(cfg["autoexposure"]),
+        "transfer_albedo": cfg["transfer_albedo"],
+        "transfer_sigmas": {k: float(v) for k, v in cfg["transfer_sigmas"].items()},
+        "transfer_radius": int(cfg["transfer_radius"]),
+    }
+    if "spp_level" in features:
+        transform |= {"spp_range": list(SPP_RANGE), "spp_default": int(spp)}
+    data = {"spp": int(spp), "realizations": int(realizations), "views": sorted(views)}
+    # Recorded only where there are some, so that the models before them keep their record.
+    if extra:
+        data["extra_inputs"] = extra
     return {
         "design": cfg["design"],
         "features": features,
-        "transform": {
-            **DEFAULT_TRANSFORM,
-            "exposure": float(cfg["exposure"]),
-            "autoexposure": bool(cfg["autoexposure"]),
-            "transfer_albedo": cfg["transfer_albedo"],
-            "transfer_sigmas": {k: float(v) for k, v in cfg["transfer_sigmas"].items()},
-            "transfer_radius": int(cfg["transfer_radius"]),
-        },
+        "transform": transform,
         "guide": {"method": "oidn", "quality": cfg["oidn_quality"]} if "oidn" in features else None,
         "architecture": architecture,
         "training": {k: cfg[k] for k in TRAINING_KEYS},
         "seed": int(seed),
-        "data": {"spp": int(spp), "realizations": int(realizations), "views": sorted(views)},
+        "data": data,
         "init": init_record(init),
     }
 
@@ -290,18 +323,24 @@ class Run:
 
 
 def load_views(cfg: dict, view_dirs: list[str], seed: int):
-    """(training views, validation views, validation folders) of the run's renders."""
+    """(training views, validation views, validation folders) of the run's renders. The
+    extra inputs at other sample counts train only: one realization each, and none of a
+    validation view (its folder may hold them)."""
     features, transform, tcfg = cfg["features"], cfg["transform"], cfg["training"]
     train_dirs, val_dirs = split_validation(view_dirs, tcfg["val_views"], seed)
     quality = (cfg["guide"] or {}).get("quality", "high")
     spp, realizations = cfg["data"]["spp"], cfg["data"]["realizations"]
+    extra = [(s, v) for s, v in cfg["data"].get("extra_inputs", []) if v not in val_dirs]
 
-    def load(dirs):
-        return [load_view(v, spp, realizations, features, transform, quality) for v in dirs]
+    def load(pairs, count):
+        return [load_view(v, s, count, features, transform, quality) for s, v in pairs]
 
-    train_views, val_views = load(train_dirs), load(val_dirs)
+    train_views = load([(spp, v) for v in train_dirs], realizations) + load(extra, 1)
+    val_views = load([(spp, v) for v in val_dirs], realizations)
     check_crop(train_views + val_views, tcfg["crop"])
     log.info("training on %s, validating on %s", train_dirs, val_dirs)
+    if extra:
+        log.info("and on %s", ", ".join(f"{v} at {s} spp" for s, v in extra))
     return train_views, val_views, val_dirs
 
 
@@ -423,16 +462,19 @@ def train(
     progress: bool = True,
     device: str = "cpu",
     init=None,
+    extra_inputs=None,
 ) -> dict:
     """Train (or resume) into ``out_dir``; returns the run summary. ``max_steps`` stops
     early after that many steps in total (the run is then resumable, not finished).
     ``device``: ``cpu``, ``cuda`` or ``auto`` (:func:`training_device`). ``init``: a
-    trained model folder to fine-tune (its weights, not the seed's, start the run)."""
+    trained model folder to fine-tune (its weights, not the seed's, start the run).
+    ``extra_inputs``: (spp, view folder) training pairs at other input sample counts
+    (a design with the ``spp_level`` feature)."""
     torch.set_num_threads(max(1, threads))
     device = training_device(device)
     out_dir = Path(out_dir)
     view_dirs = [str(v) for v in view_dirs]
-    cfg = run_config(train_cfg, seed, spp, realizations, view_dirs, init)
+    cfg = run_config(train_cfg, seed, spp, realizations, view_dirs, init, extra_inputs)
     tcfg = cfg["training"]
     train_views, val_views, val_dirs = load_views(cfg, view_dirs, seed)
     setting = ms_ssim_settings(tcfg["crop"])
@@ -543,6 +585,15 @@ def add_parser(sub) -> None:
         help="noisy realizations per view (incl. the main one)",
     )
     p.add_argument(
+        "--extra-inputs",
+        nargs="*",
+        type=extra_input,
+        default=[],
+        metavar="SPP:DIR",
+        help="training pairs at other input sample counts: DIR's noisy_{SPP}spp.exr with "
+        "its reference (a design with the spp_level feature)",
+    )
+    p.add_argument(
         "--config", default="{}", help="JSON of the config's train section (defaults filled in)"
     )
     p.add_argument("--seed", type=int, required=True, help="the config's root seed")
@@ -564,6 +615,14 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
+def extra_input(text: str) -> tuple[int, str]:
+    """``SPP:DIR`` → (spp, folder), for argparse."""
+    spp, sep, folder = text.partition(":")
+    if not (sep and spp.isdigit() and int(spp) > 0 and folder):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected SPP:DIR, e.g. 1024:renders/v000")
+    return int(spp), folder
+
+
 def run(args: argparse.Namespace) -> None:
     cfg = json.loads(args.config)
     cfg = {k: v for k, v in cfg.items() if k in DEFAULTS or k in DESIGN_KEYS}
@@ -579,4 +638,5 @@ def run(args: argparse.Namespace) -> None:
         progress=not args.no_progress,
         device=args.device,
         init=args.init,
+        extra_inputs=args.extra_inputs,
     )

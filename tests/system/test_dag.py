@@ -337,3 +337,53 @@ def test_an_independent_reference_half_replaces_the_top_rung_where_configured(
         path.write_text(yaml.safe_dump(bad))
         proc = run_snakemake(tmp_path, "-n", "--cores", "2", configfile=path, check=False)
         assert proc.returncode != 0 and message in proc.stderr + proc.stdout
+
+
+def test_extra_input_spp_renders_only_for_a_design_told_the_sample_count(run_snakemake, tmp_path):
+    rooms = {
+        "views": {"count": 4},
+        "usage": "training",
+        "extra_input_spp": [{"spp": 32, "views": 2}, {"spp": 64, "views": 2, "reference_spp": 512}],
+    }
+    config = BASE | {"scenes": {"cornell_lamp": {"views": {"count": 3}}, "random_rooms": rooms}}
+    _, held_out = split_validation(
+        [f"results/renders/random_rooms/v{i:03d}" for i in range(4)], 1, 3
+    )
+    held_out = {d.rsplit("/", 1)[1] for d in held_out}
+    first_two = [v for v in ("v000", "v001", "v002", "v003") if v not in held_out][:2]
+
+    def room_renders(jobs):
+        noisy = {(w["view"], w["spp"]) for r, w in jobs if r == "render_noisy"}
+        halves = {(w["view"], w["half"]) for r, w in jobs if r == "render_reference"}
+        noisy = {(v, s) for v, s in noisy if v.startswith("v") and s != "16"}
+        return noisy, halves
+
+    plain = [
+        (r, w)
+        for r, w in dry_run_jobs(run_snakemake, tmp_path, config)
+        if w.get("scene") == "random_rooms"
+    ]
+    assert room_renders(plain)[0] == set()
+    told = config | {"train": {"design": "gated_spp"}}
+    jobs = [
+        (r, w)
+        for r, w in dry_run_jobs(run_snakemake, tmp_path, told)
+        if w.get("scene") == "random_rooms"
+    ]
+    noisy, halves = room_renders(jobs)
+    assert noisy == {(v, s) for v in first_two for s in ("32", "64")}
+    # The 64-spp group's cleaner references: both halves on its views.
+    assert {(v, "b") for v in first_two} <= halves
+    commands = train_commands(run_snakemake, tmp_path, told)
+    pairs = re.search(r"--extra-inputs ((?:\d+:\S+ )+)", commands["srd"]).group(1).split()
+    assert sorted(pairs) == sorted(
+        f"{s}:results/renders/random_rooms/{v}" for v in first_two for s in (32, 64)
+    )
+    assert "--extra-inputs" not in commands["srd_poster"]
+    bad = told | {
+        "scenes": {"random_rooms": {**rooms, "extra_input_spp": [{"spp": 4096, "views": 1}]}}
+    }
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    proc = run_snakemake(tmp_path, "-n", "--cores", "2", configfile=path, check=False, timeout=300)
+    assert proc.returncode != 0 and "extra_input_spp 4096 lies outside" in proc.stdout + proc.stderr

@@ -1,6 +1,7 @@
 """``specdenoise denoise`` on EXRs written by hand with OpenEXR, as another renderer would."""
 
 import json
+import logging
 import subprocess
 import sys
 from pathlib import Path
@@ -505,3 +506,27 @@ def test_memory_budget_bounds_a_large_frame(tmp_path, venv_env):
     )
     assert bounded <= 500 < unbounded, (bounded, unbounded)
     assert np.array_equal(exr.read_rgb(tmp_path / "a.exr"), exr.read_rgb(tmp_path / "b.exr"))
+
+
+def test_a_model_told_the_sample_count_reads_it_from_the_header_or_spp(
+    tmp_path, untrained_srd_told_spp, caplog
+):
+    caplog.set_level(logging.INFO, logger="specdenoise.denoise")
+    _, color, aux = scene_channels()
+    exr.write_exr(tmp_path / "ours.exr", {**color, **aux}, {"spp": 1024})
+    write_by_hand(tmp_path / "foreign.exr", {**color, **aux})
+    exr.write_exr(tmp_path / "odd.exr", {**color, **aux}, {"spp": "many"})
+    argv = ["denoise", "--model", str(untrained_srd_told_spp), "--method", "srd", "--threads", "1"]
+
+    def srd(name, *options):
+        out = tmp_path / f"{name}_{'_'.join(options)}.out.exr"
+        assert main([*argv, "--color", str(tmp_path / name), *options, "--out", str(out)]) == 0
+        return exr.read_rgb(out)
+
+    assert np.array_equal(srd("ours.exr"), srd("foreign.exr", "--spp", "1024"))
+    assert np.array_equal(srd("foreign.exr"), srd("ours.exr", "--spp", "64"))
+    assert not np.array_equal(srd("ours.exr"), srd("foreign.exr"))  # the level enters
+    assert "no sample count in its header nor --spp; taken as 64" in caplog.text
+    caplog.clear()
+    assert np.array_equal(srd("odd.exr"), srd("foreign.exr"))
+    assert "odd.exr: its header's spp 'many' is not a sample count" in caplog.text

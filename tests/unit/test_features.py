@@ -21,6 +21,7 @@ from specdenoise.features import (
     input_channels,
     network_input,
     normal_forward,
+    spp_level,
     window_count,
 )
 
@@ -89,6 +90,30 @@ def test_network_input_stacks_features_in_order():
     assert np.all(x[..., 3:6] == 1.0)  # albedo clamped
     assert np.all(x[..., 6:9] == 0.5)  # background normal
     assert x.dtype == np.float32
+
+
+@pytest.mark.parametrize(
+    ("spp", "level"),
+    [(64, 0.0), (1024, 1.0), (256, 0.5), (16, -0.5), (128, 0.25), (4096, 1.0), (1, -0.5)],
+)
+def test_the_spp_level_is_octaves_from_64_over_4_clamped_to_the_range(spp, level):
+    assert spp_level(spp, (16, 1024)) == pytest.approx(level)
+
+
+@pytest.mark.parametrize("bad", [0, -64, np.nan, np.inf])
+def test_a_sample_count_that_is_not_one_is_refused(bad):
+    with pytest.raises(SpecdenoiseError, match="sample count"):
+        spp_level(bad, (16, 1024))
+
+
+def test_the_spp_level_plane_is_constant_and_defaults_to_the_trained_count():
+    features = ("color", "albedo", "spp_level")
+    transform = {**DEFAULT_TRANSFORM, "spp_range": [16, 1024], "spp_default": 256}
+    told, _ = network_input(inputs(), features, transform, spp=1024)
+    assert told.shape == (4, 5, 7) and np.all(told[..., 6] == 1.0)
+    assert np.array_equal(told[..., :6], network_input(inputs(), features[:2])[0])
+    untold, _ = network_input(inputs(), features, transform)
+    assert np.all(untold[..., 6] == 0.5)  # 256 spp, as trained
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])

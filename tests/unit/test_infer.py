@@ -1,6 +1,7 @@
 """SRd export and onnxruntime inference: parity, metadata, tiling, robustness."""
 
 import itertools
+import json
 from pathlib import Path
 
 import numpy as np
@@ -392,4 +393,25 @@ def test_expert_metadata_without_the_experts_switch_is_refused(onnx_path, tmp_pa
     broken = tmp_path / "broken.onnx"
     onnx.save(proto, str(broken))
     with pytest.raises(SpecdenoiseError, match="expected 2 input"):
+        load_srd(broken)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "problem"),
+    [
+        ("spp_range", [1024, 16], "spp_range"),
+        ("spp_range", None, "spp_range"),
+        ("spp_default", 0, "spp_default"),
+    ],
+)
+def test_a_model_told_the_sample_count_needs_its_range(
+    untrained_srd_told_spp, tmp_path, key, value, problem
+):
+    proto = onnx.load(str(untrained_srd_told_spp))
+    (entry,) = [p for p in proto.metadata_props if p.key == "specdenoise:transform"]
+    entry.value = json.dumps({**json.loads(entry.value), key: value})
+    broken = tmp_path / "broken.onnx"
+    onnx.save(proto, str(broken))
+    assert load_srd(untrained_srd_told_spp).transform["spp_range"] == [16, 1024]
+    with pytest.raises(SpecdenoiseError, match=f"broken.onnx: not a usable SRd model: .*{problem}"):
         load_srd(broken)

@@ -2,13 +2,15 @@
 
 import csv
 import json
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
 import pytorch_msssim
 import torch
 
-from specdenoise.dataset import sample_batch
+from specdenoise.dataset import load_view, sample_batch
 from specdenoise.design import DEFAULTS, DESIGN_KEYS, DESIGNS
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.exr import ExrError, write_exr
@@ -412,3 +414,40 @@ def test_a_fine_tune_draws_its_own_batches_and_refuses_other_starts(views, tmp_p
     poster = {**cfg, "design": "poster"}
     with pytest.raises(SpecdenoiseError, match="same design"):
         run(views, tmp_path / "d", cfg=poster, init=tmp_path / "a")
+
+
+def test_extra_inputs_train_a_model_told_the_sample_count(tmp_path, monkeypatch):
+    dirs = []
+    for i in range(3):
+        (tmp_path / f"v{i:03d}").mkdir()
+        dirs.append(write_view(tmp_path / f"v{i:03d}", seed=i))
+        shutil.copy(Path(dirs[-1]) / f"noisy_{SPP}spp.exr", Path(dirs[-1]) / "noisy_1024spp.exr")
+    loaded = []
+
+    def recording(view_dir, spp, realizations, *args, **kwargs):
+        loaded.append((Path(view_dir).name, spp, realizations))
+        return load_view(view_dir, spp, realizations, *args, **kwargs)
+
+    monkeypatch.setattr("specdenoise.train.load_view", recording)
+    cfg = {**CONFIG, "epochs": 1, "design": "gated_spp"}
+    extra = [(1024, d) for d in reversed(dirs)]
+    run(dirs, tmp_path / "model", cfg=cfg, extra_inputs=extra)
+    record = json.loads((tmp_path / "model" / "config.json").read_text())
+    assert record["data"]["extra_inputs"] == [[1024, d] for d in dirs]
+    assert record["transform"]["spp_range"] == [16, 1024]
+    assert record["transform"]["spp_default"] == SPP
+    assert record["architecture"]["in_channels"] == 17
+    # The validation view trains on nothing and validates at the input spp alone.
+    (held_out,) = record["validation_views"]
+    assert (held_out, SPP, 2) in loaded and (held_out, 1024, 1) not in loaded
+    trained = sorted(Path(d).name for d in dirs if Path(d).name != held_out)
+    assert sorted(v for v, spp, _ in loaded if spp == 1024) == trained
+
+
+def test_extra_inputs_need_a_design_told_the_sample_count_and_its_range(views, tmp_path):
+    with pytest.raises(SpecdenoiseError, match="spp_level"):
+        run(views, tmp_path / "a", extra_inputs=[(1024, views[0])])
+    spp_cfg = {**CONFIG, "design": "gated_spp"}
+    with pytest.raises(SpecdenoiseError, match=r"\[4096\] spp lie outside"):
+        run(views, tmp_path / "b", cfg=spp_cfg, extra_inputs=[(4096, views[0])])
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

@@ -10,9 +10,11 @@ from snakemake.utils import validate
 
 from specdenoise.design import (
     DESIGN_KEYS,
+    SPP_RANGE,
     TRANSFER_KEYS,
     aux_features,
     needs_oidn_guide,
+    told_spp,
 )
 from specdenoise.render import check_sample_count
 from specdenoise.runtime import DUAL_LINEAR, REFERENCE_HALF
@@ -83,6 +85,13 @@ def reference_spp_of(scene, view=None):
     test_spp = cfg.get("reference_spp", render["reference_spp"])
     if view is None or view not in train_views(scene) + expert_views(scene):
         return test_spp
+    cleaner = [
+        g["reference_spp"]
+        for g in extra_input_groups(scene, view)
+        if "reference_spp" in g
+    ]
+    if cleaner:
+        return max(cleaner)
     return cfg.get("train_reference_spp", render.get("train_reference_spp", test_spp))
 
 
@@ -100,6 +109,44 @@ def reference_spp_settings(scene):
         for v in train_views(scene) + expert_views(scene)
     }
     return sorted(settings)
+
+
+@functools.cache
+def srd_told_spp():
+    return told_spp(srd_train_config("srd"))
+
+
+def extra_input_groups(scene, view=None):
+    """The scene's extra_input_spp groups (those holding ``view``), when SRd's design is
+    told the sample count (else none: their renders stay out of the DAG). A group's
+    views are the scene's first training views, validation views left out."""
+    if not srd_told_spp():
+        return []
+    groups = []
+    for group in scene_config(scene).get("extra_input_spp", []):
+        views = [v for v in train_views(scene) if v not in validation_views(scene)]
+        views = views[: group["views"]]
+        if view is None or view in views:
+            groups.append({**group, "view_list": views})
+    return groups
+
+
+def extra_inputs_of(scene, view):
+    """(spp, view) training pairs of a view besides its input-spp ones."""
+    return [(g["spp"], view) for g in extra_input_groups(scene, view)]
+
+
+def _check_extra_inputs(scene):
+    for group in extra_input_groups(scene):
+        if not SPP_RANGE[0] <= group["spp"] <= SPP_RANGE[1]:
+            raise ValueError(
+                f"config: scene {scene}: extra_input_spp {group['spp']} lies outside the "
+                f"sample counts the spp_level input covers, {SPP_RANGE[0]} … {SPP_RANGE[1]}"
+            )
+        if group["spp"] == config["render"]["input_spp"]:
+            raise ValueError(
+                f"config: scene {scene}: extra_input_spp {group['spp']} is render.input_spp"
+            )
 
 
 def _check_config():
@@ -122,6 +169,7 @@ def _check_config():
             )
         for key, spp in reference_spp_settings(scene):
             _check_reference_spp(scene, key, spp)
+        _check_extra_inputs(scene)
 
 
 def _check_reference_spp(scene, key, spp):
@@ -307,13 +355,16 @@ def view_renders(scene, view, ladder):
     return files + ([aux(scene, view)] if aux_needed() else [])
 
 
-def train_view_renders(scene, view):
-    """What SRd trains on per view: input-spp noisy renders (all realizations), aux, reference."""
+def train_view_renders(scene, view, model="srd"):
+    """What a model trains on per view: input-spp noisy renders (all realizations), aux,
+    reference; for "srd", also its renders at other sample counts (extra_input_spp)."""
     spp = config["render"]["input_spp"]
     extra = [
         noisy(scene, view, spp, k)
         for k in range(1, config["render"]["train_realizations"])
     ]
+    if model == "srd":
+        extra += [noisy(scene, view, s) for s, _ in extra_inputs_of(scene, view)]
     return view_renders(scene, view, [spp]) + extra
 
 
@@ -385,6 +436,7 @@ def reference_halves_of(scene, view):
         config["render"]["train_reference_halves"] == 1
         and view in trained_views(scene)
         and view not in validation_views(scene)
+        and not any("reference_spp" in g for g in extra_input_groups(scene, view))
     )
     return [reference(scene, view, half) for half in (("a",) if one else ("a", "b"))]
 
@@ -440,8 +492,27 @@ def srd_train_view_dirs():
 
 
 def get_srd_training_inputs(wildcards):
-    """Per training view: the input-spp noisy renders (all realizations), aux, reference."""
-    return [f for s in SCENES for v in train_views(s) for f in train_view_renders(s, v)]
+    """Per training view: the input-spp noisy renders (all realizations), aux, reference,
+    and for "srd" its renders at other sample counts."""
+    return [
+        f
+        for s in SCENES
+        for v in train_views(s)
+        for f in train_view_renders(s, v, wildcards.model)
+    ]
+
+
+def srd_extra_inputs_option(wildcards):
+    """--extra-inputs SPP:DIR … of "srd"'s training (none for the poster's)."""
+    if wildcards.model != "srd":
+        return ""
+    pairs = [
+        f"{spp}:{render_dir(s, v)}"
+        for s in SCENES
+        for view in train_views(s)
+        for spp, v in extra_inputs_of(s, view)
+    ]
+    return f"--extra-inputs {' '.join(pairs)}" if pairs else ""
 
 
 def get_srd_denoise_inputs(wildcards):

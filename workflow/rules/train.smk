@@ -22,6 +22,7 @@ rule train_srd:
         runtime=60,
     params:
         views=srd_train_view_dirs(),
+        extra=srd_extra_inputs_option,
         spp=config["render"]["input_spp"],
         realizations=config["render"]["train_realizations"],
         seed=config["seed"],
@@ -29,7 +30,7 @@ rule train_srd:
         device=config["train"]["device"],
         model_dir=srd_model_dir,
     shell:
-        "specdenoise train --views {params.views} --spp {params.spp}"
+        "specdenoise train --views {params.views} {params.extra} --spp {params.spp}"
         " --realizations {params.realizations} --config '{params.train}' --seed {params.seed}"
         " --threads {threads} --device {params.device} --out {params.model_dir} > {log} 2>&1"
 

@@ -111,6 +111,18 @@ properties:
           type: string
           enum: [independent, stratified, multijitter, orthogonal, ldsampler]
           description: Override of render.reference_sampler for this scene (stratified needs square halves and gains nothing on dispersion and thin_film, docs/decisions.md).
+        extra_input_spp:
+          type: array
+          default: []
+          description: "Training pairs at other input sample counts, for a design told the sample count (train.design gated_spp; otherwise not rendered): each group renders its spp on the scene's first `views` training views (validation views left out), which SRd then also trains on; reference_spp gives those views cleaner references (both halves rendered), for inputs as clean as their usual targets."
+          items:
+            type: object
+            additionalProperties: false
+            required: [spp, views]
+            properties:
+              spp: {type: integer, minimum: 1, description: "The input sample count (within the spp_level range, 16 … 1024)."}
+              views: {type: integer, minimum: 1, description: "How many of the scene's training views."}
+              reference_spp: {type: integer, minimum: 2, description: "The reference spp of those views (default: the training reference's)."}
         convergence:
           type: boolean
           default: true
@@ -147,9 +159,9 @@ properties:
     properties:
       design:
         type: string
-        enum: [gated, gated_half, gated_luma, gated_narrow, gated_wide, guided, poster]
+        enum: [gated, gated_half, gated_luma, gated_narrow, gated_spp, gated_wide, guided, poster]
         default: gated
-        description: "SRd's design (specdenoise.design). gated (chosen on validation views and unseen rooms): a per-pixel blend of OIDN's output and the noisy render's edge-aware chroma transfer, loss with a chroma term; gated_half: the same with the U-Net at half resolution (space_to_depth 2); gated_wide: the same with a second candidate, the transfer over a window twice as wide; gated_luma: the same with a second candidate, the transfer whose windows only OIDN's luminance (not its color), albedo and normal stop; gated_narrow: the same with a second candidate, the transfer at the narrow σ of the models before train.transfer_sigmas (5 px, 0.5, 0.3); guided: also fed OIDN's output, predicts an unbounded correction to it; poster: the published design (noisy color + albedo + normal + depth, full RGB out, 0.8·(1−MS-SSIM)+0.2·L1). features, head, loss, lr, widths, space_to_depth and full_resolution_convs override parts of it."
+        description: "SRd's design (specdenoise.design). gated (chosen on validation views and unseen rooms): a per-pixel blend of OIDN's output and the noisy render's edge-aware chroma transfer, loss with a chroma term; gated_half: the same with the U-Net at half resolution (space_to_depth 2); gated_wide: the same with a second candidate, the transfer over a window twice as wide; gated_luma: the same with a second candidate, the transfer whose windows only OIDN's luminance (not its color), albedo and normal stop; gated_narrow: the same with a second candidate, the transfer at the narrow σ of the models before train.transfer_sigmas (5 px, 0.5, 0.3); gated_spp: the same told the input's sample count (an spp_level input plane, log2(spp/64)/4 clamped to 16 … 1024 spp) and trained also on the scenes' extra_input_spp pairs; guided: also fed OIDN's output, predicts an unbounded correction to it; poster: the published design (noisy color + albedo + normal + depth, full RGB out, 0.8·(1−MS-SSIM)+0.2·L1). features, head, loss, lr, widths, space_to_depth and full_resolution_convs override parts of it."
       poster_baseline:
         type: boolean
         default: true
