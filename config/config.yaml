@@ -43,10 +43,10 @@ scenes:
   random_rooms:
     views: {count: 24}
     usage: training
-    # Pairs at 16 and 1024 spp for a design told the sample count (gated_spp; with the
-    # default design they are not rendered): 1024-spp inputs need cleaner targets than the
-    # training references, so those 12 rooms get 2048-spp ones (docs/decisions.md, "The
-    # gate told the input's sample count").
+    # Pairs at 16 and 1024 spp for the design told the sample count (train.design
+    # gated_spp; other designs leave them out of the DAG): 1024-spp inputs need cleaner
+    # targets than the training references, so those 12 rooms get 2048-spp ones
+    # (≈ 10 job-minutes of renders; docs/decisions.md, "The sample-count input, built").
     extra_input_spp:
       - {spp: 16, views: 12}
       - {spp: 1024, views: 12, reference_spp: 2048}
@@ -58,3 +58,9 @@ scenes:
     usage: glass_expert
 split:
   test_fraction: 0.3
+# The design chosen on validation views (docs/decisions.md, "The sample-count input,
+# built"): the gated design told the input's sample count, trained also on random_rooms'
+# 16- and 1024-spp pairs; 15 epochs keep the 64-spp crops' count of the gated design's 10.
+train:
+  design: gated_spp
+  epochs: 15

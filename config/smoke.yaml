@@ -21,6 +21,9 @@ scenes:
   random_rooms:
     views: {count: 2}
     usage: training
+    # The sample-count path: pairs at another spp, with cleaner references.
+    extra_input_spp:
+      - {spp: 64, views: 1, reference_spp: 512}
   # The glass expert's path: a fine-tune on these rooms exported into srd.onnx.
   glass_rooms:
     views: {count: 2}
@@ -28,6 +31,7 @@ scenes:
 split:
   test_fraction: 0.34
 train:
+  design: gated_spp
   epochs: 2
   poster_epochs: 2
   steps_per_epoch: 5

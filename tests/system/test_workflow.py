@@ -16,6 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from specdenoise import exr
+from specdenoise.__main__ import main
 
 pytestmark = pytest.mark.slow
 RENDER_RULES = ["render_noisy", "render_noisy_realization", "render_reference", "render_aux"]
@@ -239,6 +240,36 @@ def test_the_smoke_model_carries_its_glass_expert_and_uses_it_on_glass(smoke_run
     assert ran and max(ran) >= 1, ran
 
 
+def test_the_smoke_model_trains_on_its_other_sample_count_and_is_told_each(smoke_run, repo):
+    from specdenoise.infer import load_srd
+
+    results = smoke_run / "results"
+    record = json.loads((results / "models" / "srd" / "config.json").read_text())
+    ((spp, view),) = record["data"]["extra_inputs"]  # one room outside validation, at 64
+    assert spp == 64 and "/random_rooms/" in view
+    assert exr.read_metadata(smoke_run / view / "noisy_64spp.exr")["spp"] == 64
+    assert exr.read_metadata(smoke_run / view / "reference_b.exr")["spp"] == 256
+    model = load_srd(results / "models" / "srd" / "srd.onnx", threads=1)
+    assert "spp_level" in model.features and model.transform["spp_default"] == 16
+    assert "spp_level" not in load_srd(results / "models" / "srd_poster" / "srd.onnx").features
+    # The ladder's rungs reach SRd with their own sample count (from the render's header):
+    # the 4-spp rung is told 4, clamped to the trained range's 16, not 64.
+    split = json.loads((results / "split.json").read_text())["scenes"]
+    noisy = (
+        results / "renders" / "cornell_lamp" / split["cornell_lamp"]["test"][0] / "noisy_4spp.exr"
+    )
+    model_file = results / "models" / "srd" / "srd.onnx"
+    outs = {}
+    for option in ([], ["--spp", "16"], ["--spp", "64"]):
+        out = smoke_run / f"told{'_'.join(option)}.exr"
+        argv = ["denoise", "--color", str(noisy), "--aux", str(noisy.with_name("aux.exr"))]
+        argv += ["--model", str(model_file), "--method", "srd", "--threads", "1", *option]
+        assert main([*argv, "--out", str(out)]) == 0
+        outs[" ".join(option)] = exr.read_rgb(out)
+    assert np.array_equal(outs[""], outs["--spp 16"])
+    assert not np.array_equal(outs[""], outs["--spp 64"])
+
+
 @settings(
     max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
@@ -249,7 +280,6 @@ def test_denoising_a_brighter_render_gives_the_same_image_brighter(
 ):
     """Scale invariance on a real render with the smoke run's model, through the CLI:
     denoise(k·x) = k·denoise(x) within 1e-4 in the display domain (exposure 1/k)."""
-    from specdenoise.__main__ import main
     from specdenoise.compose import display_encode
 
     k = np.float32(10.0**log10_k)
@@ -327,7 +357,6 @@ def test_srd_and_final_remove_most_of_the_color_noise(smoke_run, repo, method):
 
 def test_an_identity_srd_fails_the_color_noise_check(smoke_run, repo, tmp_path, monkeypatch):
     """Mutation control: SRd replaced by 'return the noisy color' through the real CLI."""
-    from specdenoise.__main__ import main
     from specdenoise.infer import SRd
 
     monkeypatch.setattr(SRd, "denoise", lambda self, inputs, **kw: inputs["color"])

@@ -784,6 +784,14 @@ CASES = [
         "argument --tile: must be ≥ 1",
     ),
     Case(
+        "spp-zero",
+        "parameter",
+        "--spp 0",
+        lambda d, m: (full(d), final("c.exr", "m.onnx", "out.exr", "--spp", "0"))[-1],
+        2,
+        "argument --spp: must be ≥ 1, got 0",
+    ),
+    Case(
         "overlap-negative",
         "parameter",
         "--overlap -4",
