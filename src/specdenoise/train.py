@@ -15,6 +15,12 @@ as an uninterrupted one and ends with the same weights. ``train.replicate`` r > 
 draws other weights and batches (the same validation split): r independent training
 runs of one design measure how much its scores vary from run to run.
 
+``--extra-inputs SPP:DIR …`` adds training pairs at other input sample counts (a view
+folder's ``noisy_{SPP}spp.exr`` with its reference, one realization, never a validation
+view's) for a design told the sample count (``gated_spp``); the model's transform then
+records the range it covers (``spp_range``) and the count it assumes when told none
+(``spp_default``, the ``--spp`` of the run).
+
 ``--init DIR`` fine-tunes: the weights start from another trained model folder (same
 architecture and features; the glass expert starts from the default model), and the
 batches get their own seeds (a ``finetune`` seed part). The run's record names the
