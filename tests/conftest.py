@@ -95,7 +95,9 @@ def cli_loads_torch(fresh_python):
     return run
 
 
-def export_untrained(folder: pathlib.Path, train_cfg: dict, spp: int = 1) -> pathlib.Path:
+def export_untrained(
+    folder: pathlib.Path, train_cfg: dict, spp: int = 1, extra_spp: tuple[int, ...] = ()
+) -> pathlib.Path:
     """An untrained SRd model of ``train_cfg``'s design, exported through the SRd stage's
     own API into ``folder``/srd.onnx. Its gate gets random weights: at zero it would
     return an almost constant blend, and SRd, OIDN and Final could hardly be told apart."""
@@ -105,7 +107,8 @@ def export_untrained(folder: pathlib.Path, train_cfg: dict, spp: int = 1) -> pat
     from specdenoise.model import build_model
     from specdenoise.train import run_config, save_model
 
-    cfg = run_config(train_cfg, seed=0, spp=spp, realizations=1, views=[])
+    extra = [(s, "view") for s in extra_spp]  # the sample counts it is "trained" on
+    cfg = run_config(train_cfg, 0, spp, 1, ["view"] if extra else [], extra_inputs=extra)
     torch.manual_seed(0)
     model = build_model(cfg["architecture"])
     torch.nn.init.normal_(model.output.weight, std=0.05)
@@ -122,8 +125,10 @@ def untrained_srd(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def untrained_srd_told_spp(tmp_path_factory):
-    """An untrained SRd model told the sample count (gated_spp), trained "at" 64 spp."""
-    return export_untrained(tmp_path_factory.mktemp("model_spp"), {"design": "gated_spp"}, 64)
+    """An untrained SRd model told the sample count (gated_spp), "trained" at 16, 64 and
+    1024 spp."""
+    folder = tmp_path_factory.mktemp("model_spp")
+    return export_untrained(folder, {"design": "gated_spp"}, 64, (16, 1024))
 
 
 @pytest.fixture

@@ -89,7 +89,8 @@ DESIGNS["gated_narrow"] = {**DESIGNS["gated"], "features": list(GATED_NARROW_FEA
 DESIGNS["gated_half"] = {**DESIGNS["gated"], "space_to_depth": 2}
 # The gated design told the input's sample count (features, spp_level), trained on pairs at
 # other sample counts too (specdenoise.train's extra inputs; the workflow's scene key
-# extra_input_spp). SPP_RANGE: the sample counts its level covers; others are clamped.
+# extra_input_spp). SPP_RANGE: the sample counts such pairs may have (levels −0.5 … 1); a
+# model clamps to the counts it trained on (its transform's spp_range).
 DESIGNS["gated_spp"] = {**DESIGNS["gated"], "features": list(GATED_SPP_FEATURES)}
 SPP_RANGE = (16, 1024)
 # The schema's defaults (workflow/schemas/config.schema.yaml, section ``train``);

@@ -42,8 +42,8 @@ L1/MS-SSIM loss on linear values would be dominated by the few brightest pixels.
   same relative depth whatever the scene's units (a log would not be scale-free);
   background (z = 0) is 0.
 * **spp_level** → one plane, constant over the image: :func:`spp_level` of the input's
-  sample count, ``log2(spp / 64) / 4`` (0 at 64 spp, 1 at 1024), clamped to the range the
-  model was trained on (``transform["spp_range"]``). At one brightness a 1024-spp render
+  sample count, ``log2(spp / 64) / 4`` (0 at 64 spp, 1 at 1024), clamped to the sample
+  counts the model was trained on (``transform["spp_range"]``). At one brightness a 1024-spp render
   and a 64-spp one look alike to the network; the gate needs to know which it has
   (docs/decisions.md, "The gate told the input's sample count"). Not a file's channel: the
   caller passes the sample count (:class:`NetworkInput`'s ``spp``).

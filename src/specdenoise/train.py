@@ -18,8 +18,9 @@ runs of one design measure how much its scores vary from run to run.
 ``--extra-inputs SPP:DIR …`` adds training pairs at other input sample counts (a view
 folder's ``noisy_{SPP}spp.exr`` with its reference, one realization, never a validation
 view's) for a design told the sample count (``gated_spp``); the model's transform then
-records the range it covers (``spp_range``) and the count it assumes when told none
-(``spp_default``, the ``--spp`` of the run).
+records the sample counts it trained on (``spp_range``, which inference clamps to; a
+fine-tune's are its start's) and the count it assumes when told none (``spp_default``,
+the ``--spp`` of the run).
 
 ``--init DIR`` fine-tunes: the weights start from another trained model folder (same
 architecture and features; the glass expert starts from the default model), and the
@@ -35,6 +36,7 @@ import hashlib
 import json
 import logging
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -199,10 +201,12 @@ def init_record(init) -> dict | None:
     return {"model": str(init), "sha256": digest}
 
 
-def check_extra_inputs(extra_inputs, features) -> list[list]:
-    """``[spp, view folder]`` pairs, sorted: training pairs at other input sample counts,
-    which only a model told the sample count (the ``spp_level`` feature) can tell apart."""
-    extra = sorted([int(spp), str(view)] for spp, view in extra_inputs or ())
+def check_extra_inputs(extra_inputs, features, views) -> list[list]:
+    """``[spp, view folder]`` pairs, sorted and unique: training pairs at other input
+    sample counts of the run's own ``views``, which only a model told the sample count
+    (the ``spp_level`` feature) can tell apart."""
+    extra = sorted({(int(spp), os.path.normpath(view)) for spp, view in extra_inputs or ()})
+    extra = [list(pair) for pair in extra]
     if extra and "spp_level" not in features:
         raise SpecdenoiseError(
             "training inputs at other sample counts need a design with the 'spp_level' "
@@ -214,7 +218,29 @@ def check_extra_inputs(extra_inputs, features) -> list[list]:
             f"training inputs at {outside} spp lie outside the spp_level range "
             f"{SPP_RANGE[0]} … {SPP_RANGE[1]}"
         )
+    known = {os.path.normpath(v) for v in views}
+    strangers = sorted({view for _, view in extra if view not in known})
+    if strangers:
+        raise SpecdenoiseError(
+            f"training inputs at other sample counts of {strangers}, which are not among "
+            "--views (extra inputs are other renders of the training views)"
+        )
     return extra
+
+
+def spp_transform(spp: int, extra: list[list], init) -> dict:
+    """The ``spp_range`` a model told the sample count clamps to (the counts it trained
+    on, here or, for a fine-tune, in the model it starts from: an expert must see its
+    model's input) and its ``spp_default``."""
+    if init is not None:
+        path = Path(init) / "config.json"
+        try:
+            start = json.loads(path.read_text())["transform"]
+            return {"spp_range": start["spp_range"], "spp_default": start["spp_default"]}
+        except (OSError, json.JSONDecodeError, KeyError) as exc:
+            raise SpecdenoiseError(f"{path}: no sample-count range to start from ({exc})") from None
+    counts = [int(spp), *(s for s, _ in extra)]
+    return {"spp_range": [min(counts), max(counts)], "spp_default": int(spp)}
 
 
 def run_config(
@@ -230,7 +256,7 @@ def run_config(
     ``extra_inputs``: (spp, view folder) pairs besides the ``spp``-spp views."""
     cfg = resolve_design(train_cfg)
     features = list(check_features(cfg["features"]))
-    extra = check_extra_inputs(extra_inputs, features)
+    extra = check_extra_inputs(extra_inputs, features, views)
     architecture = {
         "in_channels": input_channels(features),
         "head": cfg["head"],
@@ -260,7 +286,7 @@ def run_config(
         "transfer_radius": int(cfg["transfer_radius"]),
     }
     if "spp_level" in features:
-        transform |= {"spp_range": list(SPP_RANGE), "spp_default": int(spp)}
+        transform |= spp_transform(spp, extra, init)
     data = {"spp": int(spp), "realizations": int(realizations), "views": sorted(views)}
     # Recorded only where there are some, so that the models before them keep their record.
     if extra:
@@ -336,7 +362,8 @@ def load_views(cfg: dict, view_dirs: list[str], seed: int):
     train_dirs, val_dirs = split_validation(view_dirs, tcfg["val_views"], seed)
     quality = (cfg["guide"] or {}).get("quality", "high")
     spp, realizations = cfg["data"]["spp"], cfg["data"]["realizations"]
-    extra = [(s, v) for s, v in cfg["data"].get("extra_inputs", []) if v not in val_dirs]
+    held_out = {os.path.normpath(v) for v in val_dirs}
+    extra = [(s, v) for s, v in cfg["data"].get("extra_inputs", []) if v not in held_out]
 
     def load(pairs, count):
         return [load_view(v, s, count, features, transform, quality) for s, v in pairs]

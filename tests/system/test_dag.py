@@ -4,6 +4,7 @@ import json
 import re
 from collections import Counter
 
+import pytest
 import yaml
 
 from specdenoise.split import split_validation, split_views
@@ -380,10 +381,24 @@ def test_extra_input_spp_renders_only_for_a_design_told_the_sample_count(run_sna
         f"{s}:results/renders/random_rooms/{v}" for v in first_two for s in (32, 64)
     )
     assert "--extra-inputs" not in commands["srd_poster"]
-    bad = told | {
-        "scenes": {"random_rooms": {**rooms, "extra_input_spp": [{"spp": 4096, "views": 1}]}}
-    }
+
+
+@pytest.mark.parametrize(
+    ("usage", "groups", "message"),
+    [
+        ("training", [{"spp": 4096, "views": 1}], "extra_input_spp 4096 lies outside"),
+        ("training", [{"spp": 64, "views": 4}], "views=4, but the scene has 3 training views"),
+        ("training", [{"spp": 32, "views": 1}, {"spp": 32, "views": 2}], "[32, 32] repeat one"),
+        ("training", [{"spp": 64, "views": 1, "reference_spp": 64}], "reference_spp=64 is not"),
+        ("evaluation", [{"spp": 64, "views": 1}], "only scenes that SRd trains on"),
+    ],
+)
+def test_a_bad_extra_input_spp_is_one_message_whatever_the_design(
+    run_snakemake, tmp_path, usage, groups, message
+):
+    rooms = {"views": {"count": 4}, "usage": usage, "extra_input_spp": groups}
+    config = BASE | {"scenes": {"cornell_lamp": {"views": {"count": 3}}, "random_rooms": rooms}}
     path = tmp_path / "bad.yaml"
-    path.write_text(yaml.safe_dump(bad))
+    path.write_text(yaml.safe_dump(config))  # the default design: the pairs would not render
     proc = run_snakemake(tmp_path, "-n", "--cores", "2", configfile=path, check=False, timeout=300)
-    assert proc.returncode != 0 and "extra_input_spp 4096 lies outside" in proc.stdout + proc.stderr
+    assert proc.returncode != 0 and message in proc.stdout + proc.stderr

@@ -252,22 +252,30 @@ def test_the_smoke_model_trains_on_its_other_sample_count_and_is_told_each(smoke
     model = load_srd(results / "models" / "srd" / "srd.onnx", threads=1)
     assert "spp_level" in model.features and model.transform["spp_default"] == 16
     assert "spp_level" not in load_srd(results / "models" / "srd_poster" / "srd.onnx").features
-    # The ladder's rungs reach SRd with their own sample count (from the render's header):
-    # the 4-spp rung is told 4, clamped to the trained range's 16, not 64.
+    assert model.transform["spp_range"] == [16, 64]  # the counts it trained on
+    # A render reaches SRd with the sample count of its header: the 4-spp rung is told 4
+    # (clamped to 16, as --spp 16); the same pixels whose header says 64 are told 64.
     split = json.loads((results / "split.json").read_text())["scenes"]
     noisy = (
         results / "renders" / "cornell_lamp" / split["cornell_lamp"]["test"][0] / "noisy_4spp.exr"
     )
-    model_file = results / "models" / "srd" / "srd.onnx"
+    relabelled = smoke_run / "noisy_said_64.exr"
+    exr.write_exr(relabelled, exr.read_exr(noisy), {**exr.read_metadata(noisy), "spp": 64})
     outs = {}
-    for option in ([], ["--spp", "16"], ["--spp", "64"]):
-        out = smoke_run / f"told{'_'.join(option)}.exr"
-        argv = ["denoise", "--color", str(noisy), "--aux", str(noisy.with_name("aux.exr"))]
-        argv += ["--model", str(model_file), "--method", "srd", "--threads", "1", *option]
-        assert main([*argv, "--out", str(out)]) == 0
-        outs[" ".join(option)] = exr.read_rgb(out)
-    assert np.array_equal(outs[""], outs["--spp 16"])
-    assert not np.array_equal(outs[""], outs["--spp 64"])
+    for color, option in [
+        (noisy, []),
+        (noisy, ["--spp", "16"]),
+        (noisy, ["--spp", "64"]),
+        (relabelled, []),
+    ]:
+        out = smoke_run / f"told_{color.stem}{'_'.join(option)}.exr"
+        argv = ["denoise", "--color", str(color), "--aux", str(noisy.with_name("aux.exr"))]
+        argv += ["--model", str(results / "models" / "srd" / "srd.onnx"), "--method", "srd"]
+        assert main([*argv, "--threads", "1", *option, "--out", str(out)]) == 0
+        outs[(color.stem, *option)] = exr.read_rgb(out)
+    assert np.array_equal(outs[("noisy_4spp",)], outs[("noisy_4spp", "--spp", "16")])
+    assert np.array_equal(outs[("noisy_said_64",)], outs[("noisy_4spp", "--spp", "64")])
+    assert not np.array_equal(outs[("noisy_said_64",)], outs[("noisy_4spp",)])
 
 
 @settings(

@@ -23,6 +23,7 @@ from specdenoise.train import (
     load_trained,
     ms_ssim,
     ms_ssim_settings,
+    run_config,
     srd_loss,
     train,
 )
@@ -434,7 +435,7 @@ def test_extra_inputs_train_a_model_told_the_sample_count(tmp_path, monkeypatch)
     run(dirs, tmp_path / "model", cfg=cfg, extra_inputs=extra)
     record = json.loads((tmp_path / "model" / "config.json").read_text())
     assert record["data"]["extra_inputs"] == [[1024, d] for d in dirs]
-    assert record["transform"]["spp_range"] == [16, 1024]
+    assert record["transform"]["spp_range"] == [SPP, 1024]  # the counts it trained on
     assert record["transform"]["spp_default"] == SPP
     assert record["architecture"]["in_channels"] == 17
     # The validation view trains on nothing and validates at the input spp alone.
@@ -450,4 +451,27 @@ def test_extra_inputs_need_a_design_told_the_sample_count_and_its_range(views, t
     spp_cfg = {**CONFIG, "design": "gated_spp"}
     with pytest.raises(SpecdenoiseError, match=r"\[4096\] spp lie outside"):
         run(views, tmp_path / "b", cfg=spp_cfg, extra_inputs=[(4096, views[0])])
-    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+    with pytest.raises(SpecdenoiseError, match="not among --views"):
+        run(views[:2], tmp_path / "c", cfg=spp_cfg, extra_inputs=[(16, views[2])])
+    assert not any((tmp_path / d).exists() for d in "abc")
+
+
+def test_extra_inputs_are_recorded_once_and_a_fine_tune_keeps_its_starts_range(views, tmp_path):
+    cfg = {**CONFIG, "epochs": 1, "steps_per_epoch": 2, "design": "gated_spp"}
+    spelled_twice = [
+        (16, views[0]),
+        (16, views[0] + "/"),
+        (16, f"{views[0]}/../{Path(views[0]).name}"),
+    ]
+    record = run_config(cfg, 3, SPP, 2, views, extra_inputs=spelled_twice)
+    assert record["data"]["extra_inputs"] == [[16, views[0]]]
+    assert record["transform"]["spp_range"] == [SPP, 16]
+    start = tmp_path / "start"
+    (start).mkdir()
+    (start / "config.json").write_text(json.dumps(record))
+    tuned = run_config(cfg, 3, 64, 2, views, init=None)
+    assert tuned["transform"]["spp_range"] == [64, 64]  # what this run alone trains on
+    (start / "model.pt").write_bytes(b"weights")
+    tuned = run_config(cfg, 3, 64, 2, views, init=start)
+    assert tuned["transform"]["spp_range"] == [SPP, 16]  # the start's: an expert's input
+    assert tuned["transform"]["spp_default"] == SPP

@@ -92,6 +92,13 @@ def reference_spp_of(scene, view=None):
     ]
     if cleaner:
         return max(cleaner)
+    return train_reference_spp_of(scene)
+
+
+def train_reference_spp_of(scene):
+    """The training views' reference spp (render.train_reference_spp, a scene may override it)."""
+    cfg, render = scene_config(scene), config["render"]
+    test_spp = cfg.get("reference_spp", render["reference_spp"])
     return cfg.get("train_reference_spp", render.get("train_reference_spp", test_spp))
 
 
@@ -107,6 +114,12 @@ def reference_spp_settings(scene):
     settings |= {
         ("train_reference_spp", reference_spp_of(scene, v))
         for v in train_views(scene) + expert_views(scene)
+        if not any("reference_spp" in g for g in extra_input_groups(scene, v))
+    }
+    settings |= {
+        ("extra_input_spp reference_spp", g["reference_spp"])
+        for g in extra_input_groups(scene)
+        if "reference_spp" in g
     }
     return sorted(settings)
 
@@ -137,16 +150,35 @@ def extra_inputs_of(scene, view):
 
 
 def _check_extra_inputs(scene):
-    for group in extra_input_groups(scene):
+    """Checked whatever the design, so that a config's mistake shows before it matters."""
+    groups = scene_config(scene).get("extra_input_spp", [])
+    where = f"config: scene {scene}: extra_input_spp"
+    if groups and scene_config(scene)["usage"] not in ("train_test", "training"):
+        raise ValueError(
+            f"{where}: only scenes that SRd trains on can have extra inputs"
+        )
+    counts = [g["spp"] for g in groups]
+    if len(set(counts)) != len(counts):
+        raise ValueError(f"{where}: sample counts {counts} repeat one")
+    usable = [v for v in train_views(scene) if v not in validation_views(scene)]
+    for group in groups:
+        if group["views"] > len(usable):
+            raise ValueError(
+                f"{where} {group['spp']}: views={group['views']}, but the scene has "
+                f"{len(usable)} training views outside validation"
+            )
+        if group.get("reference_spp", math.inf) <= train_reference_spp_of(scene):
+            raise ValueError(
+                f"{where} {group['spp']}: reference_spp={group['reference_spp']} is not "
+                f"above the training references' {train_reference_spp_of(scene)}"
+            )
         if not SPP_RANGE[0] <= group["spp"] <= SPP_RANGE[1]:
             raise ValueError(
                 f"config: scene {scene}: extra_input_spp {group['spp']} lies outside the "
                 f"sample counts the spp_level input covers, {SPP_RANGE[0]} … {SPP_RANGE[1]}"
             )
         if group["spp"] == config["render"]["input_spp"]:
-            raise ValueError(
-                f"config: scene {scene}: extra_input_spp {group['spp']} is render.input_spp"
-            )
+            raise ValueError(f"{where} {group['spp']} is render.input_spp")
 
 
 def _check_config():
