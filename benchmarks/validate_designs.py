@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,7 @@ import yaml
 from specdenoise import color, exr
 from specdenoise.compose import DEFAULT_DOMAIN, compose, display_decode, display_encode
 from specdenoise.denoise import denoise_image
+from specdenoise.design import told_spp
 from specdenoise.export import export
 from specdenoise.infer import load_srd
 from specdenoise.metrics import image_metrics, psnr_from_mse
@@ -78,6 +80,18 @@ def training_views(config: dict, results: Path) -> tuple[dict, list[str], list[s
         dirs, config.get("train", {}).get("val_views", 1), config["seed"]
     )
     return views, dirs, val_dirs
+
+
+def extra_inputs_of_run(results: Path, view_dirs: list[str]) -> list[tuple[int, str]]:
+    """The training pairs at other sample counts that the run's own SRd trained on (its
+    config.json), for a design told the sample count; those of ``view_dirs`` only."""
+    record = json.loads((results / "models" / "srd" / "config.json").read_text())
+    # The record's folders are relative to the run's folder, the parent of results/.
+    dirs = {os.path.normpath(d): d for d in view_dirs}
+    pairs = [
+        (s, os.path.normpath(results.parent / v)) for s, v in record["data"].get("extra_inputs", [])
+    ]
+    return [(s, dirs[v]) for s, v in pairs if v in dirs]
 
 
 def denoise_view(model, view: dict, exposure: float, domain: str, spp: int | None = None) -> dict:
@@ -243,7 +257,18 @@ def main() -> None:
         model_dir = Path(args.out) / name
         if not (args.reuse and (model_dir / "srd.onnx").is_file()):
             dirs = view_dirs + list(args.extra_training)
-            train(dirs, model_dir, cfg, seed, spp, realizations, args.threads, progress=False)
+            extra = extra_inputs_of_run(Path(args.results), dirs) if told_spp(cfg) else None
+            train(
+                dirs,
+                model_dir,
+                cfg,
+                seed,
+                spp,
+                realizations,
+                args.threads,
+                progress=False,
+                extra_inputs=extra,
+            )
             export(model_dir, model_dir / "srd.onnx")
         model = load_srd(model_dir / "srd.onnx", threads=args.threads)
         denoised = {
