@@ -9,7 +9,7 @@ header (specdenoise's renders record it), else it assumes the count it was train
 
 Methods: ``oidn`` (OIDN alone), ``srd`` (the network alone), ``final`` (Y from
 OIDN, U, V from SRd; see :mod:`specdenoise.compose`). A gated or guided SRd model
-(the default design is gated) also reads OIDN's output of the same color: it is
+(the default run's ``gated_spp`` is one) also reads OIDN's output of the same color: it is
 computed here, or read from ``--oidn`` when the caller has it already. Before any
 denoiser, non-finite values and fireflies are handled (:mod:`specdenoise.sanitize`).
 Every problem is one error line naming the file or option; nothing is written unless
