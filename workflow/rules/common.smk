@@ -135,13 +135,17 @@ def extra_input_groups(scene, view=None):
     views are the scene's first training views, validation views left out."""
     if not srd_told_spp():
         return []
-    groups = []
-    for group in scene_config(scene).get("extra_input_spp", []):
-        views = [v for v in train_views(scene) if v not in validation_views(scene)]
-        views = views[: group["views"]]
-        if view is None or view in views:
-            groups.append({**group, "view_list": views})
-    return groups
+    usable = views_outside_validation(scene)
+    return [
+        group
+        for group in scene_config(scene).get("extra_input_spp", [])
+        if view is None or view in usable[: group["views"]]
+    ]
+
+
+def views_outside_validation(scene):
+    """The scene's training views that no training holds out, in order."""
+    return [v for v in train_views(scene) if v not in validation_views(scene)]
 
 
 def extra_inputs_of(scene, view):
@@ -160,7 +164,7 @@ def _check_extra_inputs(scene):
     counts = [g["spp"] for g in groups]
     if len(set(counts)) != len(counts):
         raise ValueError(f"{where}: sample counts {counts} repeat one")
-    usable = [v for v in train_views(scene) if v not in validation_views(scene)]
+    usable = views_outside_validation(scene)
     for group in groups:
         if group["views"] > len(usable):
             raise ValueError(
@@ -174,7 +178,7 @@ def _check_extra_inputs(scene):
             )
         if not SPP_RANGE[0] <= group["spp"] <= SPP_RANGE[1]:
             raise ValueError(
-                f"config: scene {scene}: extra_input_spp {group['spp']} lies outside the "
+                f"{where} {group['spp']} lies outside the "
                 f"sample counts the spp_level input covers, {SPP_RANGE[0]} … {SPP_RANGE[1]}"
             )
         if group["spp"] == config["render"]["input_spp"]:
