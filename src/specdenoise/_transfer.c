@@ -17,7 +17,9 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <stdint.h>
+#include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 
 #define LANES 8
 #define GUIDES 9
@@ -224,6 +226,24 @@ __attribute__((target("avx2,fma"))) static void transfer_rows_avx2(const Band *b
 }
 #endif
 
+/* Zeroed scratch of ``floats`` floats, on transparent huge pages where it spans one. A
+   1080p band's sums are ≈ 35 MB: on 4 KiB pages that is 9,000 page faults per thread per
+   call, and page faults taken by two threads at once cost ≈ 10× one thread's (the
+   kernel's TLB shootdowns), which made a frame's first band 2.5× slower than the next. */
+#define HUGE_PAGE ((size_t)2 << 20)
+static float *zeroed_scratch(size_t floats) {
+    const size_t bytes = floats * sizeof(float);
+    void *p = NULL;
+    if (bytes < HUGE_PAGE) return calloc(floats ? floats : 1, sizeof(float));
+    const size_t rounded = (bytes + HUGE_PAGE - 1) / HUGE_PAGE * HUGE_PAGE;
+    if (posix_memalign(&p, HUGE_PAGE, rounded) != 0) return NULL;
+#ifdef MADV_HUGEPAGE
+    madvise(p, rounded, MADV_HUGEPAGE);  /* advice only: without it, 4 KiB pages */
+#endif
+    memset(p, 0, bytes);
+    return p;
+}
+
 static int has_floats(const Py_buffer *buffer, Py_ssize_t floats, const char *name) {
     if (buffer->len < floats * (Py_ssize_t)sizeof(float)) {
         PyErr_Format(PyExc_ValueError, "%s: %zd bytes, need %zd", name, buffer->len,
@@ -277,8 +297,8 @@ static PyObject *rows(PyObject *self, PyObject *args) {
         const int padded = (width + LANES - 1) / LANES * LANES;
         const size_t acc_floats = (size_t)values_count * (last > first ? last - first : 0) * padded;
         const size_t weights_floats = (size_t)(2 * radius + 1) * (padded + 2 * radius);
-        float *acc = PyMem_RawCalloc(acc_floats + 1, sizeof(float));
-        float *weights = PyMem_RawCalloc(weights_floats, sizeof(float));
+        float *acc = zeroed_scratch(acc_floats + 1);
+        float *weights = zeroed_scratch(weights_floats);
         if (acc == NULL || weights == NULL) {
             PyErr_NoMemory();
             ok = 0;
@@ -292,8 +312,8 @@ static PyObject *rows(PyObject *self, PyObject *args) {
                 transfer_rows(&b, first, last, acc, weights, padded);
             Py_END_ALLOW_THREADS
         }
-        PyMem_RawFree(acc);
-        PyMem_RawFree(weights);
+        free(acc);
+        free(weights);
     }
     Py_buffer *all[] = {&guides, &values, &spatial, &oidn, &guide_luma, &albedo_luma, &out};
     for (size_t i = 0; i < sizeof all / sizeof *all; i++) PyBuffer_Release(all[i]);
