@@ -182,6 +182,7 @@ def main() -> None:
     # A guided or gated model takes OIDN's output as input (computed once, as the CLI does).
     frame["oidn"] = np.asarray(pyoidn.denoise(frame["color"], hdr=True), dtype=np.float32)
     srd = load_srd(model, threads=1)
+    print(f"model precision: {srd.precision}")
     if "chroma_transfer" in srd.features:
         from specdenoise.chroma_transfer import ALBEDO_MODES, chroma_transfer
         from specdenoise.features import transfer_albedo

@@ -61,6 +61,10 @@ split:
 # The design chosen on validation views (docs/decisions.md, "The sample-count input,
 # built"): the gated design told the input's sample count, trained also on random_rooms'
 # 16- and 1024-spp pairs; 15 epochs keep the 64-spp crops' count of the gated design's 10.
+# int8: srd's network quantized at export, calibrated on its training views; validation
+# views and unseen rooms scored as fp32 to ±0.01 dB, ≈ 1.6× faster network on AVX-512
+# VNNI (docs/decisions.md, "SRd in int8"). The poster's model stays fp32.
 train:
   design: gated_spp
   epochs: 15
+  precision: int8

@@ -32,6 +32,7 @@ split:
   test_fraction: 0.34
 train:
   design: gated_spp
+  precision: int8  # as the default run: the int8 export and its calibration
   epochs: 2
   poster_epochs: 2
   steps_per_epoch: 5

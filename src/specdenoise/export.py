@@ -12,6 +12,9 @@ and architecture, e.g. ``specdenoise train --init``'s fine-tune) and its record 
 the one picked (in a graph with one output per network, it would run both whatever
 output is asked for: measured). Inference takes the expert inside the glass mask
 (:mod:`specdenoise.infer`).
+
+``--precision int8`` quantizes each network (:mod:`specdenoise.quantize`) and records
+``specdenoise:precision``; the float graph is still checked against torch first.
 """
 
 from __future__ import annotations
@@ -32,12 +35,19 @@ import torch
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.files import atomic_path
 from specdenoise.infer import OUTPUT, USE_EXPERT
+from specdenoise.quantize import PRECISIONS, calibration_inputs, quantized_network
 from specdenoise.train import load_trained
 
 log = logging.getLogger(__name__)
 
 OPSET = 17
 PARITY_TOLERANCE = 1e-4
+# Of an int8 graph against the float one on its calibration inputs: the mean absolute
+# difference of the output (log color) per frame, at most. The default run's model
+# measured 2.6e-4 (its glass expert 4.9e-4); with the head's input quantized too, 1.5e-2 (and
+# Final 10 dB worse on validation views).
+INT8_TOLERANCE = 2e-3
+INT8_CHECK_FRAMES = 8  # calibration frames checked per network, evenly spaced
 INPUT = "input"
 # The record inference reads; a model and its glass expert must agree on all of it (the
 # expert sees the same input tensor).
@@ -118,33 +128,94 @@ def load_expert(expert_dir: str | Path, cfg: dict, model_dir: str | Path):
     return expert, record
 
 
-def export(model_dir: str | Path, out_path: str | Path, seed: int = 0, expert_dir=None) -> float:
+def export(
+    model_dir: str | Path,
+    out_path: str | Path,
+    seed: int = 0,
+    expert_dir=None,
+    precision: str = "fp32",
+) -> float:
     """Write ``out_path`` from the model folder (and the glass expert's, if given);
-    returns the parity max abs difference."""
+    returns the parity max abs difference of the float graph. ``precision`` int8:
+    the networks quantized (:mod:`specdenoise.quantize`), each calibrated on its own
+    training inputs and checked against the float graph on them."""
+    if precision not in PRECISIONS:
+        raise SpecdenoiseError(f"precision {precision!r}; expected one of {PRECISIONS}")
     model, cfg = load_trained(model_dir)
     in_channels = cfg["architecture"]["in_channels"]
     meta = {key: cfg.get(key) for key in META_KEYS}
-    models = [model]
-    proto = onnx.load_from_string(to_onnx_bytes(model, in_channels))
+    models, folders = [model], [model_dir]
+    networks = [to_onnx_bytes(model, in_channels)]
     if expert_dir is not None:
         expert, meta["expert"] = load_expert(expert_dir, cfg, model_dir)
         models.append(expert)
-        proto = with_expert(proto, onnx.load_from_string(to_onnx_bytes(expert, in_channels)))
-    for key, value in meta.items():
-        entry = proto.metadata_props.add()
-        entry.key, entry.value = f"specdenoise:{key}", json.dumps(value)
-    onnx_bytes = proto.SerializeToString()
+        folders.append(expert_dir)
+        networks.append(to_onnx_bytes(expert, in_channels))
     # An odd size on purpose: it exercises the pad-and-crop path.
     x = np.random.default_rng(seed).uniform(0.0, 1.0, (1, in_channels, 45, 70)).astype(np.float32)
-    diff = parity(models, onnx_bytes, x)
+    float_bytes = combined(networks, meta | {"precision": "fp32"})
+    diff = parity(models, float_bytes, x)
     if diff > PARITY_TOLERANCE:
         raise SpecdenoiseError(
             f"{out_path}: onnxruntime differs from torch by {diff:.3g} (> {PARITY_TOLERANCE})"
         )
+    if precision == "int8":
+        calibration = [calibration_inputs(folder) for folder in folders]
+        networks = [
+            quantized_network(network, inputs, INPUT).SerializeToString()
+            for network, inputs in zip(networks, calibration)
+        ]
+        onnx_bytes = combined(networks, meta | {"precision": "int8"})
+        check_int8(float_bytes, onnx_bytes, calibration, out_path)
+    else:
+        onnx_bytes = float_bytes
     with atomic_path(out_path) as tmp:
         tmp.write_bytes(onnx_bytes)
-    log.info("wrote %s (opset %d); torch vs onnxruntime max abs diff %.3g", out_path, OPSET, diff)
+    log.info(
+        "wrote %s (opset %d, %s); torch vs onnxruntime max abs diff %.3g",
+        out_path, OPSET, precision, diff,
+    )  # fmt: skip
     return diff
+
+
+def combined(networks: list[bytes], meta: dict) -> bytes:
+    """The model file: one network, or the model's and the expert's under ``If``, with
+    the records inference reads."""
+    proto = onnx.load_from_string(networks[0])
+    if len(networks) > 1:
+        proto = with_expert(proto, onnx.load_from_string(networks[1]))
+    for key, value in meta.items():
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = f"specdenoise:{key}", json.dumps(value)
+    return proto.SerializeToString()
+
+
+def check_int8(float_bytes: bytes, int8_bytes: bytes, calibration, out_path) -> None:
+    """Refuse an int8 graph whose outputs on its calibration inputs stray from the float
+    graph's by more than ``INT8_TOLERANCE`` (mean absolute difference in the network's
+    log color space, per network)."""
+    sessions = [
+        ort.InferenceSession(b, providers=["CPUExecutionProvider"])
+        for b in (float_bytes, int8_bytes)
+    ]
+    for use_expert, inputs in enumerate(calibration):
+        flag = {USE_EXPERT: np.array(bool(use_expert))} if len(calibration) > 1 else {}
+        errors = []
+        for x in inputs[:: max(1, len(inputs) // INT8_CHECK_FRAMES)]:
+            feed = {INPUT: np.ascontiguousarray(x[None], np.float32)} | flag
+            a, b = (s.run(None, feed)[0] for s in sessions)
+            errors.append(float(np.abs(a - b).mean()))
+        error = max(errors)
+        log.info(
+            "int8 vs float graph (%s): mean abs diff ≤ %.3g",
+            "expert" if use_expert else "model",
+            error,
+        )
+        if not error <= INT8_TOLERANCE:
+            raise SpecdenoiseError(
+                f"{out_path}: the int8 graph differs from the float one by {error:.3g} "
+                f"(mean abs, > {INT8_TOLERANCE}) on its calibration inputs"
+            )
 
 
 def add_parser(sub) -> None:
@@ -154,8 +225,15 @@ def add_parser(sub) -> None:
         "--expert", default=None, help="a glass expert's model folder (same input as the model)"
     )
     p.add_argument("--out", required=True, help="the .onnx file")
+    p.add_argument(
+        "--precision",
+        choices=PRECISIONS,
+        default="fp32",
+        help="int8: the networks quantized, calibrated on each model's training views "
+        "(the folders recorded in it, relative to the working directory)",
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> None:
-    export(args.model_dir, args.out, expert_dir=args.expert)
+    export(args.model_dir, args.out, expert_dir=args.expert, precision=args.precision)

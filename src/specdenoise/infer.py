@@ -248,6 +248,8 @@ class SRd:
             }
             parsed["guide"] = json.loads(meta.get("specdenoise:guide", "null"))
             parsed["expert"] = json.loads(meta.get("specdenoise:expert", "null"))
+            # int8 or fp32 (the models before int8 export have no record: fp32).
+            self.precision = json.loads(meta.get("specdenoise:precision", '"fp32"'))
         except (KeyError, json.JSONDecodeError) as exc:
             raise SpecdenoiseError(
                 f"{source}: not an SRd model (metadata {exc} missing or broken)"

@@ -280,8 +280,8 @@ def test_asking_for_one_file_runs_its_jobs_only(run_snakemake, tmp_path):
     assert [(r, w["view"]) for r, w, _ in jobs] == [("render_aux", "v000")]
 
 
-def train_commands(run_snakemake, tmp_path, config) -> dict[str, str]:
-    """Each model's planned `specdenoise train` command line, by model name."""
+def train_commands(run_snakemake, tmp_path, config, stage="train") -> dict[str, str]:
+    """Each model's planned `specdenoise {stage}` command line (train or export), by model name."""
     path = tmp_path / "config.yaml"
     path.write_text(yaml.safe_dump(config))
     proc = run_snakemake(
@@ -291,10 +291,33 @@ def train_commands(run_snakemake, tmp_path, config) -> dict[str, str]:
     commands = {
         re.search(r"--out results/models/(\w+)", line).group(1): line
         for line in proc.stdout.splitlines()
-        if "specdenoise train " in line
+        if f"specdenoise {stage} " in line
     }
     assert set(commands) == {"srd", "srd_poster"}, proc.stdout[-3000:]
     return commands
+
+
+def test_int8_precision_re_exports_srd_alone_and_keeps_the_poster_float(run_snakemake, tmp_path):
+    scenes = {"scenes": {"cornell_lamp": {"views": {"count": 3}}}}
+    int8 = BASE | scenes | {"train": {"precision": "int8"}}
+    trains = train_commands(run_snakemake, tmp_path, BASE | scenes)
+    assert train_commands(run_snakemake, tmp_path, int8) == trains  # no retraining
+    exports = train_commands(run_snakemake, tmp_path, int8, stage="export")
+    assert "--precision int8" in exports["srd"]
+    assert "--precision fp32" in exports["srd_poster"]
+    # The int8 export reads the renders it calibrates on (srd's training views), the
+    # float one its model folder alone.
+    path = tmp_path / "config.yaml"
+    path.write_text(yaml.safe_dump(int8))
+    proc = run_snakemake(tmp_path, "-n", "--cores", "2", configfile=path, timeout=300)
+    inputs = {
+        re.search(r"wildcards: model=(\w+)", block).group(1): re.search(
+            r"input: (.*)", block
+        ).group(1)
+        for block in re.split(r"\n(?=(?:local)?rule \w+:\n)", proc.stdout)
+        if block.startswith("rule export_srd:")
+    }
+    assert "noisy_16spp.exr" in inputs["srd"] and "noisy" not in inputs["srd_poster"]
 
 
 def test_a_transfer_setting_retrains_the_gated_model_and_not_the_poster(run_snakemake, tmp_path):

@@ -475,3 +475,89 @@ def test_extra_inputs_are_recorded_once_and_a_fine_tune_keeps_its_starts_range(v
     tuned = run_config(cfg, 3, 64, 2, views, init=start)
     assert tuned["transform"]["spp_range"] == [SPP, 16]  # the start's: an expert's input
     assert tuned["transform"]["spp_default"] == SPP
+
+
+@pytest.fixture(scope="module")
+def exported_twice(views, tmp_path_factory):
+    """A trained gated model with a busy gate (random logit weights, so that its blend
+    varies per pixel), exported in fp32 and in int8 (calibrated on ``views``)."""
+    from specdenoise.export import export
+
+    folder = tmp_path_factory.mktemp("int8")
+    run(views, folder)
+    state = torch.load(folder / "model.pt", weights_only=True)
+    state["model"]["output.weight"] = 3 * torch.randn_like(state["model"]["output.weight"])
+    torch.save(state, folder / "model.pt")
+    export(folder, folder / "fp32.onnx")
+    export(folder, folder / "int8.onnx", precision="int8")
+    return folder
+
+
+def view_inputs(view_dir):
+    from specdenoise.exr import read_features, read_rgb
+    from specdenoise.oidn import denoise_oidn
+
+    inputs = read_features(Path(view_dir) / "aux.exr", ("albedo", "normal", "depth"))
+    inputs["color"] = read_rgb(Path(view_dir) / f"noisy_{SPP}spp.exr")
+    inputs["oidn"] = denoise_oidn(inputs["color"])[0]
+    return inputs
+
+
+def test_an_int8_export_quantizes_the_gate_and_stays_close_to_fp32(exported_twice, views):
+    import onnx
+
+    from specdenoise.infer import load_srd
+
+    fp32, int8 = (load_srd(exported_twice / f"{p}.onnx", threads=1) for p in ("fp32", "int8"))
+    graph = onnx.load(str(exported_twice / "int8.onnx")).graph
+    assert sum(n.op_type == "QuantizeLinear" for n in graph.node) > 10
+    meta = {p.key: p.value for p in onnx.load(str(exported_twice / "int8.onnx")).metadata_props}
+    assert json.loads(meta["specdenoise:precision"]) == "int8"
+    inputs = view_inputs(views[0])
+    a, b = fp32.denoise(inputs), int8.denoise(inputs)
+    relative = np.abs(b - a) / (np.abs(a) + 1e-3)
+    assert 0 < relative.max() and relative.mean() < 1e-2
+
+
+def test_an_int8_gate_blends_float_colors(exported_twice, views):
+    # The head reads OIDN's output and the transfer at full precision: with the gate
+    # shut, the int8 model returns the float model's output, not an 8-bit copy of it.
+    from specdenoise.export import export
+    from specdenoise.infer import load_srd
+
+    state = torch.load(exported_twice / "model.pt", weights_only=True)
+    state["model"]["output.bias"].fill_(-40.0)
+    shut = exported_twice / "shut"
+    shutil.copytree(exported_twice, shut, ignore=shutil.ignore_patterns("*.onnx", "shut"))
+    torch.save(state, shut / "model.pt")
+    export(shut, shut / "fp32.onnx")
+    export(shut, shut / "int8.onnx", precision="int8")
+    inputs = view_inputs(views[1])
+    fp32, int8 = (load_srd(shut / f"{p}.onnx", threads=1).denoise(inputs) for p in ("fp32", "int8"))
+    np.testing.assert_allclose(int8, fp32, rtol=1e-6, atol=1e-9)
+
+
+def test_an_int8_export_refuses_a_broken_quantization_and_missing_views(
+    exported_twice, views, tmp_path, monkeypatch
+):
+    from specdenoise import export as export_module
+    from specdenoise import quantize
+    from specdenoise.export import export
+
+    # This tiny model's int8 graph strays by ≈ 1e-6, one with its head's input
+    # quantized too by ≈ 1e-3 (the default run's: 3e-4 and 1.5e-2).
+    monkeypatch.setattr(export_module, "INT8_TOLERANCE", 1e-4)
+    export(exported_twice, tmp_path / "good" / "int8.onnx", precision="int8")
+    monkeypatch.setattr(quantize, "DEQUANTIZED", "_not_the_quantizers_suffix")
+    with pytest.raises(SpecdenoiseError, match="differs from the float one"):
+        export(exported_twice, tmp_path / "broken.onnx", precision="int8")
+    monkeypatch.undo()
+    shutil.rmtree(tmp_path / "good")
+    moved = tmp_path / "moved"
+    shutil.copytree(exported_twice, moved, ignore=shutil.ignore_patterns("*.onnx", "shut"))
+    record = json.loads((moved / "config.json").read_text())
+    record["data"]["views"] = [str(tmp_path / "gone")]
+    (moved / "config.json").write_text(json.dumps(record))
+    with pytest.raises(SpecdenoiseError, match="gone is not a folder"):
+        export(moved, tmp_path / "int8.onnx", precision="int8")
+    assert not list(tmp_path.glob("*.onnx"))

@@ -361,9 +361,10 @@ def srd_models():
 def srd_train_config(model):
     """The train section a model is trained with (its loss, features, head by design)."""
     cfg = dict(config["train"], oidn_quality=config["denoise"]["oidn_quality"])
-    cfg.pop(
-        "glass_expert", None
-    )  # the expert's own settings (glass_expert_config_json)
+    # Not training's: the expert's own settings (glass_expert_config_json), and the
+    # export's precision (another one re-exports, it does not retrain).
+    for key in ("glass_expert", "precision"):
+        cfg.pop(key, None)
     if model == "srd_poster":
         cfg = {k: v for k, v in cfg.items() if k not in DESIGN_KEYS + TRANSFER_KEYS}
         cfg["design"] = "poster"
@@ -590,11 +591,23 @@ def glass_expert_config_json(wildcards):
 
 
 def get_export_inputs(wildcards):
-    """The model folder's files, and the glass expert's for "srd" when there is one."""
+    """The model folder's files, and the glass expert's for "srd" when there is one; an
+    int8 export also reads the renders it calibrates on (each network's training views).
+    """
     files = {"model": [f.format(model=wildcards.model) for f in SRD_MODEL_FILES]}
-    if wildcards.model == "srd" and HAS_GLASS_EXPERT:
+    expert = wildcards.model == "srd" and HAS_GLASS_EXPERT
+    if expert:
         files["expert"] = GLASS_EXPERT_FILES
+    if export_precision(wildcards) == "int8":
+        files["calibration"] = get_srd_training_inputs(wildcards) + (
+            get_glass_expert_renders(wildcards) if expert else []
+        )
     return files
+
+
+def export_precision(wildcards):
+    """train.precision for "srd"; the poster's model stays float, as published."""
+    return config["train"]["precision"] if wildcards.model == "srd" else "fp32"
 
 
 def folder_of(name):

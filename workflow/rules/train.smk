@@ -85,6 +85,7 @@ rule export_srd:
     params:
         model_dir=srd_model_dir,
         expert=export_expert_option,
+        precision=export_precision,
     shell:
-        "specdenoise export --model-dir {params.model_dir} {params.expert} --out {output}"
-        " > {log} 2>&1"
+        "specdenoise export --model-dir {params.model_dir} {params.expert}"
+        " --precision {params.precision} --out {output} > {log} 2>&1"
