@@ -53,9 +53,6 @@ DEFAULT_MAX_MEMORY_MB = 2048
 # OIDN's scratch never gets less than this (below it, OIDN's tiles get tiny and slow:
 # 256 MB took 2× the time of 512 MB on a 1500×1500 frame).
 MIN_OIDN_MEMORY_MB = 256
-# SRd's peak over what the process held before it, per megapixel of a frame run as one
-# tile: measured 507–559 (int8) and 783–843 (fp32) at 720p, 1080p and 1440p, with margin.
-SRD_MB_PER_MEGAPIXEL = {"int8": 600, "fp32": 900}
 
 
 def resident_mb(field: str = "VmRSS") -> float:
@@ -116,24 +113,6 @@ def read_inputs(
     return inputs
 
 
-def srd_tiling(model, shape, tiling: dict | None, max_memory_mb: int) -> dict:
-    """SRd's tile and overlap: ``tiling``'s, and where its tile is None (the CLI's
-    default) the whole frame if SRd's estimated peak over what the process holds fits
-    in ``max_memory_mb`` (0: no budget), else ``DEFAULT_TILE``. One tile computes no
-    overlaps twice: 0.49× OIDN's time per megapixel at 720p against 0.55× in 512-px
-    tiles (docs/decisions.md, "SRd in int8")."""
-    tiling = dict(tiling or {})
-    if tiling.get("tile") is None:
-        height, width = shape[:2]
-        needed = resident_mb() + height * width / 1e6 * SRD_MB_PER_MEGAPIXEL[model.precision]
-        fits = max_memory_mb <= 0 or needed <= max_memory_mb
-        tiling["tile"] = max(height, width) if fits else DEFAULT_TILE
-        if fits:
-            tiling["overlap"] = 0  # one tile overlaps nothing (and may be under 2× it)
-        log.debug("SRd tile %d (whole frame ≈ %.0f MB with what is held)", tiling["tile"], needed)
-    return tiling
-
-
 def denoise_image(
     inputs: dict[str, np.ndarray],
     method: str,
@@ -171,8 +150,7 @@ def denoise_image(
     if method in ("srd", "final"):
         start = time.perf_counter()
         features = {f: oidn if f == "oidn" else finite[f] for f in source_features(model.features)}
-        tiles = srd_tiling(model, finite["color"].shape, tiling, max_memory_mb)
-        srd = model.denoise(features, **tiles, spp=spp)
+        srd = model.denoise(features, **(tiling or {}), spp=spp)
         seconds["srd_seconds"] = time.perf_counter() - start
         if model.expert is not None:
             log.info("%s: the glass expert ran on %d tile(s)", source, model.expert_tiles)
@@ -314,7 +292,7 @@ def add_parser(sub) -> None:
         metavar="MB",
         help=f"memory budget of the process (default {DEFAULT_MAX_MEMORY_MB}; 0: none): OIDN "
         f"denoises in tiles within what is left of it (at least {MIN_OIDN_MEMORY_MB} MB), "
-        "SRd runs the frame whole or in tiles (--tile); a warning says if the peak went above it",
+        "SRd works in tiles of --tile; a warning says if the peak went above it",
     )
     p.add_argument(
         "--keep-fireflies",
@@ -325,9 +303,8 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--tile",
         type=positive_int,
-        default=None,
-        help="SRd tile size in pixels (default: the whole frame where SRd's estimated "
-        f"peak fits in --max-memory-mb, else {DEFAULT_TILE})",
+        default=DEFAULT_TILE,
+        help=f"SRd tile size in pixels (default {DEFAULT_TILE})",
     )
     p.add_argument(
         "--overlap",
@@ -409,7 +386,7 @@ def check_paths(frames: list[dict], model: str | None) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    if args.tile is not None and 2 * args.overlap > args.tile:
+    if 2 * args.overlap > args.tile:
         raise SpecdenoiseError(
             f"--overlap {args.overlap}: must be at most half of --tile {args.tile}"
         )

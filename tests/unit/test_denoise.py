@@ -530,31 +530,3 @@ def test_a_model_told_the_sample_count_reads_it_from_the_header_or_spp(
     caplog.clear()
     assert np.array_equal(srd("odd.exr"), srd("foreign.exr"))
     assert "odd.exr: its header's spp 'many' is not a sample count" in caplog.text
-
-
-def test_srd_runs_the_whole_frame_where_the_memory_budget_allows(tmp_path, untrained_srd):
-    from specdenoise.denoise import srd_tiling
-    from specdenoise.design import DEFAULT_TILE
-    from specdenoise.infer import load_srd
-
-    model = load_srd(untrained_srd, threads=1)
-    default = {"tile": None, "overlap": 32}
-    assert srd_tiling(model, (720, 1280, 3), default, 10**6)["tile"] == 1280
-    assert srd_tiling(model, (720, 1280, 3), default, 0)["tile"] == 1280  # no budget
-    assert srd_tiling(model, (720, 1280, 3), default, 1)["tile"] == DEFAULT_TILE
-    assert srd_tiling(model, (720, 1280, 3), {"tile": 64, "overlap": 8}, 10**6)["tile"] == 64
-    # Through the CLI, a frame wider than one default tile: whole by default, and so
-    # not what 512-px tiles give (their overlaps are blended).
-    _, color, aux = scene_channels(16, 700)
-    write_by_hand(tmp_path / "c.exr", color | aux)
-    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--model", str(untrained_srd)]
-    outputs = {}
-    for name, extra in {
-        "default": [],
-        "whole": ["--tile", "700"],
-        "tiled": ["--tile", "512"],
-    }.items():
-        assert main([*argv, *extra, "--method", "srd", "--out", str(tmp_path / f"{name}.exr")]) == 0
-        outputs[name] = exr.read_rgb(tmp_path / f"{name}.exr")
-    np.testing.assert_array_equal(outputs["default"], outputs["whole"])
-    assert not np.array_equal(outputs["default"], outputs["tiled"])
