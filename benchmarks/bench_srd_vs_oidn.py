@@ -91,11 +91,13 @@ def untrained_onnx(folder: Path) -> Path:
     return folder / "srd.onnx"
 
 
-def nchwc_share(model: str, folder: Path) -> tuple[int, int]:
-    """(convolutions in onnxruntime's NCHWc layout, all convolutions) of the optimized graph.
+def nchwc_share(model: str, folder: Path) -> tuple[int, int, int]:
+    """(float convolutions in onnxruntime's NCHWc layout, int8 convolutions, all
+    convolutions) of the optimized graph.
 
-    On AVX2 NCHWc is onnxruntime's fast convolution path; it needs channel counts that
-    are multiples of 8, and the others fall back to im2col + GEMM with reorders."""
+    On AVX2 NCHWc is onnxruntime's fast float convolution path; it needs channel counts
+    that are multiples of 8, and the others fall back to im2col + GEMM with reorders. An
+    int8 export's convolutions are QLinearConv (`specdenoise.quantize`)."""
     import onnx
     import onnxruntime as ort
 
@@ -113,8 +115,9 @@ def nchwc_share(model: str, folder: Path) -> tuple[int, int]:
                     yield from nodes(attribute.g)
 
     graph = onnx.load(str(folder / "optimized.onnx")).graph
-    convs = [n for n in nodes(graph) if n.op_type in ("Conv", "FusedConv")]
-    return sum(n.domain == "com.microsoft.nchwc" for n in convs), len(convs)
+    convs = [n for n in nodes(graph) if n.op_type in ("Conv", "FusedConv", "QLinearConv")]
+    nchwc = sum(n.domain == "com.microsoft.nchwc" for n in convs)
+    return nchwc, sum(n.op_type == "QLinearConv" for n in convs), len(convs)
 
 
 def rss_4k(model: str, tile: int, overlap: int, threads: int) -> None:
@@ -169,8 +172,8 @@ def main() -> None:
         f"image {args.width}×{args.height} ({mp:.2f} MP), median of {args.runs} runs after one warm-up"
     )
     print(f"model {model if args.model else '(untrained export)'}")
-    nchwc, convs = nchwc_share(model, Path(tmp.name))
-    print(f"convolutions in onnxruntime's NCHWc layout: {nchwc} of {convs}")
+    nchwc, int8, convs = nchwc_share(model, Path(tmp.name))
+    print(f"convolutions: {convs}, in onnxruntime's NCHWc layout {nchwc}, int8 {int8}")
 
     def denoise_with_oidn():
         return pyoidn.denoise(frame["color"], hdr=True)
