@@ -38,6 +38,9 @@ DEQUANTIZED = "_DequantizeLinear_Output"  # the quantizer's suffix for a tensor'
 # Frames whose activations the calibrator holds at once before folding them into its
 # ranges (a 128×96 frame's are ≈ 15 MB).
 CALIBRATION_BATCH = 8
+# Pixels of the calibration frames, at most (their inputs take 68 bytes a pixel): the
+# default run's model calibrates on all of its 2 million, a 1024×768 run on a few views.
+MAX_CALIBRATION_PIXELS = 16_000_000
 
 
 def quantized_network(
@@ -110,10 +113,13 @@ def quantized_network(
 
 
 def calibration_inputs(model_dir: str | Path) -> list[np.ndarray]:
-    """The network inputs (C×H×W) a model trained on: its training views' noisy
-    realizations and extra inputs, as its training loaded them (never its validation views).
-    The view folders are those recorded in the model, relative to the working directory."""
-    from specdenoise.train import load_trained, load_views
+    """Network inputs (C×H×W) that a model trained on: its training inputs (the extra
+    ones at other sample counts among them; never a validation view) with their noisy
+    realizations, as its training loaded them, evenly spaced within
+    ``MAX_CALIBRATION_PIXELS``. The view folders are those recorded in the model,
+    relative to the working directory."""
+    from specdenoise.exr import read_exr
+    from specdenoise.train import load_inputs, load_trained, training_inputs
 
     _, cfg = load_trained(model_dir)
     views = cfg["data"]["views"]
@@ -123,5 +129,10 @@ def calibration_inputs(model_dir: str | Path) -> list[np.ndarray]:
             f"{model_dir}: int8 export calibrates on the model's training views; "
             f"{missing[0]} is not a folder here (run export where training ran)"
         )
-    train_views, _, _ = load_views(cfg, views, cfg["seed"])
-    return [x.transpose(2, 0, 1) for view in train_views for x in view.inputs]
+    inputs, _ = training_inputs(cfg, views, cfg["seed"])
+    # Renders of one run share a size: the first one's sets how many inputs fit.
+    spp, first, realizations = inputs[0]
+    pixels = next(iter(read_exr(Path(first) / f"noisy_{spp}spp.exr").values())).size
+    fitting = max(1, MAX_CALIBRATION_PIXELS // (pixels * realizations))
+    chosen = inputs[:: -(-len(inputs) // fitting)]
+    return [x.transpose(2, 0, 1) for view in load_inputs(cfg, chosen) for x in view.inputs]

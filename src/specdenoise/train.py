@@ -354,26 +354,37 @@ class Run:
         }
 
 
-def load_views(cfg: dict, view_dirs: list[str], seed: int):
-    """(training views, validation views, validation folders) of the run's renders. The
-    extra inputs at other sample counts train only: one realization each, and none of a
-    validation view (its folder may hold them)."""
-    features, transform, tcfg = cfg["features"], cfg["transform"], cfg["training"]
-    train_dirs, val_dirs = split_validation(view_dirs, tcfg["val_views"], seed)
-    quality = (cfg["guide"] or {}).get("quality", "high")
+def training_inputs(cfg: dict, view_dirs: list[str], seed: int):
+    """(training inputs, validation folders): the (spp, folder, realizations) that a run
+    of ``cfg`` trains on. The extra inputs at other sample counts train only: one
+    realization each, and none of a validation view (its folder may hold them)."""
+    train_dirs, val_dirs = split_validation(view_dirs, cfg["training"]["val_views"], seed)
     spp, realizations = cfg["data"]["spp"], cfg["data"]["realizations"]
     held_out = {os.path.normpath(v) for v in val_dirs}
-    extra = [(s, v) for s, v in cfg["data"].get("extra_inputs", []) if v not in held_out]
+    extra = [(s, v, 1) for s, v in cfg["data"].get("extra_inputs", []) if v not in held_out]
+    return [(spp, v, realizations) for v in train_dirs] + extra, val_dirs
 
-    def load(pairs, count):
-        return [load_view(v, s, count, features, transform, quality) for s, v in pairs]
 
-    train_views = load([(spp, v) for v in train_dirs], realizations) + load(extra, 1)
-    val_views = load([(spp, v) for v in val_dirs], realizations)
-    check_crop(train_views + val_views, tcfg["crop"])
-    log.info("training on %s, validating on %s", train_dirs, val_dirs)
+def load_inputs(cfg: dict, inputs) -> list:
+    """The views of (spp, folder, realizations) inputs, as ``cfg``'s model sees them."""
+    quality = (cfg["guide"] or {}).get("quality", "high")
+    return [
+        load_view(v, s, count, cfg["features"], cfg["transform"], quality) for s, v, count in inputs
+    ]
+
+
+def load_views(cfg: dict, view_dirs: list[str], seed: int):
+    """(training views, validation views, validation folders) of the run's renders
+    (:func:`training_inputs`)."""
+    inputs, val_dirs = training_inputs(cfg, view_dirs, seed)
+    spp, realizations = cfg["data"]["spp"], cfg["data"]["realizations"]
+    train_views = load_inputs(cfg, inputs)
+    val_views = load_inputs(cfg, [(spp, v, realizations) for v in val_dirs])
+    check_crop(train_views + val_views, cfg["training"]["crop"])
+    log.info("training on %s, validating on %s", [v for s, v, _ in inputs if s == spp], val_dirs)
+    extra = [f"{v} at {s} spp" for s, v, _ in inputs if s != spp]
     if extra:
-        log.info("and on %s", ", ".join(f"{v} at {s} spp" for s, v in extra))
+        log.info("and on %s", ", ".join(extra))
     return train_views, val_views, val_dirs
 
 

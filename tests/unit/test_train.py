@@ -561,3 +561,17 @@ def test_an_int8_export_refuses_a_broken_quantization_and_missing_views(
     with pytest.raises(SpecdenoiseError, match="gone is not a folder"):
         export(moved, tmp_path / "int8.onnx", precision="int8")
     assert not list(tmp_path.glob("*.onnx"))
+
+
+def test_int8_calibration_reads_the_training_inputs_within_its_pixel_budget(
+    exported_twice, monkeypatch
+):
+    from specdenoise import quantize
+
+    every = quantize.calibration_inputs(exported_twice)
+    assert len(every) == 2 * 2  # two training views (not the validation one), two realizations
+    assert all(x.shape == (16, 20, 24) for x in every)
+    # A budget of one view's realizations: the first training view alone.
+    monkeypatch.setattr(quantize, "MAX_CALIBRATION_PIXELS", 2 * 20 * 24)
+    first = quantize.calibration_inputs(exported_twice)
+    assert len(first) == 2 and all(np.array_equal(a, b) for a, b in zip(first, every[:2]))
