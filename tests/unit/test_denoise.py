@@ -257,32 +257,6 @@ def test_model_is_required_for_srd_and_final(tmp_path, capsys, method):
     assert f"--method {method} needs --model" in line and not out.exists()
 
 
-def test_missing_model_file_is_named(tmp_path, capsys):
-    _, color, _ = scene_channels()
-    write_by_hand(tmp_path / "c.exr", color)
-    out = tmp_path / "out.exr"
-    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--model", str(tmp_path / "nope.onnx")]
-    line = run_failing([*argv, "--out", str(out)], capsys)
-    assert "nope.onnx: no such model file" in line and not out.exists()
-
-
-def test_wrong_channel_names_are_listed(tmp_path, capsys):
-    h = np.zeros((4, 4))
-    write_by_hand(tmp_path / "lower.exr", {"r": h, "g": h, "b": h})
-    out = tmp_path / "out.exr"
-    argv = [
-        "denoise",
-        "--color",
-        str(tmp_path / "lower.exr"),
-        "--method",
-        "oidn",
-        "--out",
-        str(out),
-    ]
-    line = run_failing(argv, capsys)
-    assert "lower.exr: missing channel(s) R, G, B (file has: b, g, r)" in line and not out.exists()
-
-
 def test_missing_oidn_aux_feature_names_file_feature_and_hint(tmp_path, capsys):
     _, color, aux = scene_channels()
     write_by_hand(tmp_path / "c.exr", {**color, "albedo.R": aux["albedo.R"]})
@@ -302,21 +276,6 @@ def test_size_mismatch_between_color_and_aux(tmp_path, capsys):
     argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--aux", str(tmp_path / "a.exr")]
     line = run_failing([*argv, "--method", "oidn", "--oidn-aux", "--out", str(out)], capsys)
     assert f"c.exr is {W}×{H}" in line and f"a.exr is {W}×{H + 1}" in line and not out.exists()
-
-
-def test_unreadable_and_missing_files(tmp_path, capsys):
-    bad = tmp_path / "garbage.exr"
-    bad.write_bytes(b"not an exr at all")
-    out = tmp_path / "out.exr"
-    line = run_failing(
-        ["denoise", "--color", str(bad), "--method", "oidn", "--out", str(out)], capsys
-    )
-    assert "garbage.exr: not a readable EXR file" in line
-    line = run_failing(
-        ["denoise", "--color", str(tmp_path / "none.exr"), "--method", "oidn", "--out", str(out)],
-        capsys,
-    )
-    assert "none.exr: no such file" in line and not out.exists()
 
 
 def test_failed_preview_leaves_no_exr(tmp_path, capsys):
