@@ -113,11 +113,11 @@ def chroma_transfer(
 
 class ChromaTransfer:
     """The transfer of one frame, computed for any band of rows (:meth:`rows`), so a
-    4K frame needs the whole-frame arrays of only a few planes. Every pixel's
-    arithmetic is the same whatever the bands and threads: the result is bit-identical
-    to one whole-frame pass. The planes whose values come from reductions or matrix
-    products (log offset, luminances, log guide) are computed once here, on the whole
-    frame."""
+    4K frame needs no whole-frame array of its own. Every pixel's arithmetic is the
+    same whatever the bands and threads: the result is bit-identical to one whole-frame
+    pass. The one whole-frame quantity, the log offset (a mean), is computed here; the
+    per-pixel planes (luminances, log guide, demodulation albedo) per band
+    (:meth:`band_planes`)."""
 
     def __init__(
         self,
@@ -153,27 +153,38 @@ class ChromaTransfer:
         # squared differences (one fused multiply-add per channel in the kernel).
         self.aux_scale = np.float32(1.0 / (math.sqrt(2.0) * sigma_aux))
         self.demodulate = albedo_mode == "demodulate"
-        if self.demodulate:
-            positive = np.maximum(np.asarray(albedo, np.float32), 0.0)
-            self.demodulation_albedo = np.maximum(
-                positive,
-                np.float32(DEMODULATION_FLOOR) * over_channels(np.maximum, positive)[..., None],
-            )
-            self.albedo_luma = positive @ LUMA_WEIGHTS
-        guide = np.maximum(oidn, 0.0).astype(np.float32)
-        # The log offset follows the image's brightness, so the weights are scale-free.
-        offset = np.float32(LOG_OFFSET * max(float(guide.mean()), 1e-30))
-        self.guide_luma = guide @ LUMA_WEIGHTS
-        range_scale = np.float32(1.0 / (math.sqrt(2.0) * sigma_range))
-        if range_guide == "color":
-            self.log_guide = np.log(guide + offset) * range_scale
+        self.range_guide = range_guide
+        self.range_scale = np.float32(1.0 / (math.sqrt(2.0) * sigma_range))
+        # The log offset follows the image's brightness, so the weights are scale-free. It
+        # is the one whole-frame quantity; the other planes are made per band (rows()),
+        # so that a frame's first pass touches one band's worth of new memory, not a
+        # frame's (≈ 10 whole-frame arrays took 0.2 s in a fresh process at 1080p).
+        mean = float(np.maximum(oidn, 0.0).astype(np.float32).mean())
+        self.offset = np.float32(LOG_OFFSET * max(mean, 1e-30))
+
+    def band_planes(self, lo: int, hi: int) -> dict[str, np.ndarray]:
+        """Rows lo … hi−1 of the per-pixel planes the kernel reads: OIDN's luminance and
+        log color (or log luminance), the noisy luminance, and with demodulation the
+        floored albedo and its luminance."""
+        guide = np.maximum(self.oidn[lo:hi], 0.0).astype(np.float32)
+        planes = {"guide_luma": luma_of(guide), "luma": luma_of(self.noisy[lo:hi])}
+        if self.range_guide == "color":
+            planes["log_guide"] = np.log(guide + self.offset) * self.range_scale
         else:
             # Log luminance in the kernel's first range plane, zeros in the other two
             # (they add nothing to any tap's exponent): OIDN's chroma stops no window.
-            self.log_guide = np.zeros_like(guide)
-            self.log_guide[..., 0] = np.log(self.guide_luma + offset) * range_scale
-        del guide
-        self.luma = np.asarray(noisy, np.float32) @ LUMA_WEIGHTS
+            planes["log_guide"] = np.zeros_like(guide)
+            planes["log_guide"][..., 0] = (
+                np.log(planes["guide_luma"] + self.offset) * self.range_scale
+            )
+        if self.demodulate:
+            positive = np.maximum(np.asarray(self.albedo[lo:hi], np.float32), 0.0)
+            planes["demodulation_albedo"] = np.maximum(
+                positive,
+                np.float32(DEMODULATION_FLOOR) * over_channels(np.maximum, positive)[..., None],
+            )
+            planes["albedo_luma"] = luma_of(positive)
+        return planes
 
     def rows(self, top: int, bottom: int, threads: int = 1) -> np.ndarray:
         """Rows top … bottom−1 of the transfer, (bottom−top)×W×3 float32, rows split
@@ -185,9 +196,12 @@ class ChromaTransfer:
         stride, plane_rows = w + 2 * radius + LANES - 1, band_rows + 2 * radius
         lo, hi = max(0, top - radius), min(h, bottom + radius)
 
+        band = self.band_planes(lo, hi)
+        own = slice(top - lo, bottom - lo)  # the output rows within the band's planes
+
         def planes(*sources):
-            """(array, scale, absolute) → the planes of their channels, in order."""
-            arrays = [np.ascontiguousarray(a[lo:hi], np.float32) for a, _, _ in sources]
+            """(rows lo … hi−1 of an array, scale, absolute) → the planes of their channels."""
+            arrays = [np.ascontiguousarray(a, np.float32) for a, _, _ in sources]
             channels = [1 if a.ndim == 2 else a.shape[2] for a in arrays]
             out = np.zeros((sum(channels), plane_rows, stride), np.float32)
             first = 0
@@ -201,19 +215,24 @@ class ChromaTransfer:
 
         aux_scale = float(self.aux_scale)
         guides = planes(
-            (self.log_guide, 1.0, False),
-            (self.albedo, aux_scale, False),
-            (self.normal, aux_scale, False),
+            (band["log_guide"], 1.0, False),
+            (self.albedo[lo:hi], aux_scale, False),
+            (self.normal[lo:hi], aux_scale, False),
         )
-        values = [(self.noisy, 1.0, False), (self.luma, 1.0, False), (self.luma, 1.0, True)]
+        values = [
+            (self.noisy[lo:hi], 1.0, False),
+            (band["luma"], 1.0, False),
+            (band["luma"], 1.0, True),
+        ]
         if self.demodulate:
-            values.append((self.demodulation_albedo, 1.0, False))
-            albedo_luma = np.ascontiguousarray(self.albedo_luma[top:bottom])
+            values.append((band["demodulation_albedo"], 1.0, False))
+            albedo_luma = np.ascontiguousarray(band["albedo_luma"][own])
         else:
             albedo_luma = np.zeros(0, np.float32)
         values = planes(*values)
         oidn = np.maximum(self.oidn[top:bottom], 0.0).astype(np.float32)
-        guide_luma = np.ascontiguousarray(self.guide_luma[top:bottom])
+        guide_luma = np.ascontiguousarray(band["guide_luma"][own])
+        del band
         out = np.empty((band_rows, w, 3), np.float32)
 
         def rows_of(first: int, last: int) -> None:
@@ -257,7 +276,7 @@ class WideChromaTransfer:
         self.chromaticity = None  # of the binned transfer, made by the first rows() call
         self.guide = np.maximum(oidn, 0.0).astype(np.float32)
         self.offset = np.float32(LOG_OFFSET * max(float(self.guide.mean()), 1e-30))
-        self.luma = self.guide @ LUMA_WEIGHTS
+        self.luma = luma_of(self.guide)
         self.albedo, self.normal = albedo, normal
 
     def _edges(self, guide, albedo, normal) -> np.ndarray:
@@ -276,7 +295,7 @@ class WideChromaTransfer:
     def _make_coarse(self, threads: int) -> None:
         transfer = ChromaTransfer(*self.binned, **self.settings)
         coarse = transfer.rows(0, self.binned[0].shape[0], threads)
-        luma = transfer.guide_luma[..., None]
+        luma = luma_of(np.maximum(self.binned[1], 0.0))[..., None]  # OIDN's, binned
         # rgb / Y of the binned transfer; gray where OIDN's binned pixel is black.
         safe = np.where(luma > 0, luma, np.float32(1.0))
         self.chromaticity = np.where(luma > 0, coarse / safe, np.float32(1.0)).astype(np.float32)
@@ -307,6 +326,18 @@ class WideChromaTransfer:
         alike = weights[..., None] > UPSAMPLING_MIN_WEIGHT
         chroma = np.where(alike, total / np.where(alike, weights[..., None], 1.0), own)
         return (chroma * luma).astype(np.float32)
+
+
+def luma_of(rgb: np.ndarray) -> np.ndarray:
+    """BT.709 luminance of an H×W×3 array, float32, one multiply-add chain per pixel (not
+    a matrix product, whose kernels may sum a row differently by its position: a band's
+    pixels must get the whole frame's bits)."""
+    rgb = np.asarray(rgb, np.float32)
+    w0, w1, w2 = LUMA_WEIGHTS
+    y = rgb[..., 0] * w0
+    y += rgb[..., 1] * w1
+    y += rgb[..., 2] * w2
+    return y
 
 
 def bin_2x2(a: np.ndarray) -> np.ndarray:
