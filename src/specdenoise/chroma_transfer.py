@@ -84,6 +84,11 @@ DEMODULATION_FLOOR = 0.25
 # Output rows per thread at least: a thread's block also weighs the pairs that reach into
 # it from the radius rows above (≈ 2 % of its work at 192 rows).
 MIN_THREAD_ROWS = 32
+# Output rows of one pass of the kernel (ChromaTransfer.rows): its planes and sums (≈ 25
+# floats a pixel) stay under glibc's 32 MB mmap ceiling at 1080p, so one pass reuses the
+# memory of the one before, where a 384-row band's had been memory touched for the first
+# time, at ≈ 1 s per GB on this machine (docs/decisions.md, "The chroma transfer in passes").
+PASS_ROWS = 128
 # The compiled kernel's vector lanes: a plane row holds LANES − 1 floats beyond its right
 # padding, so that a row's last vector reads inside its plane.
 LANES = _transfer.LANES
@@ -187,8 +192,19 @@ class ChromaTransfer:
         return planes
 
     def rows(self, top: int, bottom: int, threads: int = 1) -> np.ndarray:
-        """Rows top … bottom−1 of the transfer, (bottom−top)×W×3 float32, rows split
-        among ``threads`` (each row is one thread's, its bits the same in any split)."""
+        """Rows top … bottom−1 of the transfer, (bottom−top)×W×3 float32, in passes of
+        at most ``PASS_ROWS`` rows, each split among ``threads`` (each row is one
+        thread's, its bits the same in any split)."""
+        out = np.empty((bottom - top, self.noisy.shape[1], 3), np.float32)
+        chunks = max(1, int(threads))
+        with ThreadPoolExecutor(chunks, "chroma-transfer") as pool:
+            for first in range(top, bottom, PASS_ROWS):
+                last = min(bottom, first + PASS_ROWS)
+                out[first - top : last - top] = self._pass(first, last, chunks, pool)
+        return out
+
+    def _pass(self, top: int, bottom: int, threads: int, pool) -> np.ndarray:
+        """Rows top … bottom−1, their planes made and summed at once."""
         h, w = self.noisy.shape[:2]
         radius, band_rows = self.radius, bottom - top
         # The band's planes, channel-first and zero-padded by the radius on every side,
@@ -243,13 +259,12 @@ class ChromaTransfer:
                 USE_AVX2,
             )  # fmt: skip
 
-        chunks = max(1, min(int(threads), band_rows // MIN_THREAD_ROWS))
+        chunks = max(1, min(threads, band_rows // MIN_THREAD_ROWS))
         cuts = [band_rows * i // chunks for i in range(chunks + 1)]
         if chunks == 1:
             rows_of(0, band_rows)
         else:  # the kernel releases the GIL
-            with ThreadPoolExecutor(chunks, "chroma-transfer") as pool:
-                list(pool.map(rows_of, cuts[:-1], cuts[1:]))
+            list(pool.map(rows_of, cuts[:-1], cuts[1:]))
         return out
 
 
