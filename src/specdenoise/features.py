@@ -400,14 +400,22 @@ class NetworkInput:
                         **(transfer_window(transform) | settings),
                     )
 
-    def rows(self, top: int, bottom: int) -> np.ndarray:
+    def rows(self, top: int, bottom: int, out: np.ndarray | None = None) -> np.ndarray:
         """Rows top … bottom−1, (bottom−top)×W×C float32: an H×W×C view of channel-first
         memory, so that a tile of it becomes onnxruntime's N×C×H×W input by copying rows
         (a channel-last concatenation and its transpose cost ≈ 5× as much). The
         transforms run on ``threads`` chunks of rows at once (numpy's ufuncs release
-        the GIL; each value is computed alike in any chunk)."""
+        the GIL; each value is computed alike in any chunk). ``out``: C×(≥ rows)×W
+        float32 memory to write them into (and return a view of), for a caller that
+        consumes one band before it asks for the next."""
         bottom = min(bottom, self.height)
-        planes = np.empty((input_channels(self.features), bottom - top, self.width), np.float32)
+        shape = (input_channels(self.features), bottom - top, self.width)
+        if out is None:
+            planes = np.empty(shape, np.float32)
+        else:
+            planes = out[:, : bottom - top]
+            if planes.shape != shape or planes.dtype != np.float32:
+                raise ValueError(f"rows: out holds {out.shape} {out.dtype}, need {shape} float32")
         sources = {
             f: self.transfers[f].rows(top, bottom, self.threads)
             if f in self.transfers

@@ -98,8 +98,10 @@ def tiled(fn, image, tile: int, overlap: int) -> np.ndarray:
     (``top``, ``left``) → h×w×K.
 
     ``image``: an H×W×C array, or a :class:`specdenoise.features.NetworkInput` (anything
-    with ``height``, ``width`` and ``rows(top, bottom)``), whose rows are then made one
-    band of tiles at a time.
+    with ``height``, ``width`` and ``rows(top, bottom, out)``), whose rows are then made
+    one band of tiles at a time, each into the memory of the band before (a 1080p band's
+    input is ≈ 50 MB, which the allocator would otherwise map afresh for each: above
+    glibc's 32 MB ceiling for reusing freed memory).
     """
     if tile < 1 or overlap < 0 or 2 * overlap > tile:
         raise SpecdenoiseError(
@@ -112,7 +114,14 @@ def tiled(fn, image, tile: int, overlap: int) -> np.ndarray:
             return image[top:bottom]
 
     else:
-        h, w, rows = image.height, image.width, image.rows
+        h, w, memory = image.height, image.width, None
+
+        def rows(top, bottom):
+            nonlocal memory
+            band = image.rows(top, bottom, out=memory)
+            memory = band.transpose(2, 0, 1)  # its channel-first planes
+            return band
+
     (tile_h, ys), (tile_w, xs) = tile_layout(h, tile, overlap), tile_layout(w, tile, overlap)
     total, weight = None, np.zeros((h, w, 1), dtype=np.float32)
     for i, y0 in enumerate(ys):
