@@ -326,6 +326,13 @@ def test_tiles_fed_band_by_band_are_the_whole_frames_input():
     banded = tiled(network, frame, tile=16, overlap=4)
     assert np.array_equal(banded, tiled(lambda t, *_: t[..., :3], whole, tile=16, overlap=4))
     assert len(seen) == 4 * 6 and all(p.shape[-1] == whole.shape[-1] for p in seen)
+    # Each band is written into the band before's memory (tiled hands it on): the same
+    # values as a band of its own; memory of another shape is refused.
+    memory = np.full((whole.shape[-1], 16, 70), np.nan, np.float32)
+    band = frame.rows(8, 24, out=memory)
+    assert np.shares_memory(band, memory) and np.array_equal(band, whole[8:24])
+    with pytest.raises(ValueError, match="need"):
+        frame.rows(0, 16, out=np.empty((3, 16, 70), np.float32))
 
 
 @pytest.fixture(scope="module")
