@@ -115,8 +115,8 @@ def parity(models: list[torch.nn.Module], onnx_bytes: bytes, x: np.ndarray) -> f
 
 
 def load_expert(expert_dir: str | Path, cfg: dict, model_dir: str | Path):
-    """The expert model and its ``specdenoise:expert`` record; it must share the main
-    model's input and output conventions."""
+    """The expert model, its training record and its ``specdenoise:expert`` record; it
+    must share the main model's input and output conventions."""
     expert, expert_cfg = load_trained(expert_dir)
     differing = [k for k in META_KEYS if expert_cfg.get(k) != cfg.get(k)]
     if differing:
@@ -125,7 +125,7 @@ def load_expert(expert_dir: str | Path, cfg: dict, model_dir: str | Path):
             "an expert must see the same input (train it with --init from that model)"
         )
     record = {"mask": "glass", **{k: expert_cfg.get(k) for k in ("training", "data", "init")}}
-    return expert, record
+    return expert, expert_cfg, record
 
 
 def export(
@@ -144,12 +144,12 @@ def export(
     model, cfg = load_trained(model_dir)
     in_channels = cfg["architecture"]["in_channels"]
     meta = {key: cfg.get(key) for key in META_KEYS}
-    models, folders = [model], [model_dir]
+    models, records = [model], [(cfg, model_dir)]
     networks = [to_onnx_bytes(model, in_channels)]
     if expert_dir is not None:
-        expert, meta["expert"] = load_expert(expert_dir, cfg, model_dir)
+        expert, expert_cfg, meta["expert"] = load_expert(expert_dir, cfg, model_dir)
         models.append(expert)
-        folders.append(expert_dir)
+        records.append((expert_cfg, expert_dir))
         networks.append(to_onnx_bytes(expert, in_channels))
     # An odd size on purpose: it exercises the pad-and-crop path.
     x = np.random.default_rng(seed).uniform(0.0, 1.0, (1, in_channels, 45, 70)).astype(np.float32)
@@ -160,7 +160,7 @@ def export(
             f"{out_path}: onnxruntime differs from torch by {diff:.3g} (> {PARITY_TOLERANCE})"
         )
     if precision == "int8":
-        calibration = [calibration_inputs(folder) for folder in folders]
+        calibration = [calibration_inputs(record, folder) for record, folder in records]
         networks = [
             quantized_network(network, inputs, INPUT).SerializeToString()
             for network, inputs in zip(networks, calibration)

@@ -112,16 +112,16 @@ def quantized_network(
     return quantized
 
 
-def calibration_inputs(model_dir: str | Path) -> list[np.ndarray]:
-    """Network inputs (C×H×W) that a model trained on: its training inputs (the extra
-    ones at other sample counts among them; never a validation view) with their noisy
-    realizations, as its training loaded them, evenly spaced within
-    ``MAX_CALIBRATION_PIXELS``. The view folders are those recorded in the model,
-    relative to the working directory."""
+def calibration_inputs(cfg: dict, model_dir: str | Path) -> list[np.ndarray]:
+    """Network inputs (C×H×W) that the model of training record ``cfg`` (its folder
+    ``model_dir``) trained on: its training inputs (the extra ones at other sample counts
+    among them; never a validation view) with their noisy realizations, as its training
+    loaded them, evenly spaced within ``MAX_CALIBRATION_PIXELS``. The view folders are
+    those recorded in the model, relative to the working directory."""
+    from specdenoise.dataset import view_files
     from specdenoise.exr import read_exr
-    from specdenoise.train import load_inputs, load_trained, training_inputs
+    from specdenoise.train import load_inputs, training_inputs
 
-    _, cfg = load_trained(model_dir)
     views = cfg["data"]["views"]
     missing = [v for v in views if not Path(v).is_dir()]
     if missing:
@@ -132,7 +132,8 @@ def calibration_inputs(model_dir: str | Path) -> list[np.ndarray]:
     inputs, _ = training_inputs(cfg, views, cfg["seed"])
     # Renders of one run share a size: the first one's sets how many inputs fit.
     spp, first, realizations = inputs[0]
-    pixels = next(iter(read_exr(Path(first) / f"noisy_{spp}spp.exr").values())).size
+    noisy = view_files(first, spp, 1)["noisy"][0]
+    pixels = next(iter(read_exr(noisy).values())).size
     fitting = max(1, MAX_CALIBRATION_PIXELS // (pixels * realizations))
     chosen = inputs[:: -(-len(inputs) // fitting)]
     return [x.transpose(2, 0, 1) for view in load_inputs(cfg, chosen) for x in view.inputs]

@@ -568,10 +568,11 @@ def test_int8_calibration_reads_the_training_inputs_within_its_pixel_budget(
 ):
     from specdenoise import quantize
 
-    every = quantize.calibration_inputs(exported_twice)
+    record = load_trained(exported_twice)[1]
+    every = quantize.calibration_inputs(record, exported_twice)
     assert len(every) == 2 * 2  # two training views (not the validation one), two realizations
     assert all(x.shape == (16, 20, 24) for x in every)
     # A budget of one view's realizations: the first training view alone.
     monkeypatch.setattr(quantize, "MAX_CALIBRATION_PIXELS", 2 * 20 * 24)
-    first = quantize.calibration_inputs(exported_twice)
+    first = quantize.calibration_inputs(record, exported_twice)
     assert len(first) == 2 and all(np.array_equal(a, b) for a, b in zip(first, every[:2]))
