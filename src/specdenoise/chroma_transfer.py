@@ -160,12 +160,10 @@ class ChromaTransfer:
         self.demodulate = albedo_mode == "demodulate"
         self.range_guide = range_guide
         self.range_scale = np.float32(1.0 / (math.sqrt(2.0) * sigma_range))
-        # The log offset follows the image's brightness, so the weights are scale-free. It
-        # is the one whole-frame quantity; the other planes are made per band (rows()),
-        # so that a frame's first pass touches one band's worth of new memory, not a
+        # The one whole-frame quantity; the other planes are made per band (rows()), so
+        # that a frame's first pass touches one band's worth of new memory, not a
         # frame's (≈ 10 whole-frame arrays took 0.2 s in a fresh process at 1080p).
-        mean = float(np.maximum(oidn, 0.0).astype(np.float32).mean())
-        self.offset = np.float32(LOG_OFFSET * max(mean, 1e-30))
+        self.offset = log_offset(np.maximum(oidn, 0.0).astype(np.float32))
 
     def band_planes(self, lo: int, hi: int) -> dict[str, np.ndarray]:
         """Rows lo … hi−1 of the per-pixel planes the kernel reads: OIDN's luminance and
@@ -290,7 +288,7 @@ class WideChromaTransfer:
         self.settings = settings
         self.chromaticity = None  # of the binned transfer, made by the first rows() call
         self.guide = np.maximum(oidn, 0.0).astype(np.float32)
-        self.offset = np.float32(LOG_OFFSET * max(float(self.guide.mean()), 1e-30))
+        self.offset = log_offset(self.guide)
         self.luma = luma_of(self.guide)
         self.albedo, self.normal = albedo, normal
 
@@ -341,6 +339,12 @@ class WideChromaTransfer:
         alike = weights[..., None] > UPSAMPLING_MIN_WEIGHT
         chroma = np.where(alike, total / np.where(alike, weights[..., None], 1.0), own)
         return (chroma * luma).astype(np.float32)
+
+
+def log_offset(guide: np.ndarray) -> np.float32:
+    """The log color's offset: it follows the image's brightness, so that the range
+    weights are scale-free."""
+    return np.float32(LOG_OFFSET * max(float(guide.mean()), 1e-30))
 
 
 def luma_of(rgb: np.ndarray) -> np.ndarray:
