@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import onnx
+from onnx import numpy_helper
 
 from specdenoise.errors import SpecdenoiseError
 
@@ -41,6 +42,10 @@ CALIBRATION_BATCH = 8
 # Pixels of the calibration frames, at most (their inputs take 68 bytes a pixel): the
 # default run's model calibrates on all of its 2 million, a 1024×768 run on a few views.
 MAX_CALIBRATION_PIXELS = 16_000_000
+# onnxruntime's int8 convolution is ≈ 3× slower on an input whose channel count is not a
+# multiple of 8 (gated_spp's 17-channel first convolution: 10.5 ms of a 49-ms 384×448
+# tile, 3.4 ms at 24 channels; docs/decisions.md, "The int8 network's first convolution").
+CHANNEL_ALIGNMENT = 8
 
 
 def quantized_network(
@@ -109,7 +114,53 @@ def quantized_network(
                 else name
                 for name in node.input
             ]
-    return quantized
+    return align_input_channels(quantized)
+
+
+def align_input_channels(model: onnx.ModelProto, multiple: int = CHANNEL_ALIGNMENT):
+    """``model`` with its first convolution widened to a multiple of ``multiple`` input
+    channels, its outputs unchanged to the bit: the network's edge padding of the input
+    (to a multiple of 16 px) also repeats the last channel into the new ones, whose
+    weights are zero. A graph without that padding, or already aligned, is returned as is."""
+    graph = model.graph
+    consumers = {}
+    for node in graph.node:
+        for name in node.input:
+            consumers.setdefault(name, []).append(node)
+
+    def one_consumer(name, op_type):
+        found = [n for n in consumers.get(name, []) if n.op_type == op_type]
+        return found[0] if len(found) == 1 else None
+
+    # input → Pad → QuantizeLinear → DequantizeLinear → Conv; the head's Slices also read
+    # the padded input, channels of the first ones only.
+    pad = one_consumer(graph.input[0].name, "Pad")
+    quantize = pad and one_consumer(pad.output[0], "QuantizeLinear")
+    dequantize = quantize and one_consumer(quantize.output[0], "DequantizeLinear")
+    conv = dequantize and one_consumer(dequantize.output[0], "Conv")
+    modes = {a.name: a.s for a in pad.attribute} if pad else {}
+    if conv is None or modes.get("mode") != b"edge" or len(pad.input) != 2:
+        return model
+    weight_dq = next(n for n in graph.node if conv.input[1] in n.output)
+    initializers = {i.name: i for i in graph.initializer}
+    weight = numpy_helper.to_array(initializers[weight_dq.input[0]])
+    extra = -weight.shape[1] % multiple
+    if not extra:
+        return model
+    widened = np.zeros((weight.shape[0], weight.shape[1] + extra, *weight.shape[2:]), weight.dtype)
+    widened[:, : weight.shape[1]] = weight
+    initializers[weight_dq.input[0]].CopyFrom(numpy_helper.from_array(widened, weight_dq.input[0]))
+    # The pads are [N, C, H, W begins, N, C, H, W ends], computed in the graph from its size.
+    channel_pads = f"{pad.name}_channel_pads"
+    graph.initializer.append(
+        numpy_helper.from_array(np.array([0, 0, 0, 0, 0, extra, 0, 0], np.int64), channel_pads)
+    )
+    add = onnx.helper.make_node(
+        "Add", [pad.input[1], channel_pads], [f"{channel_pads}_sum"], name=f"{pad.name}_widen"
+    )
+    pad.input[1] = add.output[0]
+    graph.node.insert(list(graph.node).index(pad), add)
+    return model
 
 
 def calibration_inputs(cfg: dict, model_dir: str | Path) -> list[np.ndarray]:
