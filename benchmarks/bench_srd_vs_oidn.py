@@ -187,6 +187,7 @@ def main() -> None:
     srd = load_srd(model, threads=1)
     print(f"model precision: {srd.precision}")
     if "chroma_transfer" in srd.features:
+        from specdenoise import _transfer
         from specdenoise.chroma_transfer import ALBEDO_MODES, chroma_transfer
         from specdenoise.features import transfer_albedo
 
@@ -209,7 +210,7 @@ def main() -> None:
             ct = statistics.median(times[mode])
             used = " (this model's)" if mode == transfer_albedo(srd.transform) else ""
             print(
-                f"chroma transfer, albedo {mode}{used} (C kernel, 1 thread, set-up "
+                f"chroma transfer, albedo {mode}{used} (C kernel, {_transfer.isa()}, 1 thread, set-up "
                 f"included): {ct / mp:.3f} s/MP  (transfer/OIDN = {ct / oidn:.2f})"
             )
 

@@ -47,7 +47,8 @@ if [ ! -x .venv/bin/python ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; th
 fi
 # The editable install builds the C kernel beside its source; rebuild it when that changed.
 kernel=src/specdenoise/_transfer.c
+header=src/specdenoise/_transfer_kernel.h
 built=$(ls src/specdenoise/_transfer.*.so 2>/dev/null | head -1)
-if [ -z "$built" ] || [ "$kernel" -nt "$built" ] || [ setup.py -nt "$built" ]; then
+if [ -z "$built" ] || [ "$kernel" -nt "$built" ] || [ "$header" -nt "$built" ] || [ setup.py -nt "$built" ]; then
   .venv/bin/pip install -q --no-deps -e .
 fi

@@ -28,7 +28,8 @@ are: the mean of signed samples is unbiased, while clamping each pixel first bia
 every window's chroma (``negatives="clamp"`` keeps that for models trained with it).
 The (2r+1)²-tap window (225 taps at r = 7) is compiled C (``_transfer.c``, built at install) that weighs each pair
 of pixels once (the weight is symmetric) and adds it to both, eight pixels of a row per
-vector (docs/decisions.md, "Chroma transfer kernel in C").
+vector, sixteen where the CPU has AVX-512 (docs/decisions.md, "Chroma transfer kernel in C"
+and "… in AVX-512").
 """
 
 from __future__ import annotations
@@ -89,12 +90,13 @@ MIN_THREAD_ROWS = 32
 # memory of the one before, where a 384-row band's had been memory touched for the first
 # time, at ≈ 1 s per GB on this machine (docs/decisions.md, "The chroma transfer in passes").
 PASS_ROWS = 128
-# The compiled kernel's vector lanes: a plane row holds LANES − 1 floats beyond its right
-# padding, so that a row's last vector reads inside its plane.
-LANES = _transfer.LANES
-# The kernel's AVX2 + FMA copy where the CPU has them; False: its plain (SSE2) copy, which
-# CPUs without AVX2 run (tests compare the two).
-USE_AVX2 = True
+# The compiled kernel's widest vector: a plane row holds MAX_LANES − 1 floats beyond its
+# right padding, so that a row's last vector reads inside its plane.
+MAX_LANES = _transfer.MAX_LANES
+# The widest instruction set the kernel may use (0 plain SSE2, 1 AVX2 + FMA, 2 AVX-512): the
+# CPU's widest at or below it runs (``_transfer.isa(KERNEL_ISA)`` names it). Every copy
+# sums each pixel alike; the plain one rounds without fused multiply-adds (tests compare).
+KERNEL_ISA = 2
 
 
 def chroma_transfer(
@@ -207,7 +209,7 @@ class ChromaTransfer:
         radius, band_rows = self.radius, bottom - top
         # The band's planes, channel-first and zero-padded by the radius on every side,
         # as _transfer.c reads them: row j of a plane is the image's row top − radius + j.
-        stride, plane_rows = w + 2 * radius + LANES - 1, band_rows + 2 * radius
+        stride, plane_rows = w + 2 * radius + MAX_LANES - 1, band_rows + 2 * radius
         lo, hi = max(0, top - radius), min(h, bottom + radius)
 
         band = self.band_planes(lo, hi)
@@ -254,7 +256,7 @@ class ChromaTransfer:
                 guides, values, self.spatial_exponent, oidn, guide_luma, albedo_luma, out,
                 radius, w, stride, band_rows, first, last,
                 KERNEL_LUMA_WEIGHTS, MIN_NET_LUMA, MIN_DEMODULATION_ALBEDO,
-                USE_AVX2,
+                KERNEL_ISA,
             )  # fmt: skip
 
         chunks = max(1, min(threads, band_rows // MIN_THREAD_ROWS))

@@ -227,25 +227,37 @@ def test_blocks_of_rows_in_threads_give_the_same_bits(monkeypatch, min_thread_ro
 
 
 @pytest.mark.parametrize("albedo_mode", ALBEDO_MODES)
-def test_the_kernels_plain_copy_computes_what_its_avx2_copy_does(monkeypatch, albedo_mode):
-    """CPUs without AVX2 + FMA run the plain copy: the same sums, rounded without fused
-    multiply-adds."""
+def test_the_kernels_copies_compute_alike(monkeypatch, albedo_mode):
+    """Each CPU runs the widest copy it has: the AVX-512 copy (16 lanes) gives the AVX2 +
+    FMA copy's bits, and the plain copy (CPUs without AVX2 + FMA) the same sums rounded
+    without fused multiply-adds."""
+    from specdenoise import _transfer
     from specdenoise import chroma_transfer as module
 
     _, noisy, oidn, albedo, normal = flat_scene(37, 45, seed=5)
     noisy[::7, ::5] *= -0.5
     albedo[::3, ::4] *= 0.5
-    vector = chroma_transfer(noisy, oidn, albedo, normal, threads=2, albedo_mode=albedo_mode)
-    monkeypatch.setattr(module, "USE_AVX2", False)
-    plain = chroma_transfer(noisy, oidn, albedo, normal, threads=2, albedo_mode=albedo_mode)
-    np.testing.assert_allclose(plain, vector, rtol=1e-5, atol=1e-7)
+    copies = {}
+    for isa in (2, 1, 0):
+        monkeypatch.setattr(module, "KERNEL_ISA", isa)
+        copies[_transfer.isa(isa)] = chroma_transfer(
+            noisy, oidn, albedo, normal, threads=2, albedo_mode=albedo_mode
+        )
+    assert "plain" in copies
+    if "avx512" in copies and "avx2" in copies:
+        np.testing.assert_array_equal(copies["avx512"], copies["avx2"])
+    vector = copies.get("avx2", copies.get("avx512"))
+    if vector is None:
+        pytest.skip("this CPU has neither AVX2 + FMA nor AVX-512: one copy only")
+    np.testing.assert_allclose(copies["plain"], vector, rtol=1e-5, atol=1e-7)
 
 
 def test_the_compiled_kernel_refuses_buffers_smaller_than_its_sizes_say():
     """_transfer.c reads and writes raw memory: it checks every buffer's length first."""
     from specdenoise import _transfer
 
-    radius, width, rows, stride = 1, 4, 2, 4 + 2 + 7
+    radius, width, rows = 1, 4, 2
+    stride = width + 2 * radius + _transfer.MAX_LANES - 1
     plane = (rows + 2) * stride
     guides, values = np.zeros(9 * plane, np.float32), np.zeros(5 * plane, np.float32)
     spatial, image = np.zeros(9, np.float32), np.zeros(rows * width * 3, np.float32)

@@ -27,7 +27,9 @@ def network():
 
 
 def first_conv_channels(model: onnx.ModelProto) -> int:
-    weight = next(i for i in model.graph.initializer if i.name.endswith("enc0.0.0.weight_quantized"))
+    weight = next(
+        i for i in model.graph.initializer if i.name.endswith("enc0.0.0.weight_quantized")
+    )
     return numpy_helper.to_array(weight).shape[1]
 
 
