@@ -123,10 +123,11 @@ def align_input_channels(model: onnx.ModelProto, multiple: int = CHANNEL_ALIGNME
     (to a multiple of 16 px) also repeats the last channel into the new ones, whose
     weights are zero. A graph without that padding, or already aligned, is returned as is."""
     graph = model.graph
-    consumers = {}
+    consumers, producers = {}, {}
     for node in graph.node:
         for name in node.input:
             consumers.setdefault(name, []).append(node)
+        producers.update((name, node) for name in node.output)
 
     def one_consumer(name, op_type):
         found = [n for n in consumers.get(name, []) if n.op_type == op_type]
@@ -139,9 +140,14 @@ def align_input_channels(model: onnx.ModelProto, multiple: int = CHANNEL_ALIGNME
     dequantize = quantize and one_consumer(quantize.output[0], "DequantizeLinear")
     conv = dequantize and one_consumer(dequantize.output[0], "Conv")
     modes = {a.name: a.s for a in pad.attribute} if pad else {}
-    if conv is None or modes.get("mode") != b"edge" or len(pad.input) != 2:
+    weight_dq = conv and producers.get(conv.input[1])
+    if (
+        weight_dq is None
+        or weight_dq.op_type != "DequantizeLinear"
+        or modes.get("mode") != b"edge"
+        or len(pad.input) != 2
+    ):
         return model
-    weight_dq = next(n for n in graph.node if conv.input[1] in n.output)
     initializers = {i.name: i for i in graph.initializer}
     weight = numpy_helper.to_array(initializers[weight_dq.input[0]])
     extra = -weight.shape[1] % multiple
