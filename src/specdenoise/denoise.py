@@ -41,7 +41,7 @@ from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import autoexposure, source_features
 from specdenoise.files import atomic_path, check_output_paths, write_error_reason
-from specdenoise.oidn import QUALITIES, denoise_oidn, set_threads
+from specdenoise.oidn import QUALITIES, denoise_oidn, filter_key, release_filter, set_threads
 from specdenoise.sanitize import clamp_fireflies, sanitize
 from specdenoise.timing import add_timing_option, write_timing
 
@@ -140,6 +140,9 @@ def denoise_image(
     guided = model is not None and "oidn" in source_features(model.features)
     if oidn is None and (method in ("oidn", "final") or guided):
         aux = {f: finite[f] for f in OIDN_AUX} if oidn_aux else {}
+        # A kept filter of another frame size is not memory this frame can use: freed
+        # first, it is not counted as held in OIDN's share below.
+        release_filter(unless_for=filter_key(finite["color"], aux, quality))
         oidn, seconds["oidn_seconds"] = denoise_oidn(
             finite["color"],
             **aux,
@@ -148,6 +151,9 @@ def denoise_image(
             max_memory_mb=oidn_memory_share(max_memory_mb, finite["color"]),
         )
     if method in ("srd", "final"):
+        height, width = finite["color"].shape[:2]
+        if max_memory_mb and resident_mb() + model.memory_mb(height, width) > max_memory_mb:
+            release_filter()  # OIDN's kept scratch makes room for SRd's
         start = time.perf_counter()
         features = {f: oidn if f == "oidn" else finite[f] for f in source_features(model.features)}
         srd = model.denoise(features, **(tiling or {}), spp=spp)

@@ -154,6 +154,10 @@ ORT_LOAD_ERRORS = (
 )
 # Outputs with more non-finite values than this fraction are an error, not a warning.
 MAX_NONFINITE_OUTPUT = 1e-3
+# SRd.memory_mb's bound: a frame's planes, transfer passes and outputs, and one tile's
+# activations (with a margin over the measured 80–94 bytes a pixel).
+SRD_BYTES_PER_PIXEL = 100
+SRD_FIXED_MB = 64
 # The graph's output, and the boolean input that picks the glass expert where it has one.
 OUTPUT, USE_EXPERT = "output", "use_expert"
 # What an expert's metadata may name as the pixels it replaces, and the features that
@@ -269,6 +273,12 @@ class SRd:
         self.transform, self.architecture = parsed["transform"], parsed["architecture"]
         self.input_name = session.get_inputs()[0].name
         self.expert_tiles = 0  # tiles of the last frame that ran the glass expert
+
+    def memory_mb(self, height: int, width: int) -> float:
+        """What :meth:`denoise` adds to the process's resident memory for a frame of this
+        size, at most: measured 186 MB at 1920×1080 and 631 MB at 3840×2160 (first
+        frame, 512-px tiles; ≈ 80–94 bytes a pixel and the network's activations)."""
+        return SRD_FIXED_MB + SRD_BYTES_PER_PIXEL * height * width / 2**20
 
     def run_network(self, x: np.ndarray, use_expert: bool = False) -> np.ndarray:
         """Transformed h×w×C input → transformed h×w×3 output (the glass expert's with

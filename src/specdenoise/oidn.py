@@ -21,10 +21,12 @@ its row and say so.
 
 from __future__ import annotations
 
+import atexit
 import logging
 import os
 import sys
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -99,11 +101,45 @@ def denoise_oidn(
 _devices: dict = {}  # one committed CPU device per process, as pyoidn.denoise keeps
 
 
+@dataclass
+class RetainedFilter:
+    """The process's last OIDN filter, kept with its scratch memory for the next frame
+    of the same size and settings: made anew, a 1080p filter's ≈ 1.2 GB of scratch is
+    memory touched for the first time, ≈ 0.5 s of each 2.2-s call on this machine
+    (docs/decisions.md, "OIDN's filter kept between frames")."""
+
+    key: tuple  # (height, width, aux image names, quality)
+    handle: object  # pyoidn.Filter
+    images: dict  # the arrays bound to it: OIDN holds pointers into them
+
+
+_retained: dict[str, RetainedFilter] = {}
+
+
+def filter_key(color: np.ndarray, aux_names, quality: str) -> tuple:
+    return (*color.shape[:2], tuple(sorted(aux_names)), quality)
+
+
+def release_filter(unless_for: tuple | None = None) -> None:
+    """Release the retained filter and its scratch memory, unless it was made for
+    ``unless_for`` (a :func:`filter_key`)."""
+    entry = _retained.get("rt")
+    if entry is not None and entry.key != unless_for:
+        del _retained["rt"]
+        entry.handle.release()
+
+
+atexit.register(release_filter)  # before the device, whose release would leave it dangling
+
+
 def run_filter(pyoidn, color: np.ndarray, aux: dict, quality: str, max_memory_mb: int):
-    """OIDN's RT filter in HDR mode on contiguous float32 images; the filter (and its
-    scratch memory) is released before returning. pyoidn's one-call ``denoise`` keeps
-    its filter for the process's life and takes no ``maxMemoryMB``. Returns the output
-    and the seconds of ``execute()`` alone."""
+    """OIDN's RT filter in HDR mode on contiguous float32 images. Returns the output and
+    the seconds of ``execute()`` alone.
+
+    The filter is kept for the next call (:class:`RetainedFilter`); a call with another
+    size, aux set or quality releases it first. ``max_memory_mb`` bounds a new filter;
+    a kept one allocates nothing more (OIDN re-binds images of unchanged size without
+    re-allocating), and its tiles are bit-identical to one pass whatever the bound."""
     if "cpu" not in _devices:
         device = pyoidn.Device()
         device.commit()
@@ -111,27 +147,35 @@ def run_filter(pyoidn, color: np.ndarray, aux: dict, quality: str, max_memory_mb
     device = _devices["cpu"]
     images = {"color": color, **aux}
     images = {name: np.ascontiguousarray(a, dtype=np.float32) for name, a in images.items()}
-    output = np.empty_like(images["color"])
-    flt = pyoidn.Filter(device, pyoidn.OIDN_FILTER_TYPE_RT)
+    images["output"] = np.empty_like(images["color"])
+    key = filter_key(color, aux, quality)
+    release_filter(unless_for=key)
+    entry = _retained.get("rt")
     try:
-        for name, image in {**images, "output": output}.items():
-            flt.set_image(name, image, pyoidn.OIDN_FORMAT_FLOAT3)
-        flt.set_bool("hdr", True)
-        # cleanAux off: our aux is a 32-spp anti-aliased render, not noise-free; OIDN prefilters it.
-        flt.set_bool("cleanAux", False)
-        flt.set_int("quality", getattr(pyoidn, f"OIDN_QUALITY_{quality.upper()}"))
-        if max_memory_mb > 0:
-            flt.set_int("maxMemoryMB", int(max_memory_mb))
-        flt.commit()
+        if entry is None:
+            flt = pyoidn.Filter(device, pyoidn.OIDN_FILTER_TYPE_RT)
+            entry = _retained["rt"] = RetainedFilter(key, flt, images)
+            flt.set_bool("hdr", True)
+            # cleanAux off: our aux is a 32-spp anti-aliased render, not noise-free; OIDN prefilters it.
+            flt.set_bool("cleanAux", False)
+            flt.set_int("quality", getattr(pyoidn, f"OIDN_QUALITY_{quality.upper()}"))
+            if max_memory_mb > 0:
+                flt.set_int("maxMemoryMB", int(max_memory_mb))
+        for name, image in images.items():
+            entry.handle.set_image(name, image, pyoidn.OIDN_FORMAT_FLOAT3)
+        entry.images = images
+        entry.handle.commit()
         start = time.perf_counter()
-        flt.execute()
+        entry.handle.execute()
         execution = time.perf_counter() - start
         error = device.get_error()
-    finally:
-        flt.release()
+    except BaseException:
+        release_filter()
+        raise
     if error:
+        release_filter()
         raise SpecdenoiseError(f"OIDN failed: {error}")
-    return output, execution
+    return images["output"], execution
 
 
 def import_pyoidn():

@@ -12,6 +12,7 @@ import pytest
 
 from specdenoise import color as colour
 from specdenoise import exr
+from specdenoise import oidn as oidn_module
 from specdenoise.__main__ import main
 from specdenoise.oidn import denoise_oidn
 
@@ -158,6 +159,26 @@ def test_srd_method_matches_the_model_and_reads_aux_from_a_second_file(tmp_path,
     argv += ["--oidn", str(tmp_path / "o.exr")]
     assert main([*argv, "--model", str(untrained_srd), "--method", "srd", "--out", str(again)]) == 0
     np.testing.assert_allclose(exr.read_rgb(again), expected, rtol=1e-6, atol=1e-7)
+
+
+def test_oidns_kept_filter_is_freed_for_srd_where_the_budget_cannot_hold_both(untrained_srd):
+    """A memory budget that the process, OIDN's kept scratch and SRd's need (its
+    memory_mb) would exceed frees the filter before SRd runs; the outputs do not change."""
+    from specdenoise.denoise import denoise_image, resident_mb
+    from specdenoise.infer import load_srd
+
+    model = load_srd(untrained_srd, threads=1)
+    _, color, aux = scene_channels()
+    inputs = {"color": exr.stack(color, exr.COLOR, "c")}
+    inputs |= {
+        f: exr.stack(aux, exr.FEATURE_CHANNELS[f], "a") for f in ("albedo", "normal", "depth")
+    }
+    room = resident_mb() + model.memory_mb(*inputs["color"].shape[:2]) + 1024
+    outputs = []
+    for budget, kept in ((0, True), (room, True), (1, False)):
+        outputs.append(denoise_image(inputs, "final", model, max_memory_mb=budget)[0])
+        assert ("rt" in oidn_module._retained) is kept, budget
+    assert all(np.array_equal(outputs[0], out) for out in outputs[1:])
 
 
 def test_frames_in_one_process_are_the_bytes_of_one_process_each(tmp_path, untrained_srd):

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from specdenoise import color, exr
+from specdenoise import color, exr, oidn
 from specdenoise.__main__ import main
 from specdenoise.oidn import denoise_oidn, into_nonnegative_gamut
 
@@ -90,6 +90,43 @@ def test_oidn_hdr_1e6_and_all_negative_input():
     assert float(out.mean()) == pytest.approx(1e6, rel=0.01)
     out, _ = denoise_oidn(np.full((8, 8, 3), -1.0, np.float32))  # Y < 0: black, not an error
     assert np.isfinite(out).all() and np.abs(out).max() < 1e-3
+
+
+def fresh_filter_output(*args, **kwargs):
+    """OIDN's output from a filter made for this call alone."""
+    oidn.release_filter()
+    out, _ = denoise_oidn(*args, **kwargs)
+    oidn.release_filter()
+    return out
+
+
+def test_frames_of_one_size_share_oidns_filter_and_get_its_fresh_output():
+    """The kept filter (made once, its scratch memory reused) gives each frame the bits
+    a filter of its own gives; a frame's output is its own array, which the next frame
+    does not overwrite."""
+    frames = [noisy_constant(value=v, seed=s)[1] for v, s in ((0.5, 0), (2.0, 1), (0.1, 2))]
+    expected = [fresh_filter_output(f) for f in frames]
+    first, _ = denoise_oidn(frames[0])
+    kept = oidn._retained["rt"].handle
+    later = [denoise_oidn(f)[0] for f in frames[1:]]
+    assert oidn._retained["rt"].handle is kept
+    for out, want in zip([first, *later], expected, strict=True):
+        assert np.array_equal(out, want)
+    # With a memory bound (OIDN then tiles), a kept filter gives the same bits too.
+    assert np.array_equal(denoise_oidn(frames[1], max_memory_mb=256)[0], expected[1])
+
+
+def test_another_size_aux_set_or_quality_gets_a_new_filter():
+    _, noisy = noisy_constant()
+    albedo = np.full_like(noisy, 0.7)
+    cases = [((noisy[:20, :33],), {}), ((noisy, albedo), {}), ((noisy,), {"quality": "fast"})]
+    for args, kwargs in cases:
+        expected = fresh_filter_output(*args, **kwargs)
+        denoise_oidn(noisy)  # a kept filter of the default kind
+        default = oidn._retained["rt"].handle
+        out, _ = denoise_oidn(*args, **kwargs)
+        assert oidn._retained["rt"].handle is not default
+        assert np.array_equal(out, expected), (args[0].shape, len(args), kwargs)
 
 
 def test_oidn_argument_errors():
