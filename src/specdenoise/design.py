@@ -43,6 +43,7 @@ DESIGNS = {
         "widths": list(ENCODER_CHANNELS),
         "space_to_depth": 1,
         "full_resolution_convs": 2,
+        "gate_channels": 1,
     },
     # OIDN's output as an extra input, an unbounded correction to it as output, and the
     # loss on the chroma that Final keeps. It learned per-scene color shifts that hurt
@@ -56,6 +57,7 @@ DESIGNS = {
         "widths": list(ENCODER_CHANNELS),
         "space_to_depth": 1,
         "full_resolution_convs": 2,
+        "gate_channels": 1,
     },
     # Chosen on validation views and unseen rooms (docs/decisions.md): a per-pixel choice
     # between OIDN's output and the edge-aware chroma transfer of the noisy render
@@ -68,6 +70,7 @@ DESIGNS = {
         "widths": [16, 24, 32, 48, 64],
         "space_to_depth": 1,
         "full_resolution_convs": 2,
+        "gate_channels": 1,
     },
 }
 # The gated design with a second candidate: the transfer over a window twice as wide, at
@@ -140,6 +143,7 @@ DESIGN_KEYS = (
     "widths",
     "space_to_depth",
     "full_resolution_convs",
+    "gate_channels",
 )
 
 

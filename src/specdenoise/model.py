@@ -16,6 +16,8 @@ Heads:
   ``p = softmax(0, w_1 … w_n)`` (the guide's logit is 0; for n = 1 it is the same
   blend). The decoder predicts n weights per pixel and cannot leave the convex hull
   of the estimates. Each candidate starts at a logit of −3 (σ(−3) ≈ 5 % for one).
+  ``gate_channels`` 3 (one candidate only): one weight per color channel, so that the
+  blend can take a channel of the candidate and keep the guide's of another.
 
 Five encoder levels of the design's widths (the poster's 32, 43, 57, 76, 101: ≈ ×4/3 per
 level; the gated design's 16, 24, 32, 48, 64), 3×3 convs with
@@ -91,6 +93,7 @@ class UNet(nn.Module):
         candidate_offsets: tuple[int, ...] = (),
         space_to_depth: int = 1,
         full_resolution_convs: int = 2,
+        gate_channels: int = 1,
     ):
         super().__init__()
         if head not in HEADS:
@@ -118,6 +121,10 @@ class UNet(nn.Module):
             raise SpecdenoiseError(
                 f"space_to_depth must be a positive integer, got {space_to_depth}"
             )
+        if gate_channels not in (1, 3) or (gate_channels == 3 and len(candidate_offsets) != 1):
+            raise SpecdenoiseError(
+                f"gate_channels must be 1, or 3 with one candidate, got {gate_channels}"
+            )
         if full_resolution_convs not in (1, 2):
             raise SpecdenoiseError(
                 f"full_resolution_convs must be 1 or 2, got {full_resolution_convs}"
@@ -139,9 +146,8 @@ class UNet(nn.Module):
         self.dec2 = nn.Sequential(Conv(c3 + c2, c2), Conv(c2, c2))
         self.dec1 = nn.Sequential(Conv(c2 + c1, c1), Conv(c1, c1))
         self.dec0 = nn.Sequential(Conv(c1 + c0, c0), *([] if lean else [Conv(c0, c0)]))
-        out_channels = {"kpcn": kernel_size * kernel_size, "gate": len(candidate_offsets)}.get(
-            head, 3
-        )
+        gate_logits = len(candidate_offsets) * gate_channels
+        out_channels = {"kpcn": kernel_size * kernel_size, "gate": gate_logits}.get(head, 3)
         self.output = nn.Conv2d(c0, out_channels * f * f, 3, padding=1)
         if head in ("residual", "gate"):
             nn.init.zeros_(self.output.weight)
@@ -196,6 +202,7 @@ def build_model(architecture: dict) -> UNet:
         candidate_offsets(architecture),
         architecture.get("space_to_depth", 1),
         architecture.get("full_resolution_convs", 2),
+        architecture.get("gate_channels", 1),
     )
 
 

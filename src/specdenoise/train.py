@@ -268,6 +268,8 @@ def run_config(
         architecture["space_to_depth"] = int(cfg["space_to_depth"])
     if cfg["full_resolution_convs"] != 2:
         architecture["full_resolution_convs"] = int(cfg["full_resolution_convs"])
+    if cfg["gate_channels"] != 1:
+        architecture["gate_channels"] = int(cfg["gate_channels"])
     if cfg["head"] in ("residual", "gate"):
         architecture["guide_offset"] = channel_offset(features, "oidn")
     if cfg["head"] == "gate":

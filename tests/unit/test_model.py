@@ -88,6 +88,25 @@ def test_a_gate_over_two_candidates_stays_in_their_convex_hull():
         UNet(12, "gate", guide_offset=3, candidate_offsets=(6, 10))  # beyond the input
 
 
+def test_a_gate_per_channel_weighs_each_color_channel_on_its_own():
+    kwargs = {"guide_offset": 3, "candidate_offsets": (6,), "widths": (8, 8, 8, 8, 8)}
+    model = UNet(9, "gate", gate_channels=3, **kwargs)
+    assert model.output.out_channels == 3
+    x = torch.rand(1, 9, 20, 28)
+    with torch.no_grad():
+        start = x[:, 3:6] + torch.sigmoid(torch.tensor(-3.0)) * (x[:, 6:9] - x[:, 3:6])
+        torch.testing.assert_close(model(x), start)
+        torch.nn.init.normal_(model.output.weight, std=3.0)
+        y = model(x)
+    t = (y - x[:, 3:6]) / (x[:, 6:9] - x[:, 3:6])
+    assert (t > -1e-4).all() and (t < 1 + 1e-4).all()
+    # one weight per channel: a pixel's R, G, B are blended by different amounts
+    assert (t.max(dim=1).values - t.min(dim=1).values).max() > 1e-2
+    for bad in ({"gate_channels": 2}, {"gate_channels": 3, "candidate_offsets": (6, 3)}):
+        with pytest.raises(SpecdenoiseError, match="gate_channels"):
+            UNet(9, "gate", **{**kwargs, **bad})
+
+
 def test_a_half_resolution_gate_weighs_each_pixel_and_costs_a_quarter():
     torch.manual_seed(0)
     kwargs = {"guide_offset": 3, "candidate_offsets": (6,), "widths": (16, 24, 32, 48, 64)}

@@ -261,6 +261,14 @@ def test_a_lean_full_resolution_is_recorded_and_reloaded(views, tmp_path):
     assert "full_resolution_convs" not in run(views, tmp_path / "d", cfg=CONFIG)["architecture"]
 
 
+def test_a_gate_per_channel_is_recorded_and_reloaded(views, tmp_path):
+    summary = run(views, tmp_path, cfg={**CONFIG, "gate_channels": 3, "epochs": 1})
+    assert summary["architecture"]["gate_channels"] == 3
+    model, _ = load_trained(tmp_path)
+    assert model.output.out_channels == 3
+    assert "gate_channels" not in run(views, tmp_path / "d", cfg=CONFIG)["architecture"]
+
+
 def test_bad_inputs_are_named(views, tmp_path):
     with pytest.raises(SpecdenoiseError, match="smaller than train.crop"):
         run(views, tmp_path / "a", cfg={**CONFIG, "crop": 48})
