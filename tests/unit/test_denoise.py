@@ -163,7 +163,8 @@ def test_srd_method_matches_the_model_and_reads_aux_from_a_second_file(tmp_path,
 
 def test_oidns_kept_filter_is_freed_for_srd_where_the_budget_cannot_hold_both(untrained_srd):
     """A memory budget that the process, OIDN's kept scratch and SRd's need (its
-    memory_mb) would exceed frees the filter before SRd runs; the outputs do not change."""
+    memory_mb) would exceed frees the filter before SRd runs, as does a last frame
+    (keep_oidn_filter=False); the outputs do not change."""
     from specdenoise.denoise import denoise_image, resident_mb
     from specdenoise.infer import load_srd
 
@@ -175,9 +176,15 @@ def test_oidns_kept_filter_is_freed_for_srd_where_the_budget_cannot_hold_both(un
     }
     room = resident_mb() + model.memory_mb(*inputs["color"].shape[:2]) + 1024
     outputs = []
-    for budget, kept in ((0, True), (room, True), (1, False)):
-        outputs.append(denoise_image(inputs, "final", model, max_memory_mb=budget)[0])
-        assert ("rt" in oidn_module._retained) is kept, budget
+    for budget, keep, kept in (
+        (0, True, True),
+        (room, True, True),
+        (1, True, False),
+        (0, False, False),
+    ):
+        out, _ = denoise_image(inputs, "final", model, max_memory_mb=budget, keep_oidn_filter=keep)
+        outputs.append(out)
+        assert ("rt" in oidn_module._retained) is kept, (budget, keep)
     assert all(np.array_equal(outputs[0], out) for out in outputs[1:])
 
 
