@@ -212,6 +212,8 @@ DEFAULT_TRANSFORM = {
 # OIDN's autoexposure: block size and the luminance below which a block is ignored.
 AUTOEXPOSURE_BLOCK = 16
 AUTOEXPOSURE_EPSILON = 1e-8
+# Pixels of one band of autoexposure(): its float64 planes stay within a few MB.
+AUTOEXPOSURE_BAND_PIXELS = 2**17
 
 
 def check_features(features) -> tuple[str, ...]:
@@ -251,15 +253,24 @@ def autoexposure(rgb: np.ndarray, key: float = 0.18) -> float:
     """OIDN's automatic exposure: ``key`` over the geometric mean of the mean
     luminances of 16×16-pixel blocks (edge blocks partial), ignoring blocks darker
     than 1e-8; 1 for an image with no such block. Scaling the image by k scales
-    the result by 1/k (exactly, up to rounding). Non-finite pixels count as black."""
-    y = np.asarray(rgb, dtype=np.float64) @ LUMA_WEIGHTS
-    y = np.where(np.isfinite(y), np.maximum(y, 0.0), 0.0)
-    h, w = y.shape
-    rows = np.arange(0, h, AUTOEXPOSURE_BLOCK)
+    the result by 1/k (exactly, up to rounding). Non-finite pixels count as black.
+
+    Computed in bands of whole blocks of rows: the float64 luminance of a whole 1080p
+    frame (16 MB, and 50 MB of float64 color) was memory touched for the first time on
+    every call, 0.07–0.13 s of a 0.02-s computation; each block's sums are the same."""
+    rgb = np.asarray(rgb)
+    h, w = rgb.shape[:2]
     cols = np.arange(0, w, AUTOEXPOSURE_BLOCK)
-    sums = np.add.reduceat(np.add.reduceat(y, rows, axis=0), cols, axis=1)
+    band = AUTOEXPOSURE_BLOCK * max(1, AUTOEXPOSURE_BAND_PIXELS // (AUTOEXPOSURE_BLOCK * w))
+    sums = []
+    for top in range(0, h, band):
+        y = np.asarray(rgb[top : top + band], dtype=np.float64) @ LUMA_WEIGHTS
+        y = np.where(np.isfinite(y), np.maximum(y, 0.0), 0.0)
+        rows = np.arange(0, y.shape[0], AUTOEXPOSURE_BLOCK)
+        sums.append(np.add.reduceat(np.add.reduceat(y, rows, axis=0), cols, axis=1))
+    rows = np.arange(0, h, AUTOEXPOSURE_BLOCK)
     counts = np.outer(np.diff(np.append(rows, h)), np.diff(np.append(cols, w)))
-    blocks = sums / counts
+    blocks = np.concatenate(sums) / counts
     lit = blocks[blocks > AUTOEXPOSURE_EPSILON]
     if lit.size == 0:
         return 1.0

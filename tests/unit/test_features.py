@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from specdenoise import features
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
     DEFAULT_TRANSFORM,
@@ -172,6 +173,30 @@ def test_autoexposure_scales_inversely_with_the_image(log10_k, seed):
     x, _ = network_input(data, ("color",))
     xk, _ = network_input({"color": rgb * np.float32(k)}, ("color",))
     np.testing.assert_allclose(xk, x, rtol=1e-4, atol=1e-5)
+
+
+def whole_image_autoexposure(rgb, key=0.18):
+    """autoexposure's definition in one pass over the whole image."""
+    y = np.asarray(rgb, dtype=np.float64) @ features.LUMA_WEIGHTS
+    y = np.where(np.isfinite(y), np.maximum(y, 0.0), 0.0)
+    h, w = y.shape
+    rows, cols = np.arange(0, h, 16), np.arange(0, w, 16)
+    sums = np.add.reduceat(np.add.reduceat(y, rows, axis=0), cols, axis=1)
+    blocks = sums / np.outer(np.diff(np.append(rows, h)), np.diff(np.append(cols, w)))
+    lit = blocks[blocks > 1e-8]
+    return 1.0 if lit.size == 0 else float(key / np.exp(np.mean(np.log(lit))))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 70), st.integers(1, 40), st.integers(1, 3000), st.integers(0, 2**16))
+def test_autoexposure_in_bands_is_the_whole_images_to_the_bit(h, w, band_pixels, seed):
+    rng = np.random.default_rng(seed)
+    rgb = rng.gamma(1.5, 0.4, (h, w, 3)).astype(np.float32)
+    rgb[rng.random((h, w)) < 0.05] = np.nan
+    rgb[rng.random((h, w)) < 0.05] *= np.float32(-1e-9)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(features, "AUTOEXPOSURE_BAND_PIXELS", band_pixels)  # bands of 16·k rows
+        assert autoexposure(rgb) == whole_image_autoexposure(rgb)
 
 
 def test_autoexposure_of_black_or_broken_images_is_one():
