@@ -88,11 +88,10 @@ def test_a_gate_over_two_candidates_stays_in_their_convex_hull():
         UNet(12, "gate", guide_offset=3, candidate_offsets=(6, 10))  # beyond the input
 
 
-def test_a_gate_per_channel_weighs_each_color_channel_on_its_own():
-    kwargs = {"guide_offset": 3, "candidate_offsets": (6,), "widths": (8, 8, 8, 8, 8)}
-    model = UNet(9, "gate", gate_channels=3, **kwargs)
-    assert model.output.out_channels == 3
-    x = torch.rand(1, 9, 20, 28)
+def blend_of_random_logits(model, x):
+    """An untrained one-candidate gate (guide in channels 3…5, candidate in 6…8) starts
+    at σ(−3) of the way to the candidate; given random logits, its blend weights per
+    pixel and channel, each within [0, 1]."""
     with torch.no_grad():
         start = x[:, 3:6] + torch.sigmoid(torch.tensor(-3.0)) * (x[:, 6:9] - x[:, 3:6])
         torch.testing.assert_close(model(x), start)
@@ -100,6 +99,14 @@ def test_a_gate_per_channel_weighs_each_color_channel_on_its_own():
         y = model(x)
     t = (y - x[:, 3:6]) / (x[:, 6:9] - x[:, 3:6])
     assert (t > -1e-4).all() and (t < 1 + 1e-4).all()
+    return t
+
+
+def test_a_gate_per_channel_weighs_each_color_channel_on_its_own():
+    kwargs = {"guide_offset": 3, "candidate_offsets": (6,), "widths": (8, 8, 8, 8, 8)}
+    model = UNet(9, "gate", gate_channels=3, **kwargs)
+    assert model.output.out_channels == 3
+    t = blend_of_random_logits(model, torch.rand(1, 9, 20, 28))
     # one weight per channel: a pixel's R, G, B are blended by different amounts
     assert (t.max(dim=1).values - t.min(dim=1).values).max() > 1e-2
     for bad in ({"gate_channels": 2}, {"gate_channels": 3, "candidate_offsets": (6, 3)}):
@@ -111,14 +118,7 @@ def test_a_half_resolution_gate_weighs_each_pixel_and_costs_a_quarter():
     torch.manual_seed(0)
     kwargs = {"guide_offset": 3, "candidate_offsets": (6,), "widths": (16, 24, 32, 48, 64)}
     full, half = UNet(9, "gate", **kwargs), UNet(9, "gate", space_to_depth=2, **kwargs)
-    x = torch.rand(1, 9, 18, 30)  # not a multiple of 32: padded and cropped
-    with torch.no_grad():
-        start = x[:, 3:6] + torch.sigmoid(torch.tensor(-3.0)) * (x[:, 6:9] - x[:, 3:6])
-        torch.testing.assert_close(half(x), start)
-        torch.nn.init.normal_(half.output.weight, std=3.0)
-        y = half(x)
-    t = (y - x[:, 3:6]) / (x[:, 6:9] - x[:, 3:6])
-    assert (t > -1e-4).all() and (t < 1 + 1e-4).all()
+    t = blend_of_random_logits(half, torch.rand(1, 9, 18, 30))  # not a multiple of 32
     # pixel-shuffle: the four pixels of a 2×2 block get weights of their own
     block = t[0, 0, :2, :2]
     assert block.max() - block.min() > 1e-3
