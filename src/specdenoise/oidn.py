@@ -25,6 +25,7 @@ import atexit
 import logging
 import os
 import sys
+import threading
 import time
 from dataclasses import dataclass
 
@@ -114,6 +115,9 @@ class RetainedFilter:
 
 
 _retained: dict[str, RetainedFilter] = {}
+# Held while the kept filter is bound, run or released: calls from several threads take
+# turns (each would otherwise re-bind the one filter under another's execution).
+_filter_lock = threading.RLock()
 
 
 def filter_key(color: np.ndarray, aux_names, quality: str) -> tuple:
@@ -123,10 +127,11 @@ def filter_key(color: np.ndarray, aux_names, quality: str) -> tuple:
 def release_filter(unless_for: tuple | None = None) -> None:
     """Release the retained filter and its scratch memory, unless it was made for
     ``unless_for`` (a :func:`filter_key`)."""
-    entry = _retained.get("rt")
-    if entry is not None and entry.key != unless_for:
-        del _retained["rt"]
-        entry.handle.release()
+    with _filter_lock:
+        entry = _retained.get("rt")
+        if entry is not None and entry.key != unless_for:
+            del _retained["rt"]
+            entry.handle.release()
 
 
 atexit.register(release_filter)  # before the device, whose release would leave it dangling
@@ -140,42 +145,43 @@ def run_filter(pyoidn, color: np.ndarray, aux: dict, quality: str, max_memory_mb
     size, aux set or quality releases it first. ``max_memory_mb`` bounds a new filter;
     a kept one allocates nothing more (OIDN re-binds images of unchanged size without
     re-allocating), and its tiles are bit-identical to one pass whatever the bound."""
-    if "cpu" not in _devices:
-        device = pyoidn.Device()
-        device.commit()
-        _devices["cpu"] = device
-    device = _devices["cpu"]
-    images = {"color": color, **aux}
-    images = {name: np.ascontiguousarray(a, dtype=np.float32) for name, a in images.items()}
-    images["output"] = np.empty_like(images["color"])
-    key = filter_key(color, aux, quality)
-    release_filter(unless_for=key)
-    entry = _retained.get("rt")
-    try:
-        if entry is None:
-            flt = pyoidn.Filter(device, pyoidn.OIDN_FILTER_TYPE_RT)
-            entry = _retained["rt"] = RetainedFilter(key, flt, images)
-            flt.set_bool("hdr", True)
-            # cleanAux off: our aux is a 32-spp anti-aliased render, not noise-free; OIDN prefilters it.
-            flt.set_bool("cleanAux", False)
-            flt.set_int("quality", getattr(pyoidn, f"OIDN_QUALITY_{quality.upper()}"))
-            if max_memory_mb > 0:
-                flt.set_int("maxMemoryMB", int(max_memory_mb))
-        for name, image in images.items():
-            entry.handle.set_image(name, image, pyoidn.OIDN_FORMAT_FLOAT3)
-        entry.images = images
-        entry.handle.commit()
-        start = time.perf_counter()
-        entry.handle.execute()
-        execution = time.perf_counter() - start
-        error = device.get_error()
-    except BaseException:
-        release_filter()
-        raise
-    if error:
-        release_filter()
-        raise SpecdenoiseError(f"OIDN failed: {error}")
-    return images["output"], execution
+    with _filter_lock:
+        if "cpu" not in _devices:
+            device = pyoidn.Device()
+            device.commit()
+            _devices["cpu"] = device
+        device = _devices["cpu"]
+        images = {"color": color, **aux}
+        images = {name: np.ascontiguousarray(a, dtype=np.float32) for name, a in images.items()}
+        images["output"] = np.empty_like(images["color"])
+        key = filter_key(color, aux, quality)
+        release_filter(unless_for=key)
+        entry = _retained.get("rt")
+        try:
+            if entry is None:
+                flt = pyoidn.Filter(device, pyoidn.OIDN_FILTER_TYPE_RT)
+                entry = _retained["rt"] = RetainedFilter(key, flt, images)
+                flt.set_bool("hdr", True)
+                # cleanAux off: our aux is a 32-spp anti-aliased render, not noise-free; OIDN prefilters it.
+                flt.set_bool("cleanAux", False)
+                flt.set_int("quality", getattr(pyoidn, f"OIDN_QUALITY_{quality.upper()}"))
+                if max_memory_mb > 0:
+                    flt.set_int("maxMemoryMB", int(max_memory_mb))
+            for name, image in images.items():
+                entry.handle.set_image(name, image, pyoidn.OIDN_FORMAT_FLOAT3)
+            entry.images = images
+            entry.handle.commit()
+            start = time.perf_counter()
+            entry.handle.execute()
+            execution = time.perf_counter() - start
+            error = device.get_error()
+        except BaseException:
+            release_filter()
+            raise
+        if error:
+            release_filter()
+            raise SpecdenoiseError(f"OIDN failed: {error}")
+        return images["output"], execution
 
 
 def import_pyoidn():

@@ -2,6 +2,7 @@
 
 import json
 import logging
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -114,6 +115,15 @@ def test_frames_of_one_size_share_oidns_filter_and_get_its_fresh_output():
         assert np.array_equal(out, want)
     # With a memory bound (OIDN then tiles), a kept filter gives the same bits too.
     assert np.array_equal(denoise_oidn(frames[1], max_memory_mb=256)[0], expected[1])
+
+
+def test_threads_sharing_the_kept_filter_each_get_their_frames_output():
+    frames = [noisy_constant(value=0.2 + v, shape=(64, 96), seed=v)[1] for v in range(6)]
+    expected = [fresh_filter_output(f) for f in frames]
+    with ThreadPoolExecutor(3) as pool:
+        outputs = list(pool.map(lambda f: denoise_oidn(f)[0], frames))
+    for out, want in zip(outputs, expected, strict=True):
+        assert np.array_equal(out, want)
 
 
 def test_another_size_aux_set_or_quality_gets_a_new_filter():
