@@ -28,9 +28,11 @@ Files in, files out: ``specdenoise denoise --method srd`` (:mod:`specdenoise.den
 
 from __future__ import annotations
 
+import collections
 import json
 import math
 import os
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -91,7 +93,7 @@ def blend_weights(length: int, overlap: int, first: bool, last: bool) -> np.ndar
     return w
 
 
-def tiled(fn, image, tile: int, overlap: int) -> np.ndarray:
+def tiled(fn, image, tile: int, overlap: int, workers: int = 1) -> np.ndarray:
     """Apply ``fn`` to overlapping tiles of ``image`` and blend the results.
 
     ``fn(patch, top, left)``: an h×w×C tile whose first pixel is the image's
@@ -99,45 +101,64 @@ def tiled(fn, image, tile: int, overlap: int) -> np.ndarray:
 
     ``image``: an H×W×C array, or a :class:`specdenoise.features.NetworkInput` (anything
     with ``height``, ``width`` and ``rows(top, bottom, out)``), whose rows are then made
-    one band of tiles at a time, each into the memory of the band before (a 1080p band's
-    input is ≈ 50 MB, which the allocator would otherwise map afresh for each: above
-    glibc's 32 MB ceiling for reusing freed memory).
+    one band of tiles at a time, each into the memory of the band before the last (a
+    1080p band's input is ≈ 50 MB, which the allocator would otherwise map afresh for
+    each: above glibc's 32 MB ceiling for reusing freed memory).
+
+    ``workers`` > 1: that many tiles run at once, and the next band is made while the
+    tiles of this one run. Outputs are blended in tile order, so the result is the same
+    to the bit for any count.
     """
     if tile < 1 or overlap < 0 or 2 * overlap > tile:
         raise SpecdenoiseError(
             f"tile={tile}, overlap={overlap}: need tile ≥ 1 and 0 ≤ 2·overlap ≤ tile"
         )
-    if isinstance(image, np.ndarray):
-        h, w = image.shape[:2]
-
-        def rows(top, bottom):
-            return image[top:bottom]
-
-    else:
-        h, w, memory = image.height, image.width, None
-
-        def rows(top, bottom):
-            nonlocal memory
-            band = image.rows(top, bottom, out=memory)
-            memory = band.transpose(2, 0, 1)  # its channel-first planes
-            return band
-
+    h, w = image.shape[:2] if isinstance(image, np.ndarray) else (image.height, image.width)
     (tile_h, ys), (tile_w, xs) = tile_layout(h, tile, overlap), tile_layout(w, tile, overlap)
+    pool = ThreadPoolExecutor(workers, "srd-tile") if workers > 1 else None
+    # Band memories in use at once: the band whose tiles run, and the next one.
+    memories = [None] * (2 if pool else 1)
     total, weight = None, np.zeros((h, w, 1), dtype=np.float32)
-    for i, y0 in enumerate(ys):
-        band = rows(y0, y0 + tile_h)
-        for j, x0 in enumerate(xs):
-            patch = band[:, x0 : x0 + tile_w]
-            out = fn(patch, y0, x0)
-            th, tw = patch.shape[:2]
-            wy = blend_weights(th, overlap, i == 0, i == len(ys) - 1)
-            wx = blend_weights(tw, overlap, j == 0, j == len(xs) - 1)
-            wt = (wy[:, None] * wx[None, :])[..., None]
-            if total is None:
-                total = np.zeros((h, w, out.shape[-1]), dtype=np.float32)
-            total[y0 : y0 + th, x0 : x0 + tw] += wt * out
-            weight[y0 : y0 + th, x0 : x0 + tw] += wt
-        del band
+    pending = collections.deque()  # (band index, tile index, future of fn's output)
+
+    def blend_oldest() -> None:
+        nonlocal total
+        i, j, future = pending.popleft()
+        out = future.result()
+        y0, x0 = ys[i], xs[j]
+        th, tw = out.shape[:2]
+        wy = blend_weights(th, overlap, i == 0, i == len(ys) - 1)
+        wx = blend_weights(tw, overlap, j == 0, j == len(xs) - 1)
+        wt = (wy[:, None] * wx[None, :])[..., None]
+        if total is None:
+            total = np.zeros((h, w, out.shape[-1]), dtype=np.float32)
+        total[y0 : y0 + th, x0 : x0 + tw] += wt * out
+        weight[y0 : y0 + th, x0 : x0 + tw] += wt
+
+    try:
+        for i, y0 in enumerate(ys):
+            while pending and pending[0][0] <= i - len(memories):
+                blend_oldest()  # the band that last used this band's memory
+            if isinstance(image, np.ndarray):
+                band = image[y0 : y0 + tile_h]
+            else:
+                slot = i % len(memories)
+                band = image.rows(y0, y0 + tile_h, out=memories[slot])
+                memories[slot] = band.transpose(2, 0, 1)  # its channel-first planes
+            for j, x0 in enumerate(xs):
+                patch = band[:, x0 : x0 + tile_w]
+                if pool is None:
+                    future = Future()
+                    future.set_result(fn(patch, y0, x0))
+                else:
+                    future = pool.submit(fn, patch, y0, x0)
+                pending.append((i, j, future))
+            del band
+        while pending:
+            blend_oldest()
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
     return total / weight
 
 
@@ -154,10 +175,16 @@ ORT_LOAD_ERRORS = (
 )
 # Outputs with more non-finite values than this fraction are an error, not a warning.
 MAX_NONFINITE_OUTPUT = 1e-3
-# SRd.memory_mb's bound: a frame's planes, transfer passes and outputs, and one tile's
-# activations (with a margin over the measured 80–94 bytes a pixel).
+# Network runs at once over a frame's tiles, on the session's threads: onnxruntime's two
+# threads on one tile are only ≈ 1.4× one thread, and two runs at once fill the gaps
+# (SRd at 1080p 0.82×, at 720p 0.94×). Each running 512-px tile holds ≈ 70–110 MB of
+# activations, hence no more (docs/decisions.md, "SRd's tiles two at a time").
+TILES_AT_ONCE = 2
+# SRd.memory_mb's bound: a frame's planes, transfer passes and outputs (with a margin
+# over the measured 71–80 MB a megapixel), the running tiles' activations and the two
+# bands of network input in use at once (fixed: 200 MB measured at 1080p).
 SRD_BYTES_PER_PIXEL = 100
-SRD_FIXED_MB = 64
+SRD_FIXED_MB = 224
 # The graph's output, and the boolean input that picks the glass expert where it has one.
 OUTPUT, USE_EXPERT = "output", "use_expert"
 # What an expert's metadata may name as the pixels it replaces, and the features that
@@ -249,10 +276,14 @@ def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> No
 class SRd:
     """A loaded SRd ONNX model (see the module docstring)."""
 
-    def __init__(self, session: ort.InferenceSession, source: str, threads: int = 1):
+    def __init__(
+        self, session: ort.InferenceSession, source: str, threads: int = 1, tiles_at_once: int = 1
+    ):
         self.session, self.source = session, source
         # Threads of the numpy feature code (the chroma transfer); 0: all cores.
         self.threads = threads or os.cpu_count() or 1
+        # Network runs at once, over tiles (:func:`tiled`), sharing the session's threads.
+        self.tiles_at_once = tiles_at_once
         meta = session.get_modelmeta().custom_metadata_map
         try:
             parsed = {
@@ -276,8 +307,8 @@ class SRd:
 
     def memory_mb(self, height: int, width: int) -> float:
         """What :meth:`denoise` adds to the process's resident memory for a frame of this
-        size, at most: measured 186 MB at 1920×1080 and 631 MB at 3840×2160 (first
-        frame, 512-px tiles; ≈ 80–94 bytes a pixel and the network's activations)."""
+        size, at most: measured 358 MB at 1920×1080 and 833 MB at 3840×2160 (first
+        frame, 512-px tiles, two at a time)."""
         return SRD_FIXED_MB + SRD_BYTES_PER_PIXEL * height * width / 2**20
 
     def run_network(self, x: np.ndarray, use_expert: bool = False) -> np.ndarray:
@@ -307,17 +338,18 @@ class SRd:
         mask = None
         if self.expert is not None:
             mask = glass_mask(*(frame.finite[f] for f in EXPERT_MASKS[self.expert["mask"]]))
-        self.expert_tiles = 0
+        expert_runs = []  # appended to from the tile threads (list.append is atomic)
 
         def network(patch, top, left):
             y = self.run_network(patch)
             inside = None if mask is None else mask[top : top + len(y), left : left + y.shape[1]]
             if inside is not None and inside.any():
-                self.expert_tiles += 1
+                expert_runs.append((top, left))
                 y = np.where(inside[..., None], self.run_network(patch, use_expert=True), y)
             return y
 
-        y = tiled(network, frame, tile, overlap)
+        y = tiled(network, frame, tile, overlap, workers=self.tiles_at_once)
+        self.expert_tiles = len(expert_runs)
         scale = frame.scale
         del frame
         bad = np.count_nonzero(~np.isfinite(y))
@@ -332,10 +364,12 @@ class SRd:
 
 
 def load_srd(onnx_path: str | Path, threads: int = 0, optimization: str = "all") -> SRd:
-    """Load ``onnx_path`` for CPU inference; ``threads=0`` lets onnxruntime choose."""
+    """Load ``onnx_path`` for CPU inference; ``threads=0`` lets onnxruntime choose.
+    Up to :data:`TILES_AT_ONCE` tiles of a frame run at once on those threads."""
     path = Path(onnx_path)
     if not path.is_file():
         raise SpecdenoiseError(f"{path}: no such model file")
+    tiles_at_once = min(TILES_AT_ONCE, threads or os.cpu_count() or 1)
     options = ort.SessionOptions()
     options.intra_op_num_threads = threads
     options.inter_op_num_threads = 1
@@ -349,4 +383,4 @@ def load_srd(onnx_path: str | Path, threads: int = 0, optimization: str = "all")
     except ORT_LOAD_ERRORS as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise SpecdenoiseError(f"{path}: not a loadable ONNX model ({reason})") from None
-    return SRd(session, str(path), threads)
+    return SRd(session, str(path), threads, tiles_at_once)

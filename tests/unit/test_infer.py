@@ -2,6 +2,7 @@
 
 import itertools
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +14,14 @@ from specdenoise.__main__ import main
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.export import PARITY_TOLERANCE, export
 from specdenoise.exr import read_rgb, write_exr
-from specdenoise.features import POSTER_FEATURES, color_forward, glass_mask, network_input
-from specdenoise.infer import blend_weights, load_srd, tile_layout, tiled
+from specdenoise.features import (
+    POSTER_FEATURES,
+    color_forward,
+    glass_mask,
+    input_channels,
+    network_input,
+)
+from specdenoise.infer import SRd, blend_weights, load_srd, tile_layout, tiled
 from specdenoise.model import build_model
 from specdenoise.train import load_trained, run_config, save_model
 
@@ -240,9 +247,10 @@ def test_blend_weights_ramp_only_toward_neighbours():
     assert np.all(blend_weights(32, 8, first=True, last=True) == 1.0)
 
 
-def test_tiling_is_exact_for_a_pointwise_function():
+@pytest.mark.parametrize("workers", [1, 2])
+def test_tiling_is_exact_for_a_pointwise_function(workers):
     image = np.random.default_rng(0).random((45, 70, 4)).astype(np.float32)
-    out = tiled(lambda t, top, left: t[..., :3] * 2.0 + 1.0, image, tile=16, overlap=4)
+    out = tiled(lambda t, top, left: t[..., :3] * 2.0 + 1.0, image, 16, 4, workers=workers)
     np.testing.assert_allclose(out, image[..., :3] * 2.0 + 1.0, rtol=1e-6)
 
 
@@ -333,6 +341,38 @@ def test_tiles_fed_band_by_band_are_the_whole_frames_input():
     assert np.shares_memory(band, memory) and np.array_equal(band, whole[8:24])
     with pytest.raises(ValueError, match="need"):
         frame.rows(0, 16, out=np.empty((3, 16, 70), np.float32))
+
+
+def test_tiles_run_at_once_blend_to_the_bits_of_one_at_a_time():
+    """With workers, the next band is made into the memory of the band before the last
+    while tiles still run: a tile that read its band after it was overwritten would
+    change the result. The tiles sleep so that the race would show."""
+    from specdenoise.features import GATED_FEATURES, NetworkInput
+
+    inputs = scene(45, 70, seed=3)
+    inputs["oidn"] = np.abs(inputs["color"] * 0.5 + 0.1).astype(np.float32)
+    rng = np.random.default_rng(0)
+    delays = iter(rng.uniform(0, 0.01, 1000))
+    mix = rng.standard_normal((input_channels(GATED_FEATURES), 3)).astype(np.float32)
+
+    def network(patch, top, left):
+        time.sleep(next(delays))
+        return np.tanh(patch @ mix) + np.float32(top + 1e-3 * left)
+
+    one = tiled(network, NetworkInput(inputs, GATED_FEATURES, threads=2), tile=16, overlap=4)
+    for workers in (2, 3):
+        frame = NetworkInput(inputs, GATED_FEATURES, threads=2)
+        assert np.array_equal(tiled(network, frame, tile=16, overlap=4, workers=workers), one)
+
+
+@pytest.mark.parametrize(("threads", "at_once"), [(1, 1), (2, 2), (5, 2)])
+def test_tiles_run_at_once_on_the_sessions_threads(onnx_path, threads, at_once):
+    model = load_srd(onnx_path, threads=threads)
+    assert model.tiles_at_once == at_once
+    assert model.session.get_session_options().intra_op_num_threads == threads
+    inputs = scene(64, 80, seed=1)
+    one_at_a_time = SRd(model.session, model.source, threads, tiles_at_once=1)
+    assert np.array_equal(model.denoise(inputs, 32, 8), one_at_a_time.denoise(inputs, 32, 8))
 
 
 @pytest.fixture(scope="module")
