@@ -115,7 +115,8 @@ def tiled(fn, image, tile: int, overlap: int, workers: int = 1) -> np.ndarray:
         )
     h, w = image.shape[:2] if isinstance(image, np.ndarray) else (image.height, image.width)
     (tile_h, ys), (tile_w, xs) = tile_layout(h, tile, overlap), tile_layout(w, tile, overlap)
-    pool = ThreadPoolExecutor(workers, "srd-tile") if workers > 1 else None
+    at_once = min(workers, len(ys) * len(xs))
+    pool = ThreadPoolExecutor(at_once, "srd-tile") if at_once > 1 else None
     # Band memories in use at once: the band whose tiles run, and the next one.
     memories = [None] * (2 if pool else 1)
     total, weight = None, np.zeros((h, w, 1), dtype=np.float32)
