@@ -139,7 +139,11 @@ class ChromaTransfer:
         negatives: str = "keep",
         range_guide: str = "color",
         albedo_mode: str = "demodulate",
+        cap: float | None = None,
     ):
+        if cap is not None and not 0 < cap < math.inf:
+            raise ValueError(f"cap={cap!r}; expected a number > 0 (or None)")
+        self.cap = None if cap is None else np.float32(cap)
         if albedo_mode not in ALBEDO_MODES:
             raise ValueError(f"albedo_mode={albedo_mode!r}; expected one of {ALBEDO_MODES}")
         if negatives not in TRANSFER_NEGATIVES:
@@ -169,10 +173,14 @@ class ChromaTransfer:
 
     def band_planes(self, lo: int, hi: int) -> dict[str, np.ndarray]:
         """Rows lo … hi−1 of the per-pixel planes the kernel reads: OIDN's luminance and
-        log color (or log luminance), the noisy luminance, and with demodulation the
-        floored albedo and its luminance."""
+        log color (or log luminance), the noisy color (capped, with ``cap``) and its
+        luminance, and with demodulation the floored albedo and its luminance."""
         guide = np.maximum(self.oidn[lo:hi], 0.0).astype(np.float32)
-        planes = {"guide_luma": luma_of(guide), "luma": luma_of(self.noisy[lo:hi])}
+        guide_luma = luma_of(guide)
+        noisy = self.noisy[lo:hi]
+        if self.cap is not None:
+            noisy = capped_light(noisy, guide_luma, self.cap)
+        planes = {"guide_luma": guide_luma, "noisy": noisy, "luma": luma_of(noisy)}
         if self.range_guide == "color":
             planes["log_guide"] = np.log(guide + self.offset) * self.range_scale
         else:
@@ -236,7 +244,7 @@ class ChromaTransfer:
             (self.normal[lo:hi], aux_scale, False),
         )
         values = [
-            (self.noisy[lo:hi], 1.0, False),
+            (band["noisy"], 1.0, False),
             (band["luma"], 1.0, False),
             (band["luma"], 1.0, True),
         ]
@@ -341,6 +349,21 @@ class WideChromaTransfer:
         alike = weights[..., None] > UPSAMPLING_MIN_WEIGHT
         chroma = np.where(alike, total / np.where(alike, weights[..., None], 1.0), own)
         return (chroma * luma).astype(np.float32)
+
+
+def capped_light(noisy: np.ndarray, guide_luma: np.ndarray, cap: np.float32) -> np.ndarray:
+    """``noisy`` with each pixel whose luminance exceeds ``cap`` × OIDN's there scaled
+    down to it, its hue kept: the window's ratio weighs each pixel by its light, so a
+    rare bright path (a caustic, a dispersed spike) would otherwise set the hue of its
+    whole window. Scale-equivariant (both luminances scale alike)."""
+    luma = luma_of(noisy)
+    limit = cap * guide_luma
+    over = luma > limit
+    if not over.any():
+        return noisy
+    scale = np.ones_like(luma)
+    scale[over] = limit[over] / luma[over]
+    return noisy * scale[..., None]
 
 
 def log_offset(guide: np.ndarray) -> np.float32:

@@ -176,11 +176,13 @@ MAX_TRANSFER_RADIUS = 16
 
 
 def transfer_window(transform: dict) -> dict[str, float | int]:
-    """The keyword arguments of a model's chroma transfer window: its σ and its radius
-    (:class:`specdenoise.chroma_transfer.ChromaTransfer`), those it sets."""
+    """The keyword arguments of a model's chroma transfer window: its σ, its radius and
+    its light cap (:class:`specdenoise.chroma_transfer.ChromaTransfer`), those it sets."""
     window = transfer_sigmas(transform)
     if "transfer_radius" in transform:
         window["radius"] = int(transform["transfer_radius"])
+    if transform.get("transfer_cap") is not None:
+        window["cap"] = float(transform["transfer_cap"])
     return window
 
 

@@ -251,6 +251,9 @@ def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> No
         fail(
             f"transform transfer_radius={radius!r}; expected an integer in 1 … {MAX_TRANSFER_RADIUS}"
         )
+    cap = transform.get("transfer_cap")  # absent or None: no cap
+    if cap is not None and (not isinstance(cap, int | float) or not 0 < cap < math.inf):
+        fail(f"transform transfer_cap={cap!r}; expected a number > 0 or null")
     albedo = transfer_albedo(transform)
     if albedo not in TRANSFER_ALBEDO:
         fail(f"transform transfer_albedo={albedo!r}; expected one of {TRANSFER_ALBEDO}")

@@ -15,7 +15,9 @@ from specdenoise.chroma_transfer import (
     LUMA_WEIGHTS,
     MIN_DEMODULATION_ALBEDO,
     RANGE_GUIDES,
+    capped_light,
     chroma_transfer,
+    luma_of,
 )
 from specdenoise.color import rgb_to_yuv
 
@@ -287,6 +289,56 @@ def test_any_bands_of_rows_give_the_whole_frames_bits():
     for cuts in ([0, 1, 53], [0, 8, 9, 30, 53], [0, 26, 53]):
         bands = [transfer.rows(a, b, threads=2) for a, b in itertools.pairwise(cuts)]
         assert np.array_equal(np.concatenate(bands), whole), cuts
+
+
+def test_the_cap_scales_only_the_pixels_above_it_and_keeps_their_hue():
+    rng = np.random.default_rng(4)
+    noisy = rng.exponential(1.0, (20, 30, 3)).astype(np.float32)
+    noisy[3, 4] = (40.0, 5.0, 1.0)  # a spike
+    noisy[5, 6] = (-2.0, -1.0, -0.5)  # negative light is never capped
+    guide_luma = np.full((20, 30), 0.9, np.float32)
+    out = capped_light(noisy, guide_luma, np.float32(2.0))
+    over = luma_of(noisy) > 2.0 * guide_luma
+    assert over[3, 4] and 0 < over.mean() < 0.5
+    np.testing.assert_array_equal(out[~over], noisy[~over])
+    np.testing.assert_allclose(luma_of(out)[over], 1.8, rtol=1e-5)
+    ratios = out[over] / noisy[over]  # one factor per pixel: its hue kept
+    np.testing.assert_allclose(ratios, ratios[:, :1].repeat(3, 1), rtol=1e-5)
+    assert capped_light(noisy, guide_luma * 1e3, np.float32(2.0)) is noisy  # none above
+
+
+def test_a_capped_spike_does_not_set_its_windows_hue():
+    """One bright red path on a flat gray wall: the uncapped ratio turns the window
+    red around it; capped at 2× OIDN's luminance, the window stays near gray."""
+    rng = np.random.default_rng(5)
+    h, w = 31, 31
+    noisy = (0.5 * rng.exponential(1.0, (h, w, 1))).repeat(3, 2).astype(np.float32)
+    noisy[15, 15] = (400.0, 0.0, 0.0)
+    oidn = np.full((h, w, 3), 0.5, np.float32)
+    albedo = np.full((h, w, 3), 0.6, np.float32)
+    normal = np.zeros((h, w, 3), np.float32)
+    normal[..., 2] = 1.0
+    settings = {"radius": 7, "sigma_spatial": 12.0}
+    plain = chroma_transfer(noisy, oidn, albedo, normal, **settings)
+    capped = chroma_transfer(noisy, oidn, albedo, normal, cap=2.0, **settings)
+    near = (slice(10, 21), slice(10, 21))
+    redness = {k: float(np.mean(x[near][..., 0] / x[near][..., 2])) for k, x in
+               (("plain", plain), ("capped", capped))}  # fmt: skip
+    assert redness["plain"] > 2.0 and redness["capped"] < 1.1
+    # A cap no pixel reaches changes no bit; a bad cap is refused.
+    uncapped = chroma_transfer(noisy, oidn, albedo, normal, cap=1e30, **settings)
+    assert np.array_equal(uncapped, plain)
+    with pytest.raises(ValueError, match="cap"):
+        chroma_transfer(noisy, oidn, albedo, normal, cap=0.0)
+
+
+@settings(max_examples=20, deadline=None)
+@given(k=st.floats(1e-3, 1e3))
+def test_the_capped_transfer_is_scale_equivariant(k):
+    _, noisy, oidn, albedo, normal = flat_scene(12, 12, seed=1)
+    out = chroma_transfer(noisy, oidn, albedo, normal, cap=1.5)
+    scaled = chroma_transfer(np.float32(k) * noisy, np.float32(k) * oidn, albedo, normal, cap=1.5)
+    np.testing.assert_allclose(scaled, np.float32(k) * out, rtol=1e-4, atol=1e-30)
 
 
 def test_the_wide_transfer_recovers_flat_chroma_on_oidns_luminance_in_any_bands():

@@ -641,6 +641,12 @@ CASES = [
         "bad.onnx: not a usable SRd model: transform transfer_radius=7.5",
     ),
     model_case(
+        "model-bad-transfer-cap",
+        "a chroma transfer light cap that is not a positive number",
+        transform_with(transfer_cap=-1),
+        "bad.onnx: not a usable SRd model: transform transfer_cap=-1",
+    ),
+    model_case(
         "model-bad-guide",
         "a guide that is not OIDN's",
         set_meta("guide", '{"method": "optix"}'),
