@@ -64,7 +64,11 @@ split:
 # int8: srd's network quantized at export, calibrated on its training views; validation
 # views and unseen rooms scored as fp32 to ±0.01 dB, ≈ 1.6× faster network on AVX-512
 # VNNI (docs/decisions.md, "SRd in int8"). The poster's model stays fp32.
+# transfer_cap: at inference each noisy pixel's light is capped at 2× OIDN's luminance in
+# the chroma transfer (set at export, no retraining; docs/decisions.md, "The chroma
+# transfer with each pixel's light capped").
 train:
   design: gated_spp
   epochs: 15
   precision: int8
+  transfer_cap: 2.0

@@ -116,9 +116,6 @@ DEFAULTS = {
     # ("The transfer's albedo/normal σ 0.45 instead of 0.7").
     "transfer_sigmas": {"sigma_spatial": 12.0, "sigma_range": 0.7, "sigma_aux": 0.45},
     "transfer_radius": 7,
-    # Each noisy pixel's light capped at this × OIDN's luminance before the transfer's
-    # window sums (None: no cap, the models before this key).
-    "transfer_cap": None,
     "oidn_quality": "high",
     "replicate": 0,
 }
@@ -136,7 +133,7 @@ TRAINING_KEYS = (
 # The chroma transfer's config keys: they matter only to designs with a transfer feature,
 # so the workflow leaves them out of the poster's training parameters (changing one must
 # not retrain the poster).
-TRANSFER_KEYS = ("transfer_albedo", "transfer_sigmas", "transfer_radius", "transfer_cap")
+TRANSFER_KEYS = ("transfer_albedo", "transfer_sigmas", "transfer_radius")
 # The config keys a design sets; the config may override each.
 DESIGN_KEYS = (
     "features",
@@ -174,6 +171,11 @@ def resolve_design(train_cfg: dict) -> dict:
 
 def needs_oidn_guide(train_cfg: dict) -> bool:
     return "oidn" in source_features(resolve_design(train_cfg)["features"])
+
+
+def has_transfer(train_cfg: dict) -> bool:
+    """Whether the design has a chroma transfer (what ``transfer_cap`` applies to)."""
+    return any(f in CANDIDATE_FEATURES for f in resolve_design(train_cfg)["features"])
 
 
 def told_spp(train_cfg: dict) -> bool:

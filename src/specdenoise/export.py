@@ -23,6 +23,7 @@ import argparse
 import io
 import json
 import logging
+import math
 import warnings
 from pathlib import Path
 
@@ -33,6 +34,7 @@ import onnxruntime as ort
 import torch
 
 from specdenoise.errors import SpecdenoiseError
+from specdenoise.features import CANDIDATE_FEATURES
 from specdenoise.files import atomic_path
 from specdenoise.infer import OUTPUT, USE_EXPERT
 from specdenoise.quantize import PRECISIONS, calibration_inputs, quantized_network
@@ -134,16 +136,28 @@ def export(
     seed: int = 0,
     expert_dir=None,
     precision: str = "fp32",
+    transfer_cap: float | None = None,
 ) -> float:
     """Write ``out_path`` from the model folder (and the glass expert's, if given);
     returns the parity max abs difference of the float graph. ``precision`` int8:
     the networks quantized (:mod:`specdenoise.quantize`), each calibrated on its own
-    training inputs and checked against the float graph on them."""
+    training inputs and checked against the float graph on them. ``transfer_cap``: the
+    light cap of the model's chroma transfer at inference (its transform's
+    ``transfer_cap``; the model was trained on the uncapped transfer, docs/decisions.md,
+    "The chroma transfer with each pixel's light capped")."""
     if precision not in PRECISIONS:
         raise SpecdenoiseError(f"precision {precision!r}; expected one of {PRECISIONS}")
     model, cfg = load_trained(model_dir)
     in_channels = cfg["architecture"]["in_channels"]
     meta = {key: cfg.get(key) for key in META_KEYS}
+    if transfer_cap is not None:
+        if not any(f in CANDIDATE_FEATURES for f in cfg["features"]):
+            raise SpecdenoiseError(
+                f"{model_dir}: --transfer-cap, but the model has no chroma transfer"
+            )
+        if not 0 < transfer_cap < math.inf:
+            raise SpecdenoiseError(f"--transfer-cap {transfer_cap}: expected a number > 0")
+        meta["transform"] = {**meta["transform"], "transfer_cap": float(transfer_cap)}
     models, records = [model], [(cfg, model_dir)]
     networks = [to_onnx_bytes(model, in_channels)]
     if expert_dir is not None:
@@ -232,8 +246,22 @@ def add_parser(sub) -> None:
         help="int8: the networks quantized, calibrated on each model's training views "
         "(the folders recorded in it, relative to the working directory)",
     )
+    p.add_argument(
+        "--transfer-cap",
+        type=float,
+        default=None,
+        metavar="K",
+        help="cap each noisy pixel's light at K × OIDN's luminance in the chroma transfer "
+        "(stored with the model; default: none, as trained)",
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> None:
-    export(args.model_dir, args.out, expert_dir=args.expert, precision=args.precision)
+    export(
+        args.model_dir,
+        args.out,
+        expert_dir=args.expert,
+        precision=args.precision,
+        transfer_cap=args.transfer_cap,
+    )

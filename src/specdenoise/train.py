@@ -287,9 +287,6 @@ def run_config(
         "transfer_sigmas": {k: float(v) for k, v in cfg["transfer_sigmas"].items()},
         "transfer_radius": int(cfg["transfer_radius"]),
     }
-    # Recorded only where set, so that the models before the key keep their transform.
-    if cfg["transfer_cap"] is not None:
-        transform["transfer_cap"] = float(cfg["transfer_cap"])
     if "spp_level" in features:
         transform |= spp_transform(spp, extra, init)
     data = {"spp": int(spp), "realizations": int(realizations), "views": sorted(views)}

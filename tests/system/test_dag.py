@@ -320,6 +320,19 @@ def test_int8_precision_re_exports_srd_alone_and_keeps_the_poster_float(run_snak
     assert "noisy_16spp.exr" in inputs["srd"] and "noisy" not in inputs["srd_poster"]
 
 
+def test_the_transfer_cap_re_exports_srd_alone(run_snakemake, tmp_path):
+    scenes = {"scenes": {"cornell_lamp": {"views": {"count": 3}}}}
+    capped = BASE | scenes | {"train": {"transfer_cap": 3.0}}
+    uncapped = BASE | scenes | {"train": {"transfer_cap": None}}
+    trains = train_commands(run_snakemake, tmp_path, uncapped)
+    assert train_commands(run_snakemake, tmp_path, capped) == trains  # no retraining
+    exports = train_commands(run_snakemake, tmp_path, capped, stage="export")
+    assert "--transfer-cap 3.0" in exports["srd"]
+    assert "--transfer-cap" not in exports["srd_poster"]  # the poster has no transfer
+    plain = train_commands(run_snakemake, tmp_path, uncapped, stage="export")
+    assert "--transfer-cap" not in plain["srd"]
+
+
 def test_a_transfer_setting_retrains_the_gated_model_and_not_the_poster(run_snakemake, tmp_path):
     # Snakemake reruns a job whose params changed: the poster, which has no chroma
     # transfer, must not carry the transfer's keys in its params.

@@ -254,6 +254,22 @@ def test_tiling_is_exact_for_a_pointwise_function(workers):
     np.testing.assert_allclose(out, image[..., :3] * 2.0 + 1.0, rtol=1e-6)
 
 
+def test_the_transfer_cap_is_set_at_export_and_used_by_the_models_transfer(tmp_path):
+    folder = make_model_dir(tmp_path / "gated", design="gated")
+    export(folder, tmp_path / "plain.onnx")
+    export(folder, tmp_path / "capped.onnx", transfer_cap=2.0)
+    plain, capped = load_srd(tmp_path / "plain.onnx"), load_srd(tmp_path / "capped.onnx")
+    assert "transfer_cap" not in plain.transform and capped.transform["transfer_cap"] == 2.0
+    inputs = scene(40, 48, seed=4)
+    inputs["color"][20, 24] = (500.0, 0.0, 0.0)  # one bright red path
+    inputs["oidn"] = np.full_like(inputs["color"], 1.5)
+    assert not np.allclose(plain.denoise(inputs), capped.denoise(inputs), rtol=1e-3)
+    with pytest.raises(SpecdenoiseError, match="no chroma transfer"):
+        export(make_model_dir(tmp_path / "poster"), tmp_path / "p.onnx", transfer_cap=2.0)
+    with pytest.raises(SpecdenoiseError, match="transfer-cap"):
+        export(folder, tmp_path / "bad.onnx", transfer_cap=0.0)
+
+
 def test_tiny_tiles_match_one_tile(onnx_path):
     model = load_srd(onnx_path, threads=1)
     inputs = scene(64, 80, seed=1)

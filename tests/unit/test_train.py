@@ -165,18 +165,10 @@ def test_training_writes_the_model_folder(views, tmp_path):
     assert cfg["guide"] == {"method": "oidn", "quality": "high"}
     assert cfg["transform"]["autoexposure"] is True
     assert cfg["transform"]["transfer_radius"] == DEFAULTS["transfer_radius"]
-    assert ("transfer_cap" in cfg["transform"]) == (DEFAULTS["transfer_cap"] is not None)
+    assert "transfer_cap" not in cfg["transform"]  # the gate trains on the uncapped transfer
     rows = list(csv.DictReader((tmp_path / "loss.csv").open()))
     assert [int(r["epoch"]) for r in rows] == [1, 2]
     assert all(np.isfinite(float(r["val_loss"])) for r in rows)
-
-
-def test_a_transfer_cap_is_stored_with_the_model_for_its_transfer(views, tmp_path):
-    from specdenoise.features import transfer_window
-
-    run(views, tmp_path, cfg=CONFIG | {"epochs": 1, "transfer_cap": 2.0})
-    transform = json.loads((tmp_path / "config.json").read_text())["transform"]
-    assert transform["transfer_cap"] == 2.0 and transfer_window(transform)["cap"] == 2.0
 
 
 def test_training_is_deterministic_and_resumes_to_the_same_weights(views, tmp_path):

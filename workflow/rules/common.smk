@@ -13,6 +13,7 @@ from specdenoise.design import (
     SPP_RANGE,
     TRANSFER_KEYS,
     aux_features,
+    has_transfer,
     needs_oidn_guide,
     told_spp,
 )
@@ -362,8 +363,8 @@ def srd_train_config(model):
     """The train section a model is trained with (its loss, features, head by design)."""
     cfg = dict(config["train"], oidn_quality=config["denoise"]["oidn_quality"])
     # Not training's: the expert's own settings (glass_expert_config_json), and the
-    # export's precision (another one re-exports, it does not retrain).
-    for key in ("glass_expert", "precision"):
+    # export's precision and transfer cap (another one re-exports, it does not retrain).
+    for key in ("glass_expert", "precision", "transfer_cap"):
         cfg.pop(key, None)
     if model == "srd_poster":
         cfg = {k: v for k, v in cfg.items() if k not in DESIGN_KEYS + TRANSFER_KEYS}
@@ -608,6 +609,15 @@ def get_export_inputs(wildcards):
 def export_precision(wildcards):
     """train.precision for "srd"; the poster's model stays float, as published."""
     return config["train"]["precision"] if wildcards.model == "srd" else "fp32"
+
+
+def export_transfer_cap_option(wildcards):
+    """--transfer-cap for "srd" where train.transfer_cap is set and the design has a
+    chroma transfer; the poster's model has none."""
+    cap = config["train"]["transfer_cap"]
+    if wildcards.model != "srd" or cap is None or not has_transfer(config["train"]):
+        return ""
+    return f"--transfer-cap {cap}"
 
 
 def folder_of(name):

@@ -86,6 +86,7 @@ rule export_srd:
         model_dir=srd_model_dir,
         expert=export_expert_option,
         precision=export_precision,
+        transfer_cap=export_transfer_cap_option,
     shell:
         "specdenoise export --model-dir {params.model_dir} {params.expert}"
-        " --precision {params.precision} --out {output} > {log} 2>&1"
+        " --precision {params.precision} {params.transfer_cap} --out {output} > {log} 2>&1"

@@ -221,7 +221,7 @@ properties:
           sigma_range: {type: number, exclusiveMinimum: 0}
           sigma_aux: {type: number, exclusiveMinimum: 0}
       transfer_radius: {type: integer, minimum: 1, maximum: 16, default: 7, description: "The chroma transfer's window radius in px ((2r + 1)² taps; the kernel's cost grows with them), stored with the model; the models before this key used 7."}
-      transfer_cap: {type: ["number", "null"], exclusiveMinimum: 0, default: null, description: "Each noisy pixel's light capped at this multiple of OIDN's luminance there (its hue kept) before the chroma transfer's window sums, so that a rare bright path does not set its window's hue; stored with the model; null: no cap (the models before this key)."}
+      transfer_cap: {type: ["number", "null"], exclusiveMinimum: 0, default: 2.0, description: "At inference, each noisy pixel's light capped at this multiple of OIDN's luminance there (its hue kept) before the chroma transfer's window sums, so that a rare bright path (a caustic, a dispersed spike) does not set its window's hue. Set at export (specdenoise export --transfer-cap) and stored with the srd model; the gate trains on the uncapped transfer, so another value re-exports and never retrains. 2.0 was chosen on validation views, unseen rooms and unseen glass rooms (docs/decisions.md, The chroma transfer with each pixel's light capped); null: no cap, as the models before it."}
       glass_expert:
         type: object
         additionalProperties: false
