@@ -178,9 +178,10 @@ class ChromaTransfer:
         guide = np.maximum(self.oidn[lo:hi], 0.0).astype(np.float32)
         guide_luma = luma_of(guide)
         noisy = self.noisy[lo:hi]
+        luma = luma_of(noisy)
         if self.cap is not None:
-            noisy = capped_light(noisy, guide_luma, self.cap)
-        planes = {"guide_luma": guide_luma, "noisy": noisy, "luma": luma_of(noisy)}
+            noisy, luma = capped_light(noisy, luma, guide_luma, self.cap)
+        planes = {"guide_luma": guide_luma, "noisy": noisy, "luma": luma}
         if self.range_guide == "color":
             planes["log_guide"] = np.log(guide + self.offset) * self.range_scale
         else:
@@ -351,19 +352,20 @@ class WideChromaTransfer:
         return (chroma * luma).astype(np.float32)
 
 
-def capped_light(noisy: np.ndarray, guide_luma: np.ndarray, cap: np.float32) -> np.ndarray:
-    """``noisy`` with each pixel whose luminance exceeds ``cap`` × OIDN's there scaled
-    down to it, its hue kept: the window's ratio weighs each pixel by its light, so a
-    rare bright path (a caustic, a dispersed spike) would otherwise set the hue of its
-    whole window. Scale-equivariant (both luminances scale alike)."""
-    luma = luma_of(noisy)
+def capped_light(
+    noisy: np.ndarray, luma: np.ndarray, guide_luma: np.ndarray, cap: np.float32
+) -> tuple[np.ndarray, np.ndarray]:
+    """``noisy`` (and its luminance ``luma``) with each pixel whose luminance exceeds
+    ``cap`` × OIDN's there scaled down to it, its hue kept: the window's ratio weighs
+    each pixel by its light, so a rare bright path (a caustic, a dispersed spike) would
+    otherwise set the hue of its whole window. Scale-equivariant (both luminances scale
+    alike); without a pixel above the cap, the arrays themselves."""
     limit = cap * guide_luma
     over = luma > limit
     if not over.any():
-        return noisy
-    scale = np.ones_like(luma)
-    scale[over] = limit[over] / luma[over]
-    return noisy * scale[..., None]
+        return noisy, luma
+    scale = np.divide(limit, luma, out=np.ones_like(luma), where=over)
+    return noisy * scale[..., None], luma * scale
 
 
 def log_offset(guide: np.ndarray) -> np.float32:

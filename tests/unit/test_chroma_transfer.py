@@ -297,14 +297,17 @@ def test_the_cap_scales_only_the_pixels_above_it_and_keeps_their_hue():
     noisy[3, 4] = (40.0, 5.0, 1.0)  # a spike
     noisy[5, 6] = (-2.0, -1.0, -0.5)  # negative light is never capped
     guide_luma = np.full((20, 30), 0.9, np.float32)
-    out = capped_light(noisy, guide_luma, np.float32(2.0))
+    out, out_luma = capped_light(noisy, luma_of(noisy), guide_luma, np.float32(2.0))
     over = luma_of(noisy) > 2.0 * guide_luma
     assert over[3, 4] and 0 < over.mean() < 0.5
     np.testing.assert_array_equal(out[~over], noisy[~over])
     np.testing.assert_allclose(luma_of(out)[over], 1.8, rtol=1e-5)
+    np.testing.assert_allclose(out_luma, luma_of(out), rtol=1e-5, atol=1e-6)
     ratios = out[over] / noisy[over]  # one factor per pixel: its hue kept
     np.testing.assert_allclose(ratios, ratios[:, :1].repeat(3, 1), rtol=1e-5)
-    assert capped_light(noisy, guide_luma * 1e3, np.float32(2.0)) is noisy  # none above
+    luma = luma_of(noisy)
+    same = capped_light(noisy, luma, guide_luma * 1e3, np.float32(2.0))  # none above
+    assert same[0] is noisy and same[1] is luma
 
 
 def test_a_capped_spike_does_not_set_its_windows_hue():
