@@ -18,6 +18,7 @@ from specdenoise.features import (
     GUIDED_FEATURES,
     POSTER_FEATURES,
     check_features,
+    has_chroma_transfer,
     source_features,
 )
 
@@ -174,8 +175,8 @@ def needs_oidn_guide(train_cfg: dict) -> bool:
 
 
 def has_transfer(train_cfg: dict) -> bool:
-    """Whether the design has a chroma transfer (what ``transfer_cap`` applies to)."""
-    return any(f in CANDIDATE_FEATURES for f in resolve_design(train_cfg)["features"])
+    """Whether the design has a chroma transfer."""
+    return has_chroma_transfer(resolve_design(train_cfg)["features"])
 
 
 def told_spp(train_cfg: dict) -> bool:

@@ -34,7 +34,7 @@ import onnxruntime as ort
 import torch
 
 from specdenoise.errors import SpecdenoiseError
-from specdenoise.features import CANDIDATE_FEATURES
+from specdenoise.features import has_chroma_transfer
 from specdenoise.files import atomic_path
 from specdenoise.infer import OUTPUT, USE_EXPERT
 from specdenoise.quantize import PRECISIONS, calibration_inputs, quantized_network
@@ -151,7 +151,7 @@ def export(
     in_channels = cfg["architecture"]["in_channels"]
     meta = {key: cfg.get(key) for key in META_KEYS}
     if transfer_cap is not None:
-        if not any(f in CANDIDATE_FEATURES for f in cfg["features"]):
+        if not has_chroma_transfer(cfg["features"]):
             raise SpecdenoiseError(
                 f"{model_dir}: --transfer-cap, but the model has no chroma transfer"
             )

@@ -239,6 +239,11 @@ def source_features(features) -> tuple[str, ...]:
     return tuple(dict.fromkeys(needed))
 
 
+def has_chroma_transfer(features) -> bool:
+    """Whether these features hold a chroma transfer (what ``transfer_cap`` applies to)."""
+    return any(f in CANDIDATE_FEATURES for f in features)
+
+
 def input_channels(features) -> int:
     return sum(FEATURE_SIZES[f] for f in check_features(features))
 
@@ -389,7 +394,7 @@ class NetworkInput:
         if "depth" in self.features:
             self.depth_top = float(np.maximum(self.finite["depth"], 0.0).max(initial=0.0))
         self.transfers = {}
-        if any(f in CANDIDATE_FEATURES for f in self.features):
+        if has_chroma_transfer(self.features):
             from specdenoise import chroma_transfer
             from specdenoise.chroma_transfer import ChromaTransfer, WideChromaTransfer
 
