@@ -2,7 +2,9 @@
 
 Input channels (OpenEXR names): color ``R, G, B`` (linear, HDR); aux ``albedo.R,
 albedo.G, albedo.B``, ``N.X, N.Y, N.Z`` (unit shading normals), ``Z`` (distance
-along the ray), in the color file or in a second file (``--aux``). The SRd
+along the ray), in the color file or in a second file (``--aux``). A renderer that
+names them otherwise is told with ``--channels`` (Mitsuba's ``aov`` integrator with
+``albedo:albedo,nn:sh_normal,dd:depth``: ``--channels normal=nn --channels depth=dd.T``). The SRd
 model's ONNX metadata says which aux features it needs. A model told the sample
 count (the ``spp_level`` feature) gets it from ``--spp``, else from the color file's
 header (specdenoise's renders record it), else it assumes the count it was trained at.
@@ -85,11 +87,17 @@ def oidn_memory_share(max_memory_mb: int, color: np.ndarray) -> int:
 
 
 def read_inputs(
-    color_path: str, aux_path: str | None, features: tuple[str, ...]
+    color_path: str,
+    aux_path: str | None,
+    features: tuple[str, ...],
+    channels: dict[str, tuple[str, ...]] | None = None,
 ) -> dict[str, np.ndarray]:
-    """Color from ``color_path``, each other feature from ``aux_path`` (or the color file), all one size."""
+    """Color from ``color_path``, each other feature from ``aux_path`` (or the color file), all
+    one size. ``channels``: the channel names of a feature whose file names it otherwise
+    (``--channels``); the others have :data:`specdenoise.exr.FEATURE_CHANNELS`'."""
+    names = exr.FEATURE_CHANNELS | (channels or {})
     color_channels = exr.read_exr(color_path)
-    inputs = {"color": exr.stack(color_channels, exr.COLOR, color_path)}
+    inputs = {"color": stack_feature(color_channels, "color", names["color"], color_path)}
     aux_features = [f for f in features if f != "color"]
     if aux_features:
         aux_source = aux_path or color_path
@@ -100,7 +108,7 @@ def read_inputs(
         aux_channels = color_channels if same_file else exr.read_exr(aux_path)
         for feature in aux_features:
             try:
-                inputs[feature] = exr.stack(aux_channels, exr.FEATURE_CHANNELS[feature], aux_source)
+                inputs[feature] = stack_feature(aux_channels, feature, names[feature], aux_source)
             except exr.ExrError as exc:
                 # Without aux, SRd loses to OIDN on most unseen views (docs/decisions.md,
                 # "SRd without aux features"): point to the method that needs none.
@@ -108,9 +116,28 @@ def read_inputs(
                     "" if aux_path else "; pass --aux FILE if the aux features are in another file"
                 )
                 hint += ", or use --method oidn (no aux needed)"
-                raise exr.ExrError(f"{exc}; needed for the '{feature}' feature{hint}") from None
+                raise exr.ExrError(f"{exc}{hint}") from None
         require_same_size({color_path: inputs["color"], aux_source: inputs[aux_features[0]]})
     return inputs
+
+
+def stack_feature(channels: dict, feature: str, names: tuple[str, ...], source: str) -> np.ndarray:
+    """``exr.stack`` of one feature; where its channels are missing, the error names the
+    feature and, if the file has a layer that may hold them, the ``--channels`` that reads it."""
+    try:
+        return exr.stack(channels, names, source)
+    except exr.ExrError as exc:
+        hint = f"; needed for the '{feature}' feature" if feature != "color" else ""
+        layers = exr.likely_layers(channels, feature)
+        if len(layers) == 1:
+            hint += f"; if layer {layers[0]} holds them: --channels {feature}={layers[0]}"
+        elif layers:
+            suffixes = "/".join(exr.FEATURE_SUFFIXES[feature])
+            hint += (
+                f"; name the layer that holds them, --channels {feature}=LAYER "
+                f"(layers with {suffixes}: {', '.join(layers)})"
+            )
+        raise exr.ExrError(f"{exc}{hint}") from None
 
 
 def denoise_image(
@@ -226,6 +253,16 @@ def add_parser(sub) -> None:
         nargs="+",
         metavar="EXR",
         help="aux features (albedo.R/G/B, N.X/Y/Z, Z) if they are not in --color's file",
+    )
+    p.add_argument(
+        "--channels",
+        action="append",
+        type=channels_option,
+        default=[],
+        metavar="FEATURE=NAMES",
+        help="channel names of a feature (color, albedo, normal, depth) that the files name "
+        "otherwise: comma-separated (normal=nn.X,nn.Y,nn.Z; depth=dd.T), or the layer that "
+        "holds them (normal=nn); repeat for each feature",
     )
     p.add_argument(
         "--oidn",
@@ -346,6 +383,30 @@ def positive_int(text: str) -> int:
     return value
 
 
+def channels_option(text: str) -> tuple[str, tuple[str, ...]]:
+    """``FEATURE=NAMES`` → (feature, its channel names); see :func:`exr.feature_channels`."""
+    feature, sep, spec = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected FEATURE=NAMES, got {text!r}")
+    try:
+        return feature.strip(), exr.feature_channels(feature.strip(), spec)
+    except exr.ExrError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def channel_names(given: list[tuple[str, tuple[str, ...]]]) -> dict[str, tuple[str, ...]]:
+    """``--channels``' pairs as one dict; a feature named twice is an error."""
+    names = {}
+    for feature, channels in given:
+        if feature in names and names[feature] != channels:
+            raise SpecdenoiseError(
+                f"--channels: {feature} named twice ({','.join(names[feature])} and "
+                f"{','.join(channels)})"
+            )
+        names[feature] = channels
+    return names
+
+
 def exposure_option(text: str) -> str | float:
     if text == "auto":
         return text
@@ -405,6 +466,7 @@ def run(args: argparse.Namespace) -> None:
         )
     frames = frames_of(args)
     check_paths(frames, args.model)
+    channels = channel_names(args.channels)
     features = ("color",) + (OIDN_AUX if args.oidn_aux and args.method != "srd" else ())
     model = None
     if args.method in ("srd", "final"):
@@ -430,7 +492,7 @@ def run(args: argparse.Namespace) -> None:
     set_threads(args.threads)
     exr.set_threads(args.threads)
     for i, frame in enumerate(frames):
-        denoise_frame(args, frame, model, features, last=i == len(frames) - 1)
+        denoise_frame(args, frame, model, features, channels, last=i == len(frames) - 1)
     peak = peak_resident_mb()
     if args.max_memory_mb and peak > args.max_memory_mb:
         log.warning(
@@ -441,10 +503,13 @@ def run(args: argparse.Namespace) -> None:
         )
 
 
-def denoise_frame(args: argparse.Namespace, frame: dict, model, features, last: bool) -> None:
-    """One frame of :func:`run`: read, denoise, write its outputs (``last``: no frame
-    follows that could reuse OIDN's filter)."""
-    inputs = read_inputs(frame["color"], frame["aux"], features)
+def denoise_frame(
+    args: argparse.Namespace, frame: dict, model, features, channels: dict, last: bool
+) -> None:
+    """One frame of :func:`run`: read, denoise, write its outputs (``channels``: the
+    features' channel names, see :func:`read_inputs`; ``last``: no frame follows that
+    could reuse OIDN's filter)."""
+    inputs = read_inputs(frame["color"], frame["aux"], features, channels)
     exposure = args.exposure
     if exposure == "auto":
         exposure = autoexposure(inputs["color"])

@@ -33,6 +33,12 @@ AUX = ALBEDO + NORMAL + DEPTH
 
 # Groups of channels a model or user may ask for, by feature name.
 FEATURE_CHANNELS = {"color": COLOR, "albedo": ALBEDO, "normal": NORMAL, "depth": DEPTH}
+# The last part of each feature's channel names: a layer of another name holds them as
+# ``<layer>.<suffix>`` (Mitsuba's ``aov`` integrator writes ``<aov name>.X`` …, its depth
+# ``<aov name>.T``; Blender's layers ``<layer>.R`` …).
+FEATURE_SUFFIXES = {
+    f: tuple(n.rsplit(".", 1)[-1] for n in names) for f, names in FEATURE_CHANNELS.items()
+}
 
 
 META_PREFIX = "specdenoise:"
@@ -221,6 +227,42 @@ def stack(
         have = ", ".join(shown(n) for n in sorted(channels)) or "none"
         raise ExrError(f"{source}: missing channel(s) {', '.join(missing)} (file has: {have})")
     return np.stack([channels[n] for n in names], axis=-1).astype(np.float32, copy=False)
+
+
+def feature_channels(feature: str, spec: str) -> tuple[str, ...]:
+    """The channel names a user gives for ``feature``: all of them, comma-separated
+    (``nn.X,nn.Y,nn.Z``; depth: one name, ``dd.T``), or for a feature of several channels
+    the layer that holds them with the usual suffixes (``nn`` → ``nn.X, nn.Y, nn.Z``)."""
+    if feature not in FEATURE_CHANNELS:
+        raise ExrError(f"unknown feature {feature!r}; known: {', '.join(FEATURE_CHANNELS)}")
+    names = tuple(n.strip() for n in spec.split(","))
+    count = len(FEATURE_CHANNELS[feature])
+    if len(names) == 1 and count > 1 and names[0]:
+        names = tuple(f"{names[0]}.{suffix}" for suffix in FEATURE_SUFFIXES[feature])
+    if len(names) != count or not all(names) or len(set(names)) != count:
+        raise ExrError(
+            f"{feature}={spec!r}: need {count} distinct channel name(s), comma-separated"
+            + (", or the layer that holds them" if count > 1 else "")
+        )
+    return names
+
+
+def likely_layers(channels, feature: str) -> list[str]:
+    """Layers of a file's ``channels`` that hold a channel for each of ``feature``'s
+    suffixes (X, Y, Z for normals), other than a feature's usual ones: what an error can
+    suggest for a file whose renderer named the feature otherwise. Depth (one channel, no
+    layer to tell it by) gets none."""
+    suffixes = FEATURE_SUFFIXES[feature]
+    if len(suffixes) < 2:
+        return []
+    layers = {name.rsplit(".", 1)[0] for name in channels if "." in name}
+    usual = set(FEATURE_CHANNELS.values())  # another feature's channels (albedo.R …) are not it
+    return sorted(
+        layer
+        for layer in layers
+        if all(f"{layer}.{suffix}" in channels for suffix in suffixes)
+        and tuple(f"{layer}.{suffix}" for suffix in suffixes) not in usual
+    )
 
 
 def unstack(image: np.ndarray, names: tuple[str, ...]) -> dict[str, np.ndarray]:

@@ -273,6 +273,87 @@ def run_failing(argv, capsys):
     return lines[0]
 
 
+def renamed_as_mitsuba_writes(aux):
+    """The aux channels as Mitsuba's ``aov`` integrator names them for
+    ``albedo:albedo,nn:sh_normal,dd:depth``."""
+    names = {"N.X": "nn.X", "N.Y": "nn.Y", "N.Z": "nn.Z", "Z": "dd.T"}
+    return {names.get(n, n): a for n, a in aux.items()}
+
+
+def test_channels_named_otherwise_are_read_as_the_usual_ones(tmp_path, untrained_srd):
+    _, color, aux = scene_channels()
+    write_by_hand(tmp_path / "usual.exr", {**color, **aux})
+    # Also the color in a layer, as a renderer with several passes writes it.
+    layered = {f"beauty.{n}": a for n, a in color.items()}
+    write_by_hand(tmp_path / "other.exr", {**layered, **renamed_as_mitsuba_writes(aux)})
+    argv = ["denoise", "--model", str(untrained_srd), "--method", "srd", "--threads", "1"]
+    assert (
+        main([*argv, "--color", str(tmp_path / "usual.exr"), "--out", str(tmp_path / "a.exr")]) == 0
+    )
+    assert (
+        main(
+            [*argv, "--color", str(tmp_path / "other.exr"), "--out", str(tmp_path / "b.exr")]
+            + ["--channels", "normal=nn", "--channels", "depth=dd.T"]
+            + ["--channels", "color=beauty.R,beauty.G,beauty.B"]
+        )
+        == 0
+    )
+    np.testing.assert_array_equal(
+        exr.read_rgb(tmp_path / "b.exr"), exr.read_rgb(tmp_path / "a.exr")
+    )
+
+
+def test_a_file_naming_a_feature_otherwise_gets_the_option_that_reads_it(
+    tmp_path, capsys, untrained_srd
+):
+    _, color, aux = scene_channels()
+    write_by_hand(tmp_path / "c.exr", {**color, **renamed_as_mitsuba_writes(aux)})
+    out = tmp_path / "out.exr"
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--model", str(untrained_srd)]
+    line = run_failing([*argv, "--out", str(out)], capsys)
+    assert "missing channel(s) N.X, N.Y, N.Z" in line and not out.exists()
+    assert "if layer nn holds them: --channels normal=nn" in line
+    # Depth has no layer suffixes to tell it by: the file's channel list is the hint.
+    line = run_failing([*argv, "--channels", "normal=nn", "--out", str(out)], capsys)
+    assert "missing channel(s) Z" in line and "dd.T" in line and "--channels depth" not in line
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "option, problem",
+    [
+        ("normal", "expected FEATURE=NAMES"),
+        ("normals=nn", "unknown feature 'normals'"),
+        ("normal=nn.X,nn.Y", "need 3 distinct channel name(s)"),
+        ("normal=nn.X,nn.X,nn.Z", "need 3 distinct channel name(s)"),
+        ("depth=dd.T,dd.U", "need 1 distinct channel name(s)"),
+        ("albedo=", "need 3 distinct channel name(s)"),
+    ],
+)
+def test_a_bad_channels_option_is_one_error_line(tmp_path, capsys, option, problem):
+    _, color, _ = scene_channels()
+    write_by_hand(tmp_path / "c.exr", color)
+    out = tmp_path / "out.exr"
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn"]
+    with pytest.raises(SystemExit) as exit_:  # argparse's own exit
+        main([*argv, "--channels", option, "--out", str(out)])
+    assert exit_.value.code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and problem in lines[0] and "--channels" in lines[0]
+    assert not out.exists()
+
+
+def test_a_feature_named_twice_must_name_the_same_channels(tmp_path, capsys):
+    _, color, aux = scene_channels()
+    write_by_hand(tmp_path / "c.exr", {**color, **aux})
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn", "--oidn-aux"]
+    argv += ["--channels", "normal=N"]
+    assert main([*argv, "--channels", "normal=N.X,N.Y,N.Z", "--out", str(tmp_path / "a.exr")]) == 0
+    line = run_failing([*argv, "--channels", "normal=nn", "--out", str(tmp_path / "b.exr")], capsys)
+    assert "normal named twice (N.X,N.Y,N.Z and nn.X,nn.Y,nn.Z)" in line
+    assert not (tmp_path / "b.exr").exists()
+
+
 @pytest.mark.parametrize("method", ["final", "srd"])
 def test_model_is_required_for_srd_and_final(tmp_path, capsys, method):
     _, color, _ = scene_channels()
@@ -339,6 +420,7 @@ def test_help_lists_every_option(capsys):
     for option in (
         "--color",
         "--aux",
+        "--channels",
         "--model",
         "--method",
         "--out",

@@ -112,3 +112,23 @@ def test_a_missing_channel_error_stays_one_line_whatever_the_files_names():
     message = str(info.value)
     assert len(message.splitlines()) == 1
     assert "missing channel(s) G" in message and "\\n" in message and "x\\ty" in message
+
+
+def test_a_feature_named_by_its_layer_gets_the_usual_suffixes():
+    assert exr.feature_channels("normal", "nn") == ("nn.X", "nn.Y", "nn.Z")
+    assert exr.feature_channels("color", "beauty") == ("beauty.R", "beauty.G", "beauty.B")
+    assert exr.feature_channels("albedo", "a.x, a.y, a.z") == ("a.x", "a.y", "a.z")
+    assert exr.feature_channels("depth", "dd.T") == ("dd.T",)
+    for feature, spec in [("depth", "dd.T,dd.U"), ("normal", "a,b"), ("normal", ""), ("uv", "uv")]:
+        with pytest.raises(exr.ExrError):
+            exr.feature_channels(feature, spec)
+
+
+def test_likely_layers_are_the_other_layers_with_the_features_suffixes():
+    channels = dict.fromkeys(
+        ["R", "G", "B", "albedo.R", "albedo.G", "albedo.B", "beauty.R", "beauty.G", "beauty.B"]
+        + ["nn.X", "nn.Y", "nn.Z", "half.X", "half.Y", "N.X", "N.Y", "N.Z", "dd.T"]
+    )
+    assert exr.likely_layers(channels, "color") == ["beauty"]  # not albedo: another feature's
+    assert exr.likely_layers(channels, "normal") == ["nn"]  # not half (no Z), not N (the usual)
+    assert exr.likely_layers(channels, "depth") == []

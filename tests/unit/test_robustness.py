@@ -211,6 +211,15 @@ def other_size_aux(d):
     write_exr(d / "aux.exr", aux_channels(H + 1, W))
 
 
+def mitsuba_named(aux: dict) -> dict:
+    """Normals and depth as Mitsuba's ``aov`` integrator names them for
+    ``nn:sh_normal,dd:depth`` (its depth channel is ``<name>.T``); Z kept, a stray channel."""
+    names = {"N.X": "nn.X", "N.Y": "nn.Y", "N.Z": "nn.Z"}
+    renamed = {names.get(k, k): v for k, v in aux.items()}
+    renamed["dd.T"] = renamed["Z"]
+    return renamed
+
+
 def color_and_aux(d, aux: dict | None = None):
     write_exr(d / "color.exr", color_channels())
     write_exr(d / "aux.exr", aux if aux is not None else aux_channels())
@@ -324,7 +333,19 @@ CASES = [
         ),
         oidn("layer.exr"),
         2,
-        "layer.exr: missing channel(s) R, G, B",
+        "layer.exr: missing channel(s) R, G, B (file has: beauty.B, beauty.G, beauty.R); "
+        "if layer beauty holds them: --channels color=beauty",
+    ),
+    file_case(
+        "color-layer-named",
+        "EXR",
+        "color only in a layer, named with --channels",
+        lambda d: write_exr(
+            d / "layer.exr", {f"beauty.{k}": v for k, v in color_channels().items()}
+        ),
+        oidn("layer.exr", "out.exr", "--channels", "color=beauty"),
+        0,
+        "",
     ),
     file_case(
         "color-parts-duplicate",
@@ -462,6 +483,27 @@ CASES = [
         final("color.exr", "m.onnx", "out.exr", "--aux", "aux.exr"),
         2,
         "aux.exr: missing channel(s) Z",
+    ),
+    file_case(
+        "aux-named-otherwise",
+        "aux",
+        "--aux as Mitsuba's aov integrator names it (nn.X …, dd.T)",
+        lambda d: color_and_aux(d, mitsuba_named(aux_channels())),
+        final("color.exr", "m.onnx", "out.exr", "--aux", "aux.exr"),
+        2,
+        "aux.exr: missing channel(s) N.X, N.Y, N.Z (file has: Z, albedo.B, albedo.G, albedo.R, "
+        "dd.T, nn.X, nn.Y, nn.Z); needed for the 'normal' feature; "
+        "if layer nn holds them: --channels normal=nn",
+    ),
+    file_case(
+        "aux-named-otherwise-given",
+        "aux",
+        "the same, named with --channels normal=nn --channels depth=dd.T",
+        lambda d: color_and_aux(d, mitsuba_named(aux_channels())),
+        final("color.exr", "m.onnx", "out.exr", "--aux", "aux.exr")
+        + ["--channels", "normal=nn", "--channels", "depth=dd.T"],
+        0,
+        "",
     ),
     file_case(
         "aux-size",
