@@ -15,7 +15,10 @@ intervals: compare a design's gain with that of a replicate of the same design.
 
 Views are folders with ``noisy_<spp>spp.exr``, ``aux.exr``, ``reference.exr`` and its
 halves; scenes whose name is in ``--unseen-from`` at view index ≥ N are scored as
-"<scene> (unseen)" (procedural rooms no model trained on). Validation views only:
+"<scene> (unseen)" (procedural rooms no model trained on). ``--constant-b FEATURE``
+gives model B that aux feature as a constant (depth 1, as ``specdenoise denoise
+--no-depth`` does; normals (0, 0, 1); albedo 1): with the same model as A and B, what a
+render without it costs. Validation views only:
 
     .venv/bin/python benchmarks/compare_models.py A/srd.onnx B/srd.onnx \\
         results/renders/cornell_lamp/v003 ... --unseen-from random_rooms=24
@@ -41,6 +44,11 @@ CLAIMS = (
     ("Final (dual-reference display MSE)", "final", "mse_dual"),
     ("SRd (dual-reference display chroma MSE)", "srd", "chroma_mse_dual"),
 )
+
+
+# What --constant-b puts in place of a feature: depth as --no-depth (any constant is the
+# same input), normals all facing +Z, a white albedo.
+CONSTANT_FEATURES = {"depth": (1.0,), "normal": (0.0, 0.0, 1.0), "albedo": (1.0, 1.0, 1.0)}
 
 
 def scene_key(view_dir: Path, unseen_from: dict[str, int]) -> str:
@@ -83,6 +91,11 @@ def main() -> None:
         "by TO (the first that matches; for a model trained on other aux features, "
         "render.aux_features)",
     )
+    p.add_argument(
+        "--constant-b",
+        choices=sorted(CONSTANT_FEATURES),
+        help="model B gets this aux feature as a constant (see above)",
+    )
     args = p.parse_args()
     config = yaml.safe_load(Path(args.config).read_text())
     unseen_from = {k: int(v) for k, v in (s.split("=") for s in args.unseen_from)}
@@ -101,6 +114,13 @@ def main() -> None:
                 aux = exr.read_features(aux_path, ("albedo", "normal", "depth"))
                 views_of["B"] = {**view, "inputs": {**view["inputs"], **aux}}
                 break
+        if args.constant_b:
+            shape = view["inputs"][args.constant_b].shape
+            value = np.broadcast_to(np.float32(CONSTANT_FEATURES[args.constant_b]), shape).copy()
+            views_of["B"] = {
+                **views_of["B"],
+                "inputs": {**views_of["B"]["inputs"], args.constant_b: value},
+            }
         metrics = {}
         for name, model in models.items():
             images = denoise_view(model, views_of[name], exposure, compose_domain(config), args.spp)

@@ -4,7 +4,8 @@ Input channels (OpenEXR names): color ``R, G, B`` (linear, HDR); aux ``albedo.R,
 albedo.G, albedo.B``, ``N.X, N.Y, N.Z`` (unit shading normals), ``Z`` (distance
 along the ray), in the color file or in a second file (``--aux``). A renderer that
 names them otherwise is told with ``--channels`` (Mitsuba's ``aov`` integrator with
-``albedo:albedo,nn:sh_normal,dd:depth``: ``--channels normal=nn --channels depth=dd.T``). The SRd
+``albedo:albedo,nn:sh_normal,dd:depth``: ``--channels normal=nn --channels depth=dd.T``);
+one without depth, with ``--no-depth`` (SRd sees a constant depth, which costs little). The SRd
 model's ONNX metadata says which aux features it needs. A model told the sample
 count (the ``spp_level`` feature) gets it from ``--spp``, else from the color file's
 header (specdenoise's renders record it), else it assumes the count it was trained at.
@@ -91,13 +92,19 @@ def read_inputs(
     aux_path: str | None,
     features: tuple[str, ...],
     channels: dict[str, tuple[str, ...]] | None = None,
+    constant_depth: bool = False,
 ) -> dict[str, np.ndarray]:
     """Color from ``color_path``, each other feature from ``aux_path`` (or the color file), all
     one size. ``channels``: the channel names of a feature whose file names it otherwise
-    (``--channels``); the others have :data:`specdenoise.exr.FEATURE_CHANNELS`'."""
+    (``--channels``); the others have :data:`specdenoise.exr.FEATURE_CHANNELS`'.
+    ``constant_depth``: a depth feature is not read but made constant (``--no-depth``)."""
     names = exr.FEATURE_CHANNELS | (channels or {})
     color_channels = exr.read_exr(color_path)
     inputs = {"color": stack_feature(color_channels, "color", names["color"], color_path)}
+    if constant_depth and "depth" in features:
+        # Any constant: the network sees depth relative to the image's largest.
+        inputs["depth"] = np.ones(inputs["color"].shape[:2] + (1,), np.float32)
+        features = tuple(f for f in features if f != "depth")
     aux_features = [f for f in features if f != "color"]
     if aux_features:
         aux_source = aux_path or color_path
@@ -115,6 +122,8 @@ def read_inputs(
                 hint = (
                     "" if aux_path else "; pass --aux FILE if the aux features are in another file"
                 )
+                if feature == "depth":
+                    hint += "; --no-depth runs SRd without it (a constant depth)"
                 hint += ", or use --method oidn (no aux needed)"
                 raise exr.ExrError(f"{exc}{hint}") from None
         require_same_size({color_path: inputs["color"], aux_source: inputs[aux_features[0]]})
@@ -330,6 +339,12 @@ def add_parser(sub) -> None:
         help="give OIDN albedo and normal too (default: noisy color only)",
     )
     p.add_argument(
+        "--no-depth",
+        action="store_true",
+        help="the renders have no depth: SRd gets a constant depth instead (on validation "
+        "data Final within 0.03 dB of the real depth's; albedo and normals are still needed)",
+    )
+    p.add_argument(
         "--threads",
         type=nonnegative_int,
         default=0,
@@ -467,6 +482,8 @@ def run(args: argparse.Namespace) -> None:
     frames = frames_of(args)
     check_paths(frames, args.model)
     channels = channel_names(args.channels)
+    if args.no_depth and "depth" in channels:
+        raise SpecdenoiseError("--no-depth and --channels depth=…: give one of them")
     features = ("color",) + (OIDN_AUX if args.oidn_aux and args.method != "srd" else ())
     model = None
     if args.method in ("srd", "final"):
@@ -481,6 +498,11 @@ def run(args: argparse.Namespace) -> None:
         model = load_srd(args.model, threads=args.threads)
         needed = tuple(f for f in source_features(model.features) if f != "oidn")
         features = tuple(dict.fromkeys(features + needed))
+        if args.no_depth and "depth" in needed:
+            log.warning(
+                '--no-depth: %s gets a constant depth (docs/decisions.md, "SRd without depth")',
+                args.model,
+            )
         trained_quality = (model.guide or {}).get("quality")
         if trained_quality and trained_quality != args.quality and not args.oidn:
             log.warning(
@@ -509,7 +531,7 @@ def denoise_frame(
     """One frame of :func:`run`: read, denoise, write its outputs (``channels``: the
     features' channel names, see :func:`read_inputs`; ``last``: no frame follows that
     could reuse OIDN's filter)."""
-    inputs = read_inputs(frame["color"], frame["aux"], features, channels)
+    inputs = read_inputs(frame["color"], frame["aux"], features, channels, args.no_depth)
     exposure = args.exposure
     if exposure == "auto":
         exposure = autoexposure(inputs["color"])

@@ -262,7 +262,43 @@ def test_feature_the_model_needs_is_missing(tmp_path, capsys, untrained_srd):
     write_by_hand(tmp_path / "a.exr", aux)
     line = run_failing([*argv, "--aux", str(tmp_path / "a.exr"), "--out", str(out)], capsys)
     assert "a.exr: missing channel(s) Z" in line and "'depth' feature" in line
+    assert "--no-depth runs SRd without it" in line
     assert "pass --aux" not in line and not out.exists()
+
+
+def test_no_depth_gives_srd_a_constant_depth(tmp_path, untrained_srd, caplog):
+    _, color, aux = scene_channels()
+    without = {k: v for k, v in aux.items() if k != "Z"}
+    write_by_hand(tmp_path / "flat.exr", {**color, **without, "Z": np.full((H, W), 7.5)})
+    write_by_hand(tmp_path / "none.exr", {**color, **without})
+    argv = ["denoise", "--model", str(untrained_srd), "--method", "srd", "--threads", "1"]
+    assert (
+        main([*argv, "--color", str(tmp_path / "flat.exr"), "--out", str(tmp_path / "a.exr")]) == 0
+    )
+    with caplog.at_level(logging.WARNING):
+        none = ["--color", str(tmp_path / "none.exr"), "--out", str(tmp_path / "b.exr")]
+        assert main([*argv, *none, "--no-depth"]) == 0
+    assert "--no-depth" in caplog.text and "constant depth" in caplog.text
+    # Any constant depth is the same input: the network sees depth over the image's largest.
+    np.testing.assert_array_equal(
+        exr.read_rgb(tmp_path / "b.exr"), exr.read_rgb(tmp_path / "a.exr")
+    )
+    # A depth that varies is another input: the equality above is not the model ignoring it.
+    ramp = np.broadcast_to(np.linspace(1.0, 9.0, W, dtype=np.float32), (H, W))
+    write_by_hand(tmp_path / "ramp.exr", {**color, **without, "Z": ramp})
+    assert (
+        main([*argv, "--color", str(tmp_path / "ramp.exr"), "--out", str(tmp_path / "c.exr")]) == 0
+    )
+    assert not np.array_equal(exr.read_rgb(tmp_path / "c.exr"), exr.read_rgb(tmp_path / "a.exr"))
+
+
+def test_no_depth_and_a_depth_channel_are_one_or_the_other(tmp_path, capsys, untrained_srd):
+    _, color, aux = scene_channels()
+    write_by_hand(tmp_path / "c.exr", {**color, **aux})
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--model", str(untrained_srd)]
+    argv += ["--no-depth", "--channels", "depth=Z", "--out", str(tmp_path / "o.exr")]
+    line = run_failing(argv, capsys)
+    assert "--no-depth and --channels depth" in line and not (tmp_path / "o.exr").exists()
 
 
 def run_failing(argv, capsys):
@@ -421,6 +457,7 @@ def test_help_lists_every_option(capsys):
         "--color",
         "--aux",
         "--channels",
+        "--no-depth",
         "--model",
         "--method",
         "--out",

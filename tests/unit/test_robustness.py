@@ -485,6 +485,15 @@ CASES = [
         "aux.exr: missing channel(s) Z",
     ),
     file_case(
+        "aux-no-depth-given",
+        "aux",
+        "--aux without Z, with --no-depth",
+        lambda d: color_and_aux(d, {k: v for k, v in aux_channels().items() if k != "Z"}),
+        final("color.exr", "m.onnx", "out.exr", "--aux", "aux.exr", "--no-depth"),
+        0,
+        "gets a constant depth",
+    ),
+    file_case(
         "aux-named-otherwise",
         "aux",
         "--aux as Mitsuba's aov integrator names it (nn.X …, dd.T)",
