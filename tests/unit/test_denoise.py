@@ -355,6 +355,20 @@ def test_a_file_naming_a_feature_otherwise_gets_the_option_that_reads_it(
     assert not out.exists()
 
 
+def test_a_missing_feature_with_several_candidate_layers_lists_them(
+    tmp_path, capsys, untrained_srd
+):
+    _, color, aux = scene_channels()
+    renamed = renamed_as_mitsuba_writes(aux)
+    positions = {f"P.{axis}": np.zeros((H, W)) for axis in "XYZ"}
+    write_by_hand(tmp_path / "c.exr", {**color, **renamed, **positions})
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--model", str(untrained_srd)]
+    line = run_failing([*argv, "--out", str(tmp_path / "o.exr")], capsys)
+    assert (
+        "name the layer that holds them, --channels normal=LAYER (layers with X/Y/Z: P, nn)" in line
+    )
+
+
 @pytest.mark.parametrize(
     "option, problem",
     [
