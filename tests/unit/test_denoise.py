@@ -650,3 +650,41 @@ def test_a_model_told_the_sample_count_reads_it_from_the_header_or_spp(
     caplog.clear()
     assert np.array_equal(srd("odd.exr"), srd("foreign.exr"))
     assert "odd.exr: its header's spp 'many' is not a sample count" in caplog.text
+
+
+def test_a_mitsuba_aov_render_is_read_with_the_channels_the_docs_give(tmp_path, untrained_srd):
+    """Mitsuba 3's own EXR of its ``aov`` integrator (README: "Denoise your own renders")."""
+    from specdenoise.variant import mitsuba
+
+    mi = mitsuba("llvm_ad_rgb")
+    scene = mi.load_dict(
+        {
+            "type": "scene",
+            "integrator": {
+                "type": "aov",
+                "aovs": "albedo:albedo,nn:sh_normal,dd:depth",
+                "inner": {"type": "path"},
+            },
+            "sensor": {
+                "type": "perspective",
+                "film": {"type": "hdrfilm", "width": 32, "height": 24, "rfilter": {"type": "box"}},
+            },
+            "emitter": {"type": "constant"},
+            "ball": {"type": "sphere", "to_world": mi.ScalarTransform4f().translate([0, 0, 6])},
+        }
+    )
+    mi.render(scene, spp=4)
+    scene.sensors()[0].film().bitmap().write(str(tmp_path / "mitsuba.exr"))
+    argv = ["denoise", "--color", str(tmp_path / "mitsuba.exr"), "--model", str(untrained_srd)]
+    argv += ["--threads", "1", "--out", str(tmp_path / "out.exr")]
+    assert main([*argv, "--channels", "normal=nn", "--channels", "depth=dd.T"]) == 0
+    channels = exr.read_exr(tmp_path / "mitsuba.exr")
+    assert np.isfinite(exr.read_rgb(tmp_path / "out.exr")).all()
+    # What the options named is what Mitsuba wrote (a box filter: each pixel its own
+    # samples): unit normals where the ball is hit, its distance (radius 1, at 6) between 5
+    # and 6; the outline's pixels average the ball's samples with the background's 0.
+    normal = np.dstack([channels[f"nn.{a}"] for a in "XYZ"])
+    hit = channels["dd.T"] > 0
+    assert 20 < hit.sum() < hit.size / 2
+    assert np.median(np.linalg.norm(normal[hit], axis=-1)) > 0.99
+    assert 4.9 < np.median(channels["dd.T"][hit]) < 6.0
