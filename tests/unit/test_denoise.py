@@ -653,10 +653,37 @@ def test_a_model_told_the_sample_count_reads_it_from_the_header_or_spp(
 
 
 def test_a_mitsuba_aov_render_is_read_with_the_channels_the_docs_give(tmp_path, untrained_srd):
-    """Mitsuba 3's own EXR of its ``aov`` integrator (README: "Denoise your own renders")."""
+    """Mitsuba 3's own EXR of its ``aov`` integrator (README: "Denoise your own renders"),
+    rendered spectrally as this project's renders are."""
+    import mitsuba as mi
+
     from specdenoise.variant import mitsuba
 
-    mi = mitsuba("llvm_ad_rgb")
+    previous = mi.variant()  # other modules' tests set theirs once, at import
+    try:
+        render_mitsuba_aov(mitsuba("llvm_ad_spectral"), tmp_path / "mitsuba.exr")
+    finally:
+        if previous:
+            mi.set_variant(previous)
+
+    argv = ["denoise", "--color", str(tmp_path / "mitsuba.exr"), "--model", str(untrained_srd)]
+    argv += ["--threads", "1", "--out", str(tmp_path / "out.exr")]
+    assert main([*argv, "--channels", "normal=nn", "--channels", "depth=dd.T"]) == 0
+    channels = exr.read_exr(tmp_path / "mitsuba.exr")
+    assert np.isfinite(exr.read_rgb(tmp_path / "out.exr")).all()
+    # What the options named is what Mitsuba wrote (a box filter: each pixel its own
+    # samples): unit normals where the ball is hit, its distance (radius 1, at 6) between 5
+    # and 6; the outline's pixels average the ball's samples with the background's 0.
+    normal = np.dstack([channels[f"nn.{a}"] for a in "XYZ"])
+    hit = channels["dd.T"] > 0
+    assert 20 < hit.sum() < hit.size / 2
+    assert np.median(np.linalg.norm(normal[hit], axis=-1)) > 0.99
+    assert 4.9 < np.median(channels["dd.T"][hit]) < 6.0
+
+
+def render_mitsuba_aov(mi, path):
+    """A ball under a constant sky, through Mitsuba's ``aov`` integrator (albedo, shading
+    normals, depth beside the path tracer's color), written by Mitsuba's own Bitmap."""
     scene = mi.load_dict(
         {
             "type": "scene",
@@ -674,17 +701,4 @@ def test_a_mitsuba_aov_render_is_read_with_the_channels_the_docs_give(tmp_path, 
         }
     )
     mi.render(scene, spp=4)
-    scene.sensors()[0].film().bitmap().write(str(tmp_path / "mitsuba.exr"))
-    argv = ["denoise", "--color", str(tmp_path / "mitsuba.exr"), "--model", str(untrained_srd)]
-    argv += ["--threads", "1", "--out", str(tmp_path / "out.exr")]
-    assert main([*argv, "--channels", "normal=nn", "--channels", "depth=dd.T"]) == 0
-    channels = exr.read_exr(tmp_path / "mitsuba.exr")
-    assert np.isfinite(exr.read_rgb(tmp_path / "out.exr")).all()
-    # What the options named is what Mitsuba wrote (a box filter: each pixel its own
-    # samples): unit normals where the ball is hit, its distance (radius 1, at 6) between 5
-    # and 6; the outline's pixels average the ball's samples with the background's 0.
-    normal = np.dstack([channels[f"nn.{a}"] for a in "XYZ"])
-    hit = channels["dd.T"] > 0
-    assert 20 < hit.sum() < hit.size / 2
-    assert np.median(np.linalg.norm(normal[hit], axis=-1)) > 0.99
-    assert 4.9 < np.median(channels["dd.T"][hit]) < 6.0
+    scene.sensors()[0].film().bitmap().write(str(path))
