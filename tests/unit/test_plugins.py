@@ -18,7 +18,16 @@ from specdenoise.plugins.hero_path import collapse_to_hero
 from specdenoise.plugins.thin_film import airy_reflectance
 
 plugins.register()
+VARIANT = mi.variant()
 WAVELENGTHS = (450.0, 520.0, 600.0, 680.0)
+
+
+@pytest.fixture(autouse=True)
+def registered_variant():
+    """The variant the plugins were registered in at import: a test of another module run
+    since then may have switched Mitsuba's global variant."""
+    if mi.variant() != VARIANT:
+        mi.set_variant(VARIANT)
 
 
 def interaction(cos_theta: float, wavelengths=WAVELENGTHS, v: float = 0.5):
