@@ -291,6 +291,34 @@ def test_any_bands_of_rows_give_the_whole_frames_bits():
         assert np.array_equal(np.concatenate(bands), whole), cuts
 
 
+@pytest.mark.parametrize("albedo_mode", ALBEDO_MODES)
+@pytest.mark.parametrize("isa", [2, 1, 0])
+def test_a_pixels_bits_do_not_depend_on_its_column(monkeypatch, albedo_mode, isa):
+    """The kernel finishes a row's pixels LANES at a time and the row's last few one by
+    one: appending black columns moves the last pixels of each row from the one-by-one
+    path into a vector and changes none of their bits (a black column of zero albedo
+    adds w·0 to every sum, like the zero padding beyond the image; the log offset, the
+    one whole-frame quantity, is held at the narrow frame's)."""
+    from specdenoise import chroma_transfer as module
+
+    monkeypatch.setattr(module, "KERNEL_ISA", isa)
+    _, noisy, oidn, albedo, normal = flat_scene(21, 37, seed=6)
+    noisy[::5, ::3] *= -0.5
+    noisy[4:6, 30:33] = 0.0  # black windows keep OIDN's color, in vectors and alone
+    albedo[::3, ::4] *= 0.5
+    albedo[8:11, 33:] = 0.0  # no albedo to demodulate by, near the right edge
+    narrow = chroma_transfer(noisy, oidn, albedo, normal, albedo_mode=albedo_mode)
+    offset = module.log_offset(np.maximum(oidn, 0.0))
+    monkeypatch.setattr(module, "log_offset", lambda guide: offset)
+    black = ((0, 0), (0, 40), (0, 0))
+    wide = chroma_transfer(
+        np.pad(noisy, black), np.pad(oidn, black, constant_values=0.3),
+        np.pad(albedo, black), np.pad(normal, black, constant_values=0.5),
+        albedo_mode=albedo_mode,
+    )  # fmt: skip
+    assert np.array_equal(wide[:, :37], narrow)
+
+
 def test_the_cap_scales_only_the_pixels_above_it_and_keeps_their_hue():
     rng = np.random.default_rng(4)
     noisy = rng.exponential(1.0, (20, 30, 3)).astype(np.float32)
