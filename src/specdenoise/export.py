@@ -15,6 +15,17 @@ output is asked for: measured). Inference takes the expert inside the glass mask
 
 ``--precision int8`` quantizes each network (:mod:`specdenoise.quantize`) and records
 ``specdenoise:precision``; the float graph is still checked against torch first.
+
+A gate of one candidate and one logit (the default design) also gets a **native gate**:
+each network's head (its last, C → 1 convolution, the sigmoid and the blend) sits under
+an ``If`` on the boolean input ``native_gate``, which defaults to false (an initializer of
+the same name), so the file computes the blended image for any onnxruntime user. With
+``native_gate`` true a network stops before the head and returns its last features;
+:mod:`specdenoise.infer` then computes the logits in C (:mod:`specdenoise._gate`, from
+the head's weights recorded under ``specdenoise:native_gate``) and the blend in numpy.
+onnxruntime computes a C → 1 convolution as 16 output channels: SRd takes ≈ 0.94× as long
+(docs/decisions.md, "The gate's logits run natively"). Export refuses a file whose two
+paths differ by more than ``PARITY_TOLERANCE``.
 """
 
 from __future__ import annotations
@@ -24,6 +35,7 @@ import io
 import json
 import logging
 import math
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -36,8 +48,9 @@ import torch
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import has_chroma_transfer
 from specdenoise.files import atomic_path
-from specdenoise.infer import OUTPUT, USE_EXPERT
-from specdenoise.quantize import PRECISIONS, calibration_inputs, quantized_network
+from specdenoise.infer import NATIVE_GATE, OUTPUT, USE_EXPERT, load_srd
+from specdenoise.model import candidate_offsets
+from specdenoise.quantize import LOGITS_WEIGHT, PRECISIONS, calibration_inputs, quantized_network
 from specdenoise.train import load_trained
 
 log = logging.getLogger(__name__)
@@ -183,6 +196,12 @@ def export(
         check_int8(float_bytes, onnx_bytes, calibration, out_path)
     else:
         onnx_bytes = float_bytes
+    native = native_parity(onnx_bytes, x, len(networks))
+    if native > PARITY_TOLERANCE:
+        raise SpecdenoiseError(
+            f"{out_path}: the native gate differs from the graph's head by {native:.3g} "
+            f"(> {PARITY_TOLERANCE})"
+        )
     with atomic_path(out_path) as tmp:
         tmp.write_bytes(onnx_bytes)
     log.info(
@@ -192,12 +211,119 @@ def export(
     return diff
 
 
+def native_gate(graph: onnx.GraphProto) -> dict:
+    """Put ``graph``'s gate head under ``If(native_gate)`` (in place): the else branch is
+    the head as exported (the logits convolution and every node after it that the output
+    needs and the features do not), the then branch returns the convolution's input, the
+    network's last features (N×C×H×W of the input's padded size). Returns the head's
+    record: its weight (C×3×3, nested lists) and bias."""
+    found = [n for n in graph.node if n.op_type == "Conv" and n.input[1].endswith(LOGITS_WEIGHT)]
+    if len(found) != 1:
+        raise SpecdenoiseError(f"native gate: {len(found)} logits convolutions in {graph.name!r}")
+    conv = found[0]
+    initializers = {i.name: onnx.numpy_helper.to_array(i) for i in graph.initializer}
+    weight, bias = initializers[conv.input[1]], initializers[conv.input[2]]
+    attributes = {a.name: onnx.helper.get_attribute_value(a) for a in conv.attribute}
+    expected = {"kernel_shape": [3, 3], "pads": [1, 1, 1, 1], "group": 1}
+    if (
+        weight.shape[0] != 1
+        or any(attributes.get(k, v) != v for k, v in expected.items())
+        or any(set(attributes.get(k, [1])) != {1} for k in ("strides", "dilations"))
+    ):
+        raise SpecdenoiseError(f"native gate: {conv.name!r} is not a 3×3 convolution to 1 logit")
+    producers = {out: node for node in graph.node for out in node.output}
+
+    def ancestors(names) -> set[int]:
+        seen, stack = set(), list(names)
+        while stack:
+            node = producers.get(stack.pop())
+            if node is not None and id(node) not in seen:
+                seen.add(id(node))
+                stack.extend(node.input)
+        return seen
+
+    features = conv.input[0]
+    head_ids = ancestors(o.name for o in graph.output) - ancestors([features])
+    head = [n for n in graph.node if id(n) in head_ids]
+    rest = [n for n in graph.node if id(n) not in head_ids]
+    output = graph.output[0]
+    # Branch outputs may not shadow the If's own output: each branch ends in a name of its own.
+    blended = f"{output.name}_blended"
+    for node in head:
+        node.output[:] = [blended if o == output.name else o for o in node.output]
+    untyped = onnx.helper.make_tensor_value_info
+    head_branch = onnx.helper.make_graph(
+        head, f"{graph.name}_head", [], [untyped(blended, onnx.TensorProto.FLOAT, None)]
+    )
+    features_out = f"{output.name}_features"
+    features_branch = onnx.helper.make_graph(
+        [onnx.helper.make_node("Identity", [features], [features_out])],
+        f"{graph.name}_features",
+        [],
+        [untyped(features_out, onnx.TensorProto.FLOAT, None)],
+    )
+    pick = onnx.helper.make_node(
+        "If", [NATIVE_GATE], [output.name], then_branch=features_branch, else_branch=head_branch
+    )
+    del graph.node[:]
+    graph.node.extend([*rest, pick])
+    return {"weight": weight[0].tolist(), "bias": float(bias[0])}
+
+
+def with_native_gate(proto: onnx.ModelProto, architecture: dict) -> dict | None:
+    """``proto`` with each network's head under ``If(native_gate)`` (:func:`native_gate`)
+    and the graph input ``native_gate`` defaulting to false; the ``specdenoise:native_gate``
+    record, or None (and ``proto`` unchanged) for heads other than a one-logit gate."""
+    offsets = candidate_offsets(architecture)
+    one_logit = architecture.get("gate_channels", 1) == 1 and len(offsets) == 1
+    # At 1/f resolution the last convolution has f² logits a pixel (pixel-shuffled).
+    if (
+        architecture.get("head") != "gate"
+        or not one_logit
+        or architecture.get("space_to_depth", 1) != 1
+    ):
+        return None
+    record = {"guide_offset": architecture["guide_offset"], "candidate_offset": offsets[0]}
+    top = proto.graph
+    if top.node[-1].op_type == "If" and len(top.node) == 1:  # the model's and the expert's
+        for attribute in top.node[0].attribute:
+            key = "expert" if attribute.name == "then_branch" else "model"
+            record[key] = native_gate(attribute.g)
+    else:
+        record["model"] = native_gate(top)
+    top.input.append(onnx.helper.make_tensor_value_info(NATIVE_GATE, onnx.TensorProto.BOOL, []))
+    # An initializer of an input's name is its default: onnxruntime users need not feed it.
+    top.initializer.append(onnx.numpy_helper.from_array(np.array(False), NATIVE_GATE))
+    return record
+
+
+def native_parity(onnx_bytes: bytes, x: np.ndarray, networks: int) -> float:
+    """Max abs difference, on ``x`` (1×C×H×W), between the file's blended output and the
+    native gate's (:meth:`specdenoise.infer.SRd.run_network`), over its networks."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "srd.onnx"
+        path.write_bytes(onnx_bytes)
+        srd = load_srd(path, threads=1)
+    record, image, diff = srd.native_gate, x[0].transpose(1, 2, 0), 0.0
+    if record is None:
+        return 0.0
+    for use_expert in map(bool, range(networks)):
+        srd.native_gate = record
+        native = srd.run_network(image, use_expert)
+        srd.native_gate = None
+        diff = max(diff, float(np.abs(native - srd.run_network(image, use_expert)).max()))
+    return diff
+
+
 def combined(networks: list[bytes], meta: dict) -> bytes:
     """The model file: one network, or the model's and the expert's under ``If``, with
-    the records inference reads."""
+    the records inference reads (and the native gate's, :func:`with_native_gate`)."""
     proto = onnx.load_from_string(networks[0])
     if len(networks) > 1:
         proto = with_expert(proto, onnx.load_from_string(networks[1]))
+    native = with_native_gate(proto, meta["architecture"])
+    if native is not None:
+        meta = meta | {"native_gate": native}
     for key, value in meta.items():
         entry = proto.metadata_props.add()
         entry.key, entry.value = f"specdenoise:{key}", json.dumps(value)

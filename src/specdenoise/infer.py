@@ -23,6 +23,12 @@ output replaces the model's own inside :func:`specdenoise.features.glass_mask`; 
 only on the tiles that hold mask pixels, so its cost scales with the glass on screen.
 ``model.expert`` is its metadata (None without one).
 
+A one-logit gate's file also carries a **native gate** (``specdenoise export``): the
+graph's input ``native_gate`` (false by default) stops each network before its head, and
+:class:`NativeGate` computes the logits in C and the blend in numpy, ≈ 0.93–0.96× of SRd's
+time for the same output to float rounding (onnxruntime computes a convolution to one
+channel as sixteen).
+
 Files in, files out: ``specdenoise denoise --method srd`` (:mod:`specdenoise.denoise`).
 """
 
@@ -39,6 +45,7 @@ import numpy as np
 import onnxruntime as ort
 from onnxruntime.capi import onnxruntime_pybind11_state as ort_state
 
+from specdenoise import _gate
 from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE, DOWNSAMPLING
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import (
@@ -188,6 +195,9 @@ SRD_BYTES_PER_PIXEL = 100
 SRD_FIXED_MB = 224
 # The graph's output, and the boolean input that picks the glass expert where it has one.
 OUTPUT, USE_EXPERT = "output", "use_expert"
+# The graph's boolean input, false by default, that stops each network before its gate
+# head (specdenoise.export, "native gate"): SRd then computes the logits in C.
+NATIVE_GATE = "native_gate"
 # What an expert's metadata may name as the pixels it replaces, and the features that
 # mask needs (specdenoise.features.glass_mask).
 EXPERT_MASKS = {"glass": ("color", "albedo", "normal")}
@@ -277,6 +287,74 @@ def check_contract(session: ort.InferenceSession, meta: dict, source: str) -> No
         fail(f"guide {guide!r}; expected null or an OIDN guide with a quality in {QUALITIES}")
 
 
+class NativeGate:
+    """The gate head of a one-candidate gate, outside onnxruntime: the logits of the
+    network's last features (a 3×3 convolution, :func:`specdenoise._gate.logits`), their
+    sigmoid, and the blend ``guide + σ(logit)·(candidate − guide)`` of the two estimates
+    read from the network's input, as the graph's own head computes them (to float
+    rounding: export checks)."""
+
+    def __init__(self, guide_offset: int, candidate_offset: int, heads: dict):
+        self.guide, self.candidate = guide_offset, candidate_offset
+        self.heads = heads  # use_expert → (weight C×3×3 float32, bias)
+
+    def blend(self, x: np.ndarray, features: np.ndarray, use_expert: bool) -> np.ndarray:
+        """The transformed h×w×3 output for the input ``x`` (h×w×C) from the network's
+        1×C×H×W ``features`` (H, W ≥ h, w: the network's padded size)."""
+        weight, bias = self.heads[bool(use_expert)]
+        h, w = x.shape[:2]
+        if (
+            features.ndim != 4
+            or features.shape[1] != len(weight)
+            or not (features.shape[2] >= h and features.shape[3] >= w)
+        ):
+            raise SpecdenoiseError(
+                f"the network returned features of shape {features.shape}, expected "
+                f"1×{len(weight)}×H×W with H ≥ {h}, W ≥ {w}"
+            )
+        features = np.ascontiguousarray(features[0], np.float32)
+        logits = np.empty((h, w), np.float32)
+        _gate.logits(features, weight, bias, logits, *features.shape, h, w)
+        # σ without overflow: e^−|l| ≤ 1.
+        e = np.exp(-np.abs(logits))
+        gate = np.where(logits >= 0, 1.0 / (1.0 + e), e / (1.0 + e))[..., None]
+        guide = x[..., self.guide : self.guide + 3]
+        return guide + gate * (x[..., self.candidate : self.candidate + 3] - guide)
+
+
+def native_gate_record(record, session, channels: int, expert: bool, source: str):
+    """The :class:`NativeGate` of a ``specdenoise:native_gate`` record (None without one,
+    or where the graph lacks the ``native_gate`` input); a broken record is an error
+    naming the file."""
+    if record is None:
+        return None
+    if NATIVE_GATE not in {i.name for i in session.get_overridable_initializers()}:
+        return None
+
+    def fail(problem: str):
+        raise SpecdenoiseError(f"{source}: broken native gate record: {problem}")
+
+    if not isinstance(record, dict):
+        fail(f"{record!r} is not a mapping")
+    offsets = [record.get(k) for k in ("guide_offset", "candidate_offset")]
+    if any(type(o) is not int or not 0 <= o <= channels - 3 for o in offsets):
+        fail(f"offsets {offsets}; expected channels 0 … {channels - 3} of the input")
+    heads = {}
+    for use_expert, key in [(False, "model")] + ([(True, "expert")] if expert else []):
+        head = record.get(key)
+        try:
+            weight = np.asarray(head["weight"], np.float32)
+            bias = float(head["bias"])
+        except (TypeError, KeyError, ValueError):
+            fail(f"{key!r}: expected a weight (C×3×3) and a bias")
+        if weight.ndim != 3 or weight.shape[1:] != (3, 3) or not np.isfinite(weight).all():
+            fail(f"{key!r} weight of shape {weight.shape}; expected finite C×3×3")
+        if not math.isfinite(bias):
+            fail(f"{key!r} bias {bias}; expected a finite number")
+        heads[use_expert] = (np.ascontiguousarray(weight), bias)
+    return NativeGate(*offsets, heads)
+
+
 class SRd:
     """A loaded SRd ONNX model (see the module docstring)."""
 
@@ -308,6 +386,14 @@ class SRd:
         self.transform, self.architecture = parsed["transform"], parsed["architecture"]
         self.input_name = session.get_inputs()[0].name
         self.expert_tiles = 0  # tiles of the last frame that ran the glass expert
+        # The gate head's record (None: the graph computes its head, as older files do).
+        self.native_gate = native_gate_record(
+            json.loads(meta.get(f"specdenoise:{NATIVE_GATE}", "null")),
+            session,
+            channels=input_channels(self.features),
+            expert=self.expert is not None,
+            source=source,
+        )
 
     def memory_mb(self, height: int, width: int) -> float:
         """What :meth:`denoise` adds to the process's resident memory for a frame of this
@@ -322,6 +408,9 @@ class SRd:
         feed = {self.input_name: batch}
         if self.expert is not None:
             feed[USE_EXPERT] = np.array(use_expert)
+        if self.native_gate is not None:
+            feed[NATIVE_GATE] = np.array(True)
+            return self.native_gate.blend(x, self.session.run(None, feed)[0], use_expert)
         out = self.session.run(None, feed)[0]
         if out.ndim != 4 or out.shape[1] != 3:
             raise SpecdenoiseError(
