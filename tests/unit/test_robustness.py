@@ -698,6 +698,15 @@ CASES = [
         "bad.onnx: not a usable SRd model: transform transfer_cap=-1",
     ),
     model_case(
+        "model-broken-native-gate",
+        "a native gate record whose logits weight is not C×3×3",
+        set_meta(
+            "native_gate",
+            '{"guide_offset": 3, "candidate_offset": 6, "model": {"weight": [[1.0]], "bias": 0}}',
+        ),
+        "bad.onnx: broken native gate record: 'model' weight of shape",
+    ),
+    model_case(
         "model-bad-guide",
         "a guide that is not OIDN's",
         set_meta("guide", '{"method": "optix"}'),
