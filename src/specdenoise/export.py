@@ -222,6 +222,8 @@ def native_gate(graph: onnx.GraphProto) -> dict:
         raise SpecdenoiseError(f"native gate: {len(found)} logits convolutions in {graph.name!r}")
     conv = found[0]
     initializers = {i.name: onnx.numpy_helper.to_array(i) for i in graph.initializer}
+    if not all(name in initializers for name in conv.input[1:3]):
+        raise SpecdenoiseError(f"native gate: {conv.name!r} has no float weight and bias")
     weight, bias = initializers[conv.input[1]], initializers[conv.input[2]]
     attributes = {a.name: onnx.helper.get_attribute_value(a) for a in conv.attribute}
     expected = {"kernel_shape": [3, 3], "pads": [1, 1, 1, 1], "group": 1}
