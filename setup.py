@@ -12,12 +12,13 @@ setup(
         Extension(
             "specdenoise._transfer",
             ["src/specdenoise/_transfer.c"],
-            depends=["src/specdenoise/_transfer_kernel.h"],
+            depends=["src/specdenoise/_transfer_kernel.h", "src/specdenoise/_buffers.h"],
             extra_compile_args=["-O3", "-ffp-contract=fast"],
         ),
         Extension(
             "specdenoise._gate",
             ["src/specdenoise/_gate.c"],
+            depends=["src/specdenoise/_buffers.h"],
             extra_compile_args=["-O3", "-ffp-contract=fast"],
         ),
     ]

@@ -12,6 +12,7 @@
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include "_buffers.h"
 
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
 #define CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
@@ -44,15 +45,6 @@ CLONES static void logits_rows(const float *features, int channels, int rows, in
             }
         for (int x = 0; x < out_cols; x++) acc[x] += bias;
     }
-}
-
-static int has_floats(const Py_buffer *buffer, Py_ssize_t floats, const char *name) {
-    if (buffer->len < floats * (Py_ssize_t)sizeof(float)) {
-        PyErr_Format(PyExc_ValueError, "%s: %zd bytes, need %zd", name, buffer->len,
-                     floats * (Py_ssize_t)sizeof(float));
-        return 0;
-    }
-    return 1;
 }
 
 PyDoc_STRVAR(logits_doc,

@@ -22,6 +22,8 @@
 #include <string.h>
 #include <sys/mman.h>
 
+#include "_buffers.h"
+
 #define GUIDES 9
 #define PLAIN_VALUES 5        /* r, g, b, Y, |Y| */
 #define DEMODULATED_VALUES 8  /* and the demodulation albedo's r, g, b */
@@ -129,15 +131,6 @@ static float *zeroed_scratch(size_t floats) {
 #endif
     memset(p, 0, bytes);
     return p;
-}
-
-static int has_floats(const Py_buffer *buffer, Py_ssize_t floats, const char *name) {
-    if (buffer->len < floats * (Py_ssize_t)sizeof(float)) {
-        PyErr_Format(PyExc_ValueError, "%s: %zd bytes, need %zd", name, buffer->len,
-                     floats * (Py_ssize_t)sizeof(float));
-        return 0;
-    }
-    return 1;
 }
 
 PyDoc_STRVAR(rows_doc,
