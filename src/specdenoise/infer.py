@@ -471,6 +471,9 @@ def load_srd(onnx_path: str | Path, threads: int = 0, optimization: str = "all")
     # "onnxruntime's threads do not spin").
     options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     options.graph_optimization_level = OPTIMIZATION_LEVELS[optimization]
+    # Errors only: onnxruntime warns about the graph itself (e.g. that ``native_gate``, an
+    # input with a default, is not a constant), which a user of the file cannot act on.
+    options.log_severity_level = 3
     try:
         session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
     except ORT_LOAD_ERRORS as exc:

@@ -149,3 +149,11 @@ def test_export_refuses_a_native_gate_that_differs_from_the_graphs_head(tmp_path
     with pytest.raises(SpecdenoiseError, match="native gate differs from the graph's head"):
         export(folder, tmp_path / "m.onnx")
     assert not (tmp_path / "m.onnx").exists()
+
+
+def test_loading_the_file_prints_no_onnxruntime_warning(gated_pair, capfd):
+    """onnxruntime warns at load that ``native_gate`` (an input with a default) is no
+    constant: true, and nothing a user of the file can act on."""
+    capfd.readouterr()
+    load_srd(gated_pair, threads=1)
+    assert "onnxruntime" not in capfd.readouterr().err
