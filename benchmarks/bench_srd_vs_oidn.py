@@ -104,6 +104,9 @@ def nchwc_share(model: str, folder: Path) -> tuple[int, int, int]:
     options = ort.SessionOptions()
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     options.optimized_model_filepath = str(folder / "optimized.onnx")
+    # Errors only, as specdenoise.infer.load_srd: saving an optimized graph and the
+    # native gate's defaulted input each print a warning that is not this figure's.
+    options.log_severity_level = 3
     ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
 
     def nodes(graph):

@@ -167,7 +167,8 @@ def tiled(fn, image, tile: int, overlap: int, workers: int = 1) -> np.ndarray:
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
-    return total / weight
+    total /= weight
+    return total
 
 
 # What onnxruntime raises for a file it cannot load (zero bytes, not ONNX, bad graph).
@@ -313,13 +314,21 @@ class NativeGate:
                 f"1×{len(weight)}×H×W with H ≥ {h}, W ≥ {w}"
             )
         features = np.ascontiguousarray(features[0], np.float32)
-        logits = np.empty((h, w), np.float32)
-        _gate.logits(features, weight, bias, logits, *features.shape, h, w)
-        # σ without overflow: e^−|l| ≤ 1.
-        e = np.exp(-np.abs(logits))
-        gate = np.where(logits >= 0, 1.0 / (1.0 + e), e / (1.0 + e))[..., None]
+        gate = np.empty((h, w), np.float32)
+        _gate.logits(features, weight, bias, gate, *features.shape, h, w)
+        # σ(l) = 1 / (1 + e^−l) in place: where l < −88, e^−l overflows to inf and its
+        # reciprocal is σ's limit, 0. In-place passes: ≈ 1/8 of the time of a two-branch
+        # σ and a blend through temporaries (docs/decisions.md, "The native gate's blend").
+        np.negative(gate, out=gate)
+        with np.errstate(over="ignore"):
+            np.exp(gate, out=gate)
+        gate += np.float32(1.0)
+        np.reciprocal(gate, out=gate)
         guide = x[..., self.guide : self.guide + 3]
-        return guide + gate * (x[..., self.candidate : self.candidate + 3] - guide)
+        out = np.subtract(x[..., self.candidate : self.candidate + 3], guide)
+        out *= gate[..., None]
+        out += guide
+        return out
 
 
 def native_gate_record(record, session, channels: int, expert: bool, source: str):

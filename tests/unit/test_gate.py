@@ -4,6 +4,7 @@ place of the graph's own head, which the file still carries for other onnxruntim
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 import onnx
@@ -15,7 +16,7 @@ from test_infer import make_model_dir, scene
 from specdenoise import _gate
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.export import export
-from specdenoise.infer import NATIVE_GATE, USE_EXPERT, load_srd, native_gate_record
+from specdenoise.infer import NATIVE_GATE, USE_EXPERT, NativeGate, load_srd, native_gate_record
 
 
 def logits_definition(features, weight, bias, rows, cols):
@@ -97,6 +98,30 @@ def test_the_native_gate_computes_the_graphs_head(gated_pair, use_expert):
     native_image = srd.denoise(frame, tile=32, overlap=8)
     srd.native_gate = None
     np.testing.assert_allclose(native_image, srd.denoise(frame, 32, 8), rtol=1e-5, atol=1e-6)
+
+
+def test_the_native_blend_takes_sigmas_limits_for_extreme_logits_without_warnings():
+    """Logits of ±1e4 (e^−l overflows float32 on one side) give exactly the guide or the
+    candidate; moderate ones the sigmoid's blend. The input is a strided view of
+    channel-first planes, as the tiles are."""
+    rng = np.random.default_rng(6)
+    planes = rng.uniform(-1.0, 3.0, (9, 7, 12)).astype(np.float32)
+    x = planes.transpose(1, 2, 0)[:, 2:10]  # 7 × 8 × 9, a tile's columns
+    features = np.zeros((1, 2, 16, 16), np.float32)
+    guide, candidate = x[..., 0:3], x[..., 6:9]
+    for bias, expected in [(1e4, candidate), (-1e4, guide), (0.0, (guide + candidate) / 2)]:
+        weight = np.zeros((2, 3, 3), np.float32)
+        gate = NativeGate(0, 6, {False: (weight, bias)})
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            out = gate.blend(x, features, use_expert=False)
+        assert out.shape == (7, 8, 3) and out.dtype == np.float32
+        np.testing.assert_allclose(out, expected, rtol=1e-6, atol=1e-6)
+    logit = np.float32(1.5)
+    gate = NativeGate(0, 6, {False: (np.zeros((2, 3, 3), np.float32), float(logit))})
+    share = 1.0 / (1.0 + np.exp(-np.float64(logit)))
+    expected = guide + np.float32(share) * (candidate - guide)
+    np.testing.assert_allclose(gate.blend(x, features, False), expected, rtol=1e-6, atol=1e-6)
 
 
 def test_the_file_computes_its_head_for_onnxruntime_users_who_feed_nothing_more(gated_pair):
