@@ -272,10 +272,14 @@ static struct PyModuleDef module = {
     "The chroma transfer's compiled window sums (see _transfer.c).", -1, methods,
 };
 
-/* MAX_LANES is exported so that Python sizes the planes' padding from this one definition. */
+/* Exported so that Python sizes the planes (their padding, their counts) from these one
+   definitions. */
 PyMODINIT_FUNC PyInit__transfer(void) {
     PyObject *m = PyModule_Create(&module);
-    if (m != NULL && PyModule_AddIntConstant(m, "MAX_LANES", MAX_LANES) < 0) {
+    if (m != NULL && (PyModule_AddIntConstant(m, "MAX_LANES", MAX_LANES) < 0 ||
+                      PyModule_AddIntConstant(m, "GUIDES", GUIDES) < 0 ||
+                      PyModule_AddIntConstant(m, "PLAIN_VALUES", PLAIN_VALUES) < 0 ||
+                      PyModule_AddIntConstant(m, "DEMODULATED_VALUES", DEMODULATED_VALUES) < 0)) {
         Py_DECREF(m);
         return NULL;
     }

@@ -220,44 +220,53 @@ class ChromaTransfer:
         # as _transfer.c reads them: row j of a plane is the image's row top − radius + j.
         stride, plane_rows = w + 2 * radius + MAX_LANES - 1, band_rows + 2 * radius
         lo, hi = max(0, top - radius), min(h, bottom + radius)
-
-        band = self.band_planes(lo, hi)
-        own = slice(top - lo, bottom - lo)  # the output rows within the band's planes
-
-        def planes(*sources):
-            """(rows lo … hi−1 of an array, scale, absolute) → the planes of their channels."""
-            arrays = [np.ascontiguousarray(a, np.float32) for a, _, _ in sources]
-            channels = [1 if a.ndim == 2 else a.shape[2] for a in arrays]
-            out = np.zeros((sum(channels), plane_rows, stride), np.float32)
-            first = 0
-            for array, count, (_, scale, absolute) in zip(arrays, channels, sources):
-                _transfer.pad(
-                    array, out[first : first + count], hi - lo, w, count, stride, plane_rows,
-                    lo - (top - radius), radius, scale, absolute,
-                )  # fmt: skip
-                first += count
-            return out
-
+        value_planes = _transfer.DEMODULATED_VALUES if self.demodulate else _transfer.PLAIN_VALUES
+        guides = np.zeros((_transfer.GUIDES, plane_rows, stride), np.float32)
+        values = np.zeros((value_planes, plane_rows, stride), np.float32)
+        oidn = np.empty((band_rows, w, 3), np.float32)
+        guide_luma = np.empty((band_rows, w), np.float32)
+        albedo_luma = np.empty((band_rows if self.demodulate else 0, w), np.float32)
         aux_scale = float(self.aux_scale)
-        guides = planes(
-            (band["log_guide"], 1.0, False),
-            (self.albedo[lo:hi], aux_scale, False),
-            (self.normal[lo:hi], aux_scale, False),
-        )
-        values = [
-            (band["noisy"], 1.0, False),
-            (band["luma"], 1.0, False),
-            (band["luma"], 1.0, True),
-        ]
-        if self.demodulate:
-            values.append((band["demodulation_albedo"], 1.0, False))
-            albedo_luma = np.ascontiguousarray(band["albedo_luma"][own])
-        else:
-            albedo_luma = np.zeros(0, np.float32)
-        values = planes(*values)
-        oidn = np.maximum(self.oidn[top:bottom], 0.0).astype(np.float32)
-        guide_luma = np.ascontiguousarray(band["guide_luma"][own])
-        del band
+
+        def planes_of(first: int, last: int) -> None:
+            """Image rows first … last−1 of the planes (each pixel's alone: any split of
+            the rows gives the same bits), and of the kernel's per-pixel inputs."""
+            band = self.band_planes(first, last)
+
+            def pad(planes, *sources):
+                plane = 0
+                for array, scale, absolute in sources:
+                    array = np.ascontiguousarray(array, np.float32)
+                    count = 1 if array.ndim == 2 else array.shape[2]
+                    _transfer.pad(
+                        array, planes[plane : plane + count], last - first, w, count, stride,
+                        plane_rows, first - (top - radius), radius, scale, absolute,
+                    )  # fmt: skip
+                    plane += count
+
+            pad(
+                guides,
+                (band["log_guide"], 1.0, False),
+                (self.albedo[first:last], aux_scale, False),
+                (self.normal[first:last], aux_scale, False),
+            )
+            sources = [(band["noisy"], 1.0, False), (band["luma"], 1.0, False)]
+            sources.append((band["luma"], 1.0, True))
+            if self.demodulate:
+                sources.append((band["demodulation_albedo"], 1.0, False))
+            pad(values, *sources)
+            # The rows among them that this pass outputs.
+            a, b = max(first, top), min(last, bottom)
+            if a < b:
+                guide_luma[a - top : b - top] = band["guide_luma"][a - first : b - first]
+                if self.demodulate:
+                    albedo_luma[a - top : b - top] = band["albedo_luma"][a - first : b - first]
+                np.maximum(self.oidn[a:b], 0.0, out=oidn[a - top : b - top])
+
+        # Made in blocks of rows on the kernel's threads: on one thread they took ≈ 1/4
+        # of a one-thread pass while the other core idled (docs/decisions.md, "The chroma
+        # transfer's planes made on its threads").
+        in_blocks(planes_of, lo, hi, threads, pool)
         out = np.empty((band_rows, w, 3), np.float32)
 
         def rows_of(first: int, last: int) -> None:
@@ -268,12 +277,7 @@ class ChromaTransfer:
                 KERNEL_ISA,
             )  # fmt: skip
 
-        chunks = max(1, min(threads, band_rows // MIN_THREAD_ROWS))
-        cuts = [band_rows * i // chunks for i in range(chunks + 1)]
-        if chunks == 1:
-            rows_of(0, band_rows)
-        else:  # the kernel releases the GIL
-            list(pool.map(rows_of, cuts[:-1], cuts[1:]))
+        in_blocks(rows_of, 0, band_rows, threads, pool)  # the kernel releases the GIL
         return out
 
 
@@ -366,6 +370,17 @@ def capped_light(
         return noisy, luma
     scale = np.divide(limit, luma, out=np.ones_like(luma), where=over)
     return noisy * scale[..., None], luma * scale
+
+
+def in_blocks(fn, first: int, last: int, threads: int, pool) -> None:
+    """``fn(a, b)`` over rows first … last−1 in up to ``threads`` blocks of at least
+    ``MIN_THREAD_ROWS`` rows, on ``pool``'s threads (one block: on this one)."""
+    blocks = max(1, min(threads, (last - first) // MIN_THREAD_ROWS))
+    cuts = [first + (last - first) * i // blocks for i in range(blocks + 1)]
+    if blocks == 1:
+        fn(first, last)
+    else:
+        list(pool.map(fn, cuts[:-1], cuts[1:]))
 
 
 def log_offset(guide: np.ndarray) -> np.float32:

@@ -208,23 +208,29 @@ def test_black_windows_keep_oidns_color_and_tiny_images_work():
     assert one.shape == (1, 1, 3) and np.isfinite(one).all()
 
 
+@pytest.mark.parametrize("cap", [None, 2.0])
 @pytest.mark.parametrize("albedo_mode", ALBEDO_MODES)
 @pytest.mark.parametrize("min_thread_rows", [1, 4, 32])
-def test_blocks_of_rows_in_threads_give_the_same_bits(monkeypatch, min_thread_rows, albedo_mode):
+def test_blocks_of_rows_in_threads_give_the_same_bits(
+    monkeypatch, min_thread_rows, albedo_mode, cap
+):
     """The symmetric kernel splits rows into blocks, one per thread, each pair of
-    pixels weighed by the block that holds one of them: blocks as small as one row
-    (fewer than the window's radius) still give every pixel the same sums."""
+    pixels weighed by the block that holds one of them, and the planes it reads are made
+    in blocks of rows on the same threads: blocks as small as one row (fewer than the
+    window's radius) still give every pixel the same sums, also where only some blocks
+    hold pixels above the light cap."""
     from specdenoise import chroma_transfer as module
 
     monkeypatch.setattr(module, "MIN_THREAD_ROWS", min_thread_rows)
     _, noisy, oidn, albedo, normal = flat_scene(71, 17, seed=2)
     noisy[::7, ::5] *= -0.5
+    noisy[40:44, 3] *= 50.0  # above the cap, in a few rows only
     albedo[::3, ::4] *= 0.5  # a texture: demodulation's albedo sums vary
-    one = chroma_transfer(noisy, oidn, albedo, normal, albedo_mode=albedo_mode)
+    settings = {"albedo_mode": albedo_mode, "cap": cap}
+    one = chroma_transfer(noisy, oidn, albedo, normal, **settings)
     for threads in (2, 3, 40):
         np.testing.assert_array_equal(
-            chroma_transfer(noisy, oidn, albedo, normal, threads=threads, albedo_mode=albedo_mode),
-            one,
+            chroma_transfer(noisy, oidn, albedo, normal, threads=threads, **settings), one
         )
 
 
