@@ -250,8 +250,11 @@ class ChromaTransfer:
                 (self.albedo[first:last], aux_scale, False),
                 (self.normal[first:last], aux_scale, False),
             )
-            sources = [(band["noisy"], 1.0, False), (band["luma"], 1.0, False)]
-            sources.append((band["luma"], 1.0, True))
+            sources = [
+                (band["noisy"], 1.0, False),
+                (band["luma"], 1.0, False),
+                (band["luma"], 1.0, True),
+            ]
             if self.demodulate:
                 sources.append((band["demodulation_albedo"], 1.0, False))
             pad(values, *sources)
