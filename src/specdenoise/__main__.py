@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import signal
 import sys
 
@@ -69,6 +70,11 @@ def main(argv: list[str] | None = None) -> int:
         args.func(args)
     except SpecdenoiseError as exc:
         print(f"specdenoise {args.stage}: error: {exc}", file=sys.stderr)
+        return 2
+    # What no stage checked up front (a path the OS refuses): one line, not a traceback.
+    except OSError as exc:
+        where = f"{os.fsdecode(exc.filename)}: " if exc.filename else ""
+        print(f"specdenoise {args.stage}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     # Ctrl-C or a scheduler's cancel: the atomic writers have removed their temporaries.
     except KeyboardInterrupt:

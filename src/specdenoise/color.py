@@ -80,6 +80,11 @@ def luma_mse(image: np.ndarray, reference: np.ndarray, exposure: float = 1.0) ->
     return float(np.mean((y - y_ref) ** 2))
 
 
+# A display exposure's range: with pixel values within ±1e30 (specdenoise.sanitize), the
+# exposed values stay far inside float64's range, and the display encoding invertible.
+MIN_EXPOSURE, MAX_EXPOSURE = 1e-30, 1e30
+
+
 def exposure_value(text: str) -> float:
     """argparse type of a display exposure: a finite number > 0 (0, a negative, NaN or
     inf would make every display value black, or NaN)."""
@@ -89,4 +94,9 @@ def exposure_value(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
     if not (value > 0 and math.isfinite(value)):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    if not MIN_EXPOSURE <= value <= MAX_EXPOSURE:
+        raise argparse.ArgumentTypeError(
+            f"must be between {MIN_EXPOSURE:g} and {MAX_EXPOSURE:g}, got {text} (pixel values "
+            f"are bounded by ±1e30; an exposure beyond this range overflows their display values)"
+        )
     return value

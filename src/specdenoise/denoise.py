@@ -30,6 +30,8 @@ frames before it keep their (complete) outputs.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import logging
 import math
 import os
@@ -46,7 +48,7 @@ from specdenoise.features import autoexposure, source_features
 from specdenoise.files import atomic_path, check_output_paths, write_error_reason
 from specdenoise.oidn import QUALITIES, denoise_oidn, filter_key, release_filter, set_threads
 from specdenoise.sanitize import clamp_fireflies, sanitize
-from specdenoise.timing import add_timing_option, write_timing
+from specdenoise.timing import add_timing_option, timing_record
 
 log = logging.getLogger(__name__)
 
@@ -158,6 +160,7 @@ def denoise_image(
     quality: str = "high",
     oidn_aux: bool = False,
     source: str = "input",
+    aux_source: str | None = None,
     tiling: dict | None = None,
     oidn: np.ndarray | None = None,
     keep_fireflies: bool = False,
@@ -172,9 +175,14 @@ def denoise_image(
     process does not hold yet when it starts. ``keep_oidn_filter``: OIDN's filter and
     its scratch memory stay for the next frame (:class:`specdenoise.oidn.RetainedFilter`);
     False, for a process's last frame, frees them before SRd runs, whose memory then
-    comes from what OIDN touched (a single 1080p ``final``: 0.92× the time)."""
+    comes from what OIDN touched (a single 1080p ``final``: 0.92× the time).
+    ``source`` names the color in warnings, ``aux_source`` the other features (default:
+    ``source``)."""
     seconds = {}
-    finite = {f: sanitize(a, f"{source} {f}")[0] for f, a in inputs.items()}
+    finite = {
+        f: sanitize(a, f"{source if f == 'color' else aux_source or source} {f}")[0]
+        for f, a in inputs.items()
+    }
     if not keep_fireflies:
         finite["color"], _ = clamp_fireflies(finite["color"], f"{source} color")
     guided = model is not None and "oidn" in source_features(model.features)
@@ -222,25 +230,37 @@ def write_outputs(
     preview_path: str | None,
     exposure: float,
     attributes: dict | None = None,
+    timing_path: str | None = None,
+    timing: dict | None = None,
 ) -> None:
     """The EXR (with the input's carried header ``attributes``) and, if asked, a
-    tonemapped 8-bit sRGB PNG (the evaluation's tonemap).
+    tonemapped 8-bit sRGB PNG (the evaluation's tonemap) and the ``timing`` JSON.
 
-    The PNG is renamed into place only after the EXR is written, so a failure leaves neither.
+    The PNG and the JSON are written to temporaries first and renamed into place only
+    after the EXR is written, so a failure leaves none of them.
     """
     channels = exr.unstack(rgb, exr.COLOR)
-    if not preview_path:
-        exr.write_exr(out_path, channels, meta, attributes)
-        return
-    from matplotlib.image import imsave
+    with contextlib.ExitStack() as stack:
+        if preview_path:
+            from matplotlib.image import imsave
 
+            with failing_write(preview_path):
+                tmp = stack.enter_context(atomic_path(preview_path, suffix=".png"))
+                imsave(tmp, color.to_uint8(color.tonemap(rgb, exposure)), format="png")
+        if timing_path:
+            with failing_write(timing_path):
+                tmp = stack.enter_context(atomic_path(timing_path))
+                tmp.write_text(json.dumps(timing, indent=2, sort_keys=True) + "\n")
+        exr.write_exr(out_path, channels, meta, attributes)
+
+
+@contextlib.contextmanager
+def failing_write(path: str):
+    """An OSError inside is one line naming ``path``."""
     try:
-        with atomic_path(preview_path, suffix=".png") as tmp:
-            imsave(tmp, color.to_uint8(color.tonemap(rgb, exposure)), format="png")
-            exr.write_exr(out_path, channels, meta, attributes)
+        yield
     except OSError as exc:
-        reason = write_error_reason(exc)
-        raise SpecdenoiseError(f"{preview_path}: cannot write ({reason})") from None
+        raise SpecdenoiseError(f"{path}: cannot write ({write_error_reason(exc)})") from None
 
 
 def add_parser(sub) -> None:
@@ -346,13 +366,13 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--threads",
-        type=nonnegative_int,
+        type=thread_count,
         default=0,
         help="CPU threads for OIDN, onnxruntime and EXR (de)compression (0: all cores)",
     )
     p.add_argument(
         "--max-memory-mb",
-        type=nonnegative_int,
+        type=memory_mb,
         default=DEFAULT_MAX_MEMORY_MB,
         metavar="MB",
         help=f"memory budget of the process (default {DEFAULT_MAX_MEMORY_MB}; 0: none): OIDN "
@@ -395,6 +415,26 @@ def positive_int(text: str) -> int:
     value = nonnegative_int(text)
     if value == 0:
         raise argparse.ArgumentTypeError("must be ≥ 1, got 0")
+    return value
+
+
+# Of --threads: far above any machine's cores (onnxruntime cannot start 100,000 threads).
+MAX_THREADS = 1024
+# Of --max-memory-mb: OIDN takes its share as a 32-bit integer of MB.
+MAX_MEMORY_MB = 2**31 - 1
+
+
+def thread_count(text: str) -> int:
+    value = nonnegative_int(text)
+    if value > MAX_THREADS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_THREADS}, got {value}")
+    return value
+
+
+def memory_mb(text: str) -> int:
+    value = nonnegative_int(text)
+    if value > MAX_MEMORY_MB:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_MEMORY_MB} (MB), got {value}")
     return value
 
 
@@ -457,6 +497,10 @@ def frames_of(args: argparse.Namespace) -> list[dict[str, str | None]]:
     ]
 
 
+# Image suffixes that say a format: an --out or --preview named so is another's.
+OTHER_FORMATS = (".exr", ".png", ".jpg", ".jpeg", ".tif", ".tiff", ".hdr", ".webp")
+
+
 def check_paths(frames: list[dict], model: str | None) -> None:
     """Before any frame: no output destroys an input or another output, and every input
     file exists (a batch then does not stop at a typo after hours of frames)."""
@@ -469,6 +513,14 @@ def check_paths(frames: list[dict], model: str | None) -> None:
         outputs |= {label(o, i): frame[o] for o in ("out", "preview", "timing")}
         inputs |= {label(o, i): frame[o] for o in ("color", "aux", "oidn")}
     check_output_paths(outputs, inputs)
+    for option, path in outputs.items():
+        expected = ".png" if option.startswith("--preview") else ".exr"
+        suffix = Path(path or "").suffix.lower()
+        if suffix in OTHER_FORMATS and suffix != expected:
+            raise SpecdenoiseError(
+                f"{option} {path}: writes {'a PNG' if expected == '.png' else 'OpenEXR'}; "
+                f"name it {expected}"
+            )
     for option, path in inputs.items():
         if path and option != "--model" and not Path(path).is_file():
             raise exr.ExrError(f"{path}: no such file")
@@ -486,6 +538,8 @@ def run(args: argparse.Namespace) -> None:
         raise SpecdenoiseError("--no-depth and --channels depth=…: give one of them")
     features = ("color",) + (OIDN_AUX if args.oidn_aux and args.method != "srd" else ())
     model = None
+    if args.model and args.method == "oidn":
+        log.warning("--model %s: not used by --method oidn", args.model)
     if args.method in ("srd", "final"):
         if not args.model:
             raise SpecdenoiseError(
@@ -539,6 +593,7 @@ def denoise_frame(
     if frame["oidn"]:
         oidn = exr.read_rgb(frame["oidn"])
         require_same_size({frame["color"]: inputs["color"], frame["oidn"]: oidn})
+        oidn, _ = sanitize(oidn, frame["oidn"])
     spp = None
     if model is not None and "spp_level" in model.features:
         spp = sample_count(args.spp, frame["color"], model)
@@ -551,6 +606,7 @@ def denoise_frame(
         args.quality,
         args.oidn_aux,
         source=frame["color"],
+        aux_source=frame["aux"],
         tiling={"tile": args.tile, "overlap": args.overlap},
         oidn=oidn,
         keep_fireflies=args.keep_fireflies,
@@ -564,9 +620,11 @@ def denoise_frame(
     if args.method == "final":
         meta["compose_domain"] = args.domain
     attributes = exr.read_carried_attributes(frame["color"])
-    write_outputs(frame["out"], out, meta, frame["preview"], exposure, attributes)
     compute = sum(seconds.values())
-    write_timing(frame["timing"], f"denoise_{args.method}", compute, **seconds)
+    timing = timing_record(f"denoise_{args.method}", compute, **seconds)
+    write_outputs(
+        frame["out"], out, meta, frame["preview"], exposure, attributes, frame["timing"], timing
+    )
     log.info("%s: %s in %.3f s -> %s", frame["color"], args.method, compute, frame["out"])
 
 

@@ -271,7 +271,9 @@ def autoexposure(rgb: np.ndarray, key: float = 0.18) -> float:
     band = AUTOEXPOSURE_BLOCK * max(1, AUTOEXPOSURE_BAND_PIXELS // (AUTOEXPOSURE_BLOCK * w))
     sums = []
     for top in range(0, h, band):
-        y = np.asarray(rgb[top : top + band], dtype=np.float64) @ LUMA_WEIGHTS
+        # A pixel of +inf and −inf gives NaN here, counted as black on the next line.
+        with np.errstate(invalid="ignore", over="ignore"):
+            y = np.asarray(rgb[top : top + band], dtype=np.float64) @ LUMA_WEIGHTS
         y = np.where(np.isfinite(y), np.maximum(y, 0.0), 0.0)
         rows = np.arange(0, y.shape[0], AUTOEXPOSURE_BLOCK)
         sums.append(np.add.reduceat(np.add.reduceat(y, rows, axis=0), cols, axis=1))

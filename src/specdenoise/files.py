@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import glob
+import hashlib
 import io
 import json
 import os
@@ -19,19 +20,34 @@ from pathlib import Path
 STALE_SECONDS = 24 * 3600
 
 
+# Of an output's name in its temporary's: a longer one is cut and a hash of it added, so
+# that a legal name near the file system's 255 bytes still gets a legal temporary beside it.
+MAX_TAG_BYTES = 160
+
+
+def temporary_tag(path: Path) -> str:
+    """The output's name as its temporaries carry it (cut, and hashed, beyond MAX_TAG_BYTES)."""
+    name = path.name
+    encoded = os.fsencode(name)
+    if len(encoded) <= MAX_TAG_BYTES:
+        return name
+    digest = hashlib.sha1(encoded).hexdigest()[:12]
+    return f"{encoded[: MAX_TAG_BYTES // 2].decode('utf-8', 'ignore')}~{digest}"
+
+
 def temporary_prefix(path: Path, pid: int | None = None) -> str:
     """``.NAME.tmp-HOST-PID-``: names the writer, so a later write can tell a dead one's."""
-    return f".{path.name}.tmp-{socket.gethostname()}-{pid or os.getpid()}-"
+    return f".{temporary_tag(path)}.tmp-{socket.gethostname()}-{pid or os.getpid()}-"
 
 
 def remove_stale_temporaries(path: Path, suffix: str) -> list[Path]:
     """Remove the temporaries of ``path`` left by a killed writer (SIGKILL, power loss):
     those of a process of this host that no longer runs, and any older than a day."""
     pattern = re.compile(
-        rf"\.{re.escape(path.name)}\.tmp-(?P<host>.+)-(?P<pid>\d+)-[^-]+{re.escape(suffix)}"
+        rf"\.{re.escape(temporary_tag(path))}\.tmp-(?P<host>.+)-(?P<pid>\d+)-[^-]+{re.escape(suffix)}"
     )
     removed = []
-    for candidate in path.parent.glob(f".{glob.escape(path.name)}.tmp-*"):
+    for candidate in path.parent.glob(f".{glob.escape(temporary_tag(path))}.tmp-*"):
         match = pattern.fullmatch(candidate.name)
         if not match:
             continue
@@ -113,6 +129,32 @@ def write_csv_atomic(path: str | os.PathLike, rows, columns) -> None:
     write_text_atomic(path, csv_text(rows, columns))
 
 
+# The longest name of one path component on the usual file systems (ext4, xfs, tmpfs).
+NAME_MAX = 255
+
+
+def check_path_name(option: str, path: str | os.PathLike) -> None:
+    """Refuse a path no file can have here, or that the OpenEXR library cannot open: a
+    component longer than NAME_MAX bytes, or bytes that are not UTF-8 (the library takes
+    names as UTF-8 text)."""
+    from specdenoise.errors import SpecdenoiseError
+
+    shown = os.fsdecode(path)
+    try:
+        os.fsencode(path).decode("utf-8")
+    except UnicodeDecodeError:
+        raise SpecdenoiseError(
+            f"{option} {shown!r}: the name is not valid UTF-8 (the OpenEXR library cannot "
+            "open such a path; rename the file)"
+        ) from None
+    long = next((c for c in Path(path).parts if len(os.fsencode(c)) > NAME_MAX), None)
+    if long is not None:
+        raise SpecdenoiseError(
+            f"{option} {shown[:80]}…: a name in it is {len(os.fsencode(long))} bytes long, "
+            f"more than a file system allows ({NAME_MAX})"
+        )
+
+
 def check_output_paths(outputs: dict[str, str | None], inputs: dict[str, str | None]) -> None:
     """Refuse outputs that would destroy an input, collide, or cannot be files.
 
@@ -121,6 +163,8 @@ def check_output_paths(outputs: dict[str, str | None], inputs: dict[str, str | N
     from specdenoise.errors import SpecdenoiseError
 
     given_inputs = {opt: Path(p) for opt, p in inputs.items() if p}
+    for option, path in given_inputs.items():
+        check_path_name(option, path)
     seen: dict[Path, str] = {}
     for option, value in outputs.items():
         if value is None:
@@ -128,8 +172,12 @@ def check_output_paths(outputs: dict[str, str | None], inputs: dict[str, str | N
         if not str(value).strip():
             raise SpecdenoiseError(f"{option}: empty path")
         path = Path(value)
-        if path.is_dir():
-            raise SpecdenoiseError(f"{option} {path}: is a directory, not a file path")
+        check_path_name(option, value)
+        if str(value).endswith(os.sep) or path.is_dir():
+            raise SpecdenoiseError(f"{option} {value}: is a directory, not a file path")
+        blocking = next((p for p in path.parents if p.exists() and not p.is_dir()), None)
+        if blocking is not None:
+            raise SpecdenoiseError(f"{option} {path}: {blocking} is a file, not a directory")
         for in_option, in_path in given_inputs.items():
             if path.resolve() == in_path.resolve():
                 raise SpecdenoiseError(

@@ -33,7 +33,7 @@ import numpy as np
 
 from specdenoise import color
 from specdenoise.errors import SpecdenoiseError
-from specdenoise.sanitize import sanitize
+from specdenoise.sanitize import MAX_ABS, sanitize
 
 log = logging.getLogger(__name__)
 
@@ -96,6 +96,9 @@ def denoise_oidn(
     color = into_nonnegative_gamut(finite)
     preparation = time.perf_counter() - start
     out, execution = run_filter(pyoidn, color, aux, quality, max_memory_mb)
+    # Held to the inputs' bound, as SRd's and Final's outputs are: OIDN can return a little
+    # more than its largest input (an input of 1e30 gave 8.9e32).
+    np.clip(out, -MAX_ABS, MAX_ABS, out=out)
     return out, preparation + execution
 
 

@@ -22,18 +22,20 @@ from specdenoise.errors import SpecdenoiseError
 from specdenoise.files import write_json_atomic
 
 
+def timing_record(stage: str, compute_seconds: float, **parts: float) -> dict:
+    """The timing JSON's content."""
+    return {
+        "stage": stage,
+        "compute_seconds": float(compute_seconds),
+        "parts": {k: float(v) for k, v in parts.items()},
+    }
+
+
 def write_timing(path: str | None, stage: str, compute_seconds: float, **parts: float) -> None:
     """Write the timing JSON (nothing when ``path`` is None)."""
     if path is None:
         return
-    write_json_atomic(
-        path,
-        {
-            "stage": stage,
-            "compute_seconds": float(compute_seconds),
-            "parts": {k: float(v) for k, v in parts.items()},
-        },
-    )
+    write_json_atomic(path, timing_record(stage, compute_seconds, **parts))
 
 
 def read_compute_seconds(path: str) -> float:

@@ -2,6 +2,7 @@
 
 import json
 import logging
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -437,15 +438,125 @@ def test_size_mismatch_between_color_and_aux(tmp_path, capsys):
     assert f"c.exr is {W}×{H}" in line and f"a.exr is {W}×{H + 1}" in line and not out.exists()
 
 
-def test_failed_preview_leaves_no_exr(tmp_path, capsys):
+@pytest.mark.parametrize("option", ["--out", "--preview", "--timing"])
+def test_an_output_below_a_file_is_refused_before_any_work(tmp_path, capsys, option):
     _, color, _ = scene_channels()
     write_by_hand(tmp_path / "c.exr", color)
+    (tmp_path / "blocked").write_text("a file where the output's folder should be")
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn"]
+    if option != "--out":
+        argv += ["--out", str(tmp_path / "out.exr")]
+    line = run_failing([*argv, option, str(tmp_path / "blocked" / "x")], capsys)
+    assert f"{option} {tmp_path}/blocked/x: {tmp_path}/blocked is a file, not a directory" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["blocked", "c.exr"]
+
+
+@pytest.mark.parametrize("failing", ["preview", "timing"])
+def test_a_failed_preview_or_timing_write_leaves_no_output(tmp_path, capsys, monkeypatch, failing):
+    """A write that fails while the outputs are written (a full disk) leaves none of them:
+    the EXR, the PNG and the timing JSON are renamed into place only when all are written."""
+    import errno
+
+    import matplotlib.image
+
+    def disk_full(*_args, **_kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    if failing == "preview":
+        monkeypatch.setattr(matplotlib.image, "imsave", disk_full)
+    else:
+        monkeypatch.setattr(Path, "write_text", disk_full)
+    _, color, _ = scene_channels()
+    write_by_hand(tmp_path / "c.exr", color)
+    paths = {"out": tmp_path / "out.exr", "preview": tmp_path / "p.png"}
+    paths["timing"] = tmp_path / "t.json"
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn"]
+    argv += [arg for key, path in paths.items() for arg in (f"--{key}", str(path))]
+    line = run_failing(argv, capsys)
+    assert line.endswith(f"{paths[failing]}: cannot write (No space left on device)")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.exr"]
+
+
+def test_a_given_oidn_output_is_made_finite_and_named_in_the_warning(tmp_path, caplog):
+    _, color, _ = scene_channels()
+    write_by_hand(tmp_path / "c.exr", color)
+    oidn = {k: v.copy() for k, v in color.items()}
+    oidn["R"][2, 2], oidn["G"][4, 4], oidn["B"][:, :] = np.nan, np.inf, 3e38
+    write_by_hand(tmp_path / "o.exr", oidn)
     out = tmp_path / "out.exr"
-    (tmp_path / "blocked").write_text("a file where the preview's folder should be")
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--oidn", str(tmp_path / "o.exr")]
+    assert main([*argv, "--method", "oidn", "--out", str(out)]) == 0
+    result = exr.read_rgb(out)
+    assert np.isfinite(result).all() and np.abs(result).max() <= 1e30
+    assert f"{tmp_path / 'o.exr'}" in caplog.text and "1 NaN" in caplog.text
+
+
+def test_nan_in_the_aux_file_is_named_by_that_file(tmp_path, caplog):
+    _, color, aux = scene_channels()
+    aux = {k: np.array(v, np.float32) for k, v in aux.items()}
+    aux["N.X"][1, 1] = np.nan
+    write_by_hand(tmp_path / "c.exr", color)
+    write_by_hand(tmp_path / "aux.exr", aux)
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--aux", str(tmp_path / "aux.exr")]
+    argv += ["--method", "oidn", "--oidn-aux", "--out", str(tmp_path / "out.exr")]
+    assert main(argv) == 0
+    assert f"{tmp_path / 'aux.exr'} normal: 1 NaN" in caplog.text
+    assert "c.exr normal" not in caplog.text
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "expected"),
+    [
+        ("--threads", "100000", "must be at most 1024"),
+        ("--max-memory-mb", str(2**63), "must be at most 2147483647"),
+        ("--exposure", "1e31", "must be between 1e-30 and 1e+30"),
+        ("--exposure", "1e-31", "must be between 1e-30 and 1e+30"),
+    ],
+)
+def test_out_of_range_options_are_one_line_errors(tmp_path, capsys, option, value, expected):
+    _, color, _ = scene_channels()
+    write_by_hand(tmp_path / "c.exr", color)
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn"]
+    with pytest.raises(SystemExit) as stop:
+        main([*argv, "--out", str(tmp_path / "out.exr"), option, value])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and expected in err[0]
+    assert not (tmp_path / "out.exr").exists()
+
+
+@pytest.mark.parametrize(
+    ("option", "name", "expected"),
+    [
+        ("--out", "out.png", "writes OpenEXR; name it .exr"),
+        ("--preview", "p.exr", "writes a PNG; name it .png"),
+        ("--out", "folder/", "is a directory, not a file path"),
+        ("--out", "x" * 256 + ".exr", "260 bytes long, more than a file system allows (255)"),
+        ("--out", b"bad\xff.exr", "the name is not valid UTF-8"),
+    ],
+)
+def test_output_names_no_file_can_have_are_refused(tmp_path, capsys, option, name, expected):
+    _, color, _ = scene_channels()
+    write_by_hand(tmp_path / "c.exr", color)
+    # Joined as text (a Path drops a trailing "/"); the bytes name as the OS gives it.
+    path = os.path.join(os.fsencode(tmp_path) if isinstance(name, bytes) else str(tmp_path), name)
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn"]
+    if option == "--preview":
+        argv += ["--out", str(tmp_path / "out.exr")]
+    line = run_failing([*argv, option, os.fsdecode(path)], capsys)
+    assert expected in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.exr"]
+
+
+def test_an_output_name_of_255_bytes_is_written(tmp_path):
+    """Its temporary beside it carries a shortened name (the full one would be too long)."""
+    _, color, _ = scene_channels()
+    write_by_hand(tmp_path / "c.exr", color)
+    out = tmp_path / ("n" * 251 + ".exr")
     argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn", "--out", str(out)]
-    line = run_failing([*argv, "--preview", str(tmp_path / "blocked" / "p.png")], capsys)
-    assert "blocked/p.png: cannot write" in line
-    assert not out.exists()
+    assert main(argv) == 0
+    assert np.isfinite(exr.read_rgb(out)).all()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["c.exr", out.name])
 
 
 def test_nan_in_foreign_input_is_counted_and_output_finite(tmp_path, caplog):
@@ -484,23 +595,6 @@ def test_help_lists_every_option(capsys):
     ):
         assert option in text
     assert "albedo.R" in text and "N.X" in text
-
-
-def snapshot(folder):
-    """Every file under ``folder`` with its bytes: inputs must stay, nothing may be left."""
-    return {p.relative_to(folder): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
-
-
-def test_unwritable_output_is_one_line_and_leaves_nothing(tmp_path, capsys):
-    """A write that the OS refuses (here: the output's folder is a file) is one line."""
-    _, color, _ = scene_channels()
-    write_by_hand(tmp_path / "c.exr", color)
-    (tmp_path / "blocker").write_text("a file where a folder should be")
-    before = snapshot(tmp_path)
-    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn"]
-    line = run_failing([*argv, "--out", str(tmp_path / "blocker" / "out.exr")], capsys)
-    assert "cannot write" in line or "Not a directory" in line or "File exists" in line
-    assert snapshot(tmp_path) == before
 
 
 def test_broken_model_files_are_one_line(tmp_path, capsys, untrained_srd):

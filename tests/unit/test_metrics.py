@@ -266,7 +266,7 @@ def test_tiles_average_to_the_image_metric():
     [
         ("{ref}", [], "is the --reference input; refusing to overwrite an input"),
         ("{x}", [], "is the --image x input"),
-        ("{file}/m.json", [], "m.json: cannot write"),
+        ("{file}/m.json", [], "file is a file, not a directory"),
         ("m.json", ["--exposure", "nan"], "--exposure: must be a finite number > 0, got nan"),
         ("m.json", ["--exposure", "-2"], "--exposure: must be a finite number > 0, got -2"),
     ],
