@@ -333,6 +333,27 @@ def test_the_transfer_cap_re_exports_srd_alone(run_snakemake, tmp_path):
     assert "--transfer-cap" not in plain["srd"]
 
 
+@pytest.mark.parametrize(
+    "inference_only",
+    [{"tile": 256}, {"tile_overlap": 16}, {"infer_threads": 2}],
+)
+def test_inference_settings_retrain_no_model(run_snakemake, tmp_path, inference_only):
+    # A params change reruns a job: what only inference reads must not be a training's.
+    scenes = {"scenes": {"cornell_lamp": {"views": {"count": 3}}}}
+    before = train_commands(run_snakemake, tmp_path, BASE | scenes)
+    after = train_commands(run_snakemake, tmp_path, BASE | scenes | {"train": inference_only})
+    assert after == before
+
+
+def test_the_posters_epochs_retrain_the_poster_alone(run_snakemake, tmp_path):
+    scenes = {"scenes": {"cornell_lamp": {"views": {"count": 3}}}}
+    before = train_commands(run_snakemake, tmp_path, BASE | scenes)
+    after = train_commands(run_snakemake, tmp_path, BASE | scenes | {"train": {"poster_epochs": 3}})
+    assert after["srd"] == before["srd"] and "poster_epochs" not in after["srd"]
+    assert after["srd_poster"] != before["srd_poster"] and '"epochs": 3' in after["srd_poster"]
+    assert "oidn_quality" not in after["srd_poster"]  # the poster never sees OIDN
+
+
 def test_a_transfer_setting_retrains_the_gated_model_and_not_the_poster(run_snakemake, tmp_path):
     # Snakemake reruns a job whose params changed: the poster, which has no chroma
     # transfer, must not carry the transfer's keys in its params.

@@ -180,6 +180,15 @@ def test_lint_and_format_are_clean(repo, venv_env):
             {"render": {"spp_ladder": [4, 16], "input_spp": 16, "reference_spp": 129}},
             "reference_spp=129 must be even",
         ),
+        (
+            {"scenes": {"dispersion": {"views": {"count": 3}, "usage": "evaluation"}}},
+            "config: no scene gives SRd training views",
+        ),
+        (
+            {"scenes": {"random_rooms": {"views": {"count": 3}, "usage": "training"}}},
+            "config: no scene has test views to denoise and score",
+        ),
+        ({"train": {"tile": 64, "tile_overlap": 40}}, "train.tile_overlap=40 is more than half"),
         (  # the training views' own count is checked too (smoke: 128 = two halves of 8²)
             {"render": {"spp_ladder": [4, 16], "input_spp": 16, "train_reference_spp": 100}},
             "half of train_reference_spp=50: the stratified sampler would render 64 samples",

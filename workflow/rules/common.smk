@@ -207,6 +207,39 @@ def _check_config():
         for key, spp in reference_spp_settings(scene):
             _check_reference_spp(scene, key, spp)
         _check_extra_inputs(scene)
+    _check_roles()
+    _check_train_sizes()
+
+
+def _check_roles():
+    """A run that trains nothing, or scores nothing, fails here and not at its last job."""
+    usages = {s: scene_config(s)["usage"] for s in SCENES}
+    if srd_models() and not any(train_views(s) for s in SCENES):
+        raise ValueError(
+            "config: no scene gives SRd training views (a scene with usage train_test or "
+            f"training is needed; the scenes' usages: {usages})"
+        )
+    if not any(test_views(s) for s in SCENES):
+        raise ValueError(
+            "config: no scene has test views to denoise and score (a scene with usage "
+            f"train_test or evaluation is needed; the scenes' usages: {usages})"
+        )
+
+
+def _check_train_sizes():
+    """Settings of the train section that would fail only in training or inference (a
+    crop larger than the image fails at once in training, with its own message)."""
+    train = config["train"]
+    if 2 * train["tile_overlap"] > train["tile"]:
+        raise ValueError(
+            f"config: train.tile_overlap={train['tile_overlap']} is more than half of "
+            f"train.tile={train['tile']}"
+        )
+    if train.get("head") == "kpcn" and train["kernel_size"] % 2 == 0:
+        raise ValueError(
+            f"config: train.kernel_size={train['kernel_size']} must be odd (the kpcn head's "
+            "kernels are centred on their pixel)"
+        )
 
 
 def _check_reference_spp(scene, key, spp):
@@ -359,17 +392,33 @@ def srd_models():
     return ["srd"] + (["srd_poster"] if poster else [])
 
 
+# The train section's keys that no training reads: the expert's own settings
+# (glass_expert_config_json), the export's precision and transfer cap (another one
+# re-exports), which models the run trains, and inference's threads and tiles. As
+# params of train_srd, any of them would retrain every model.
+NOT_TRAINING_KEYS = (
+    "glass_expert",
+    "precision",
+    "transfer_cap",
+    "poster_baseline",
+    "infer_threads",
+    "tile",
+    "tile_overlap",
+)
+
+
 def srd_train_config(model):
     """The train section a model is trained with (its loss, features, head by design)."""
     cfg = dict(config["train"], oidn_quality=config["denoise"]["oidn_quality"])
-    # Not training's: the expert's own settings (glass_expert_config_json), and the
-    # export's precision and transfer cap (another one re-exports, it does not retrain).
-    for key in ("glass_expert", "precision", "transfer_cap"):
+    for key in NOT_TRAINING_KEYS:
         cfg.pop(key, None)
+    poster_epochs = cfg.pop("poster_epochs", None)
     if model == "srd_poster":
         cfg = {k: v for k, v in cfg.items() if k not in DESIGN_KEYS + TRANSFER_KEYS}
         cfg["design"] = "poster"
-        cfg["epochs"] = cfg["poster_epochs"]
+        cfg["epochs"] = poster_epochs
+    if not needs_oidn_guide(cfg):
+        cfg.pop("oidn_quality")  # a model that never sees OIDN's output
     return cfg
 
 
