@@ -13,10 +13,12 @@ SNAKEMAKE = PATH=$(CURDIR)/$(VENV):$$PATH $(VENV)/snakemake -s Snakefile --direc
 setup:
 	@bash scripts/setup.sh
 
+# The config named by its full path: with another WORKDIR, Snakemake looks for the
+# Snakefile's own default (config/config.yaml) inside that folder.
 run: setup
-	@WORKDIR=$(WORKDIR) bash scripts/unlock_stale.sh
-	$(SNAKEMAKE)
-	$(SNAKEMAKE) --report results/report.html
+	@WORKDIR=$(WORKDIR) bash scripts/unlock_stale.sh --configfile $(CURDIR)/config/config.yaml
+	$(SNAKEMAKE) --configfile $(CURDIR)/config/config.yaml
+	$(SNAKEMAKE) --configfile $(CURDIR)/config/config.yaml --report results/report.html
 
 smoke: setup
 	@WORKDIR=$(WORKDIR) bash scripts/unlock_stale.sh --configfile $(CURDIR)/config/smoke.yaml
