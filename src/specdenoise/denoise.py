@@ -185,6 +185,10 @@ def denoise_image(
     }
     if not keep_fireflies:
         finite["color"], _ = clamp_fireflies(finite["color"], f"{source} color")
+    if not finite["color"].any():
+        # No light anywhere: black is the answer (OIDN alone returned values of ≈ 4e-6).
+        log.info("%s: the color is black everywhere; the output is black", source)
+        return np.zeros_like(finite["color"], dtype=np.float32), seconds
     guided = model is not None and "oidn" in source_features(model.features)
     if oidn is None and (method in ("oidn", "final") or guided):
         aux = {f: finite[f] for f in OIDN_AUX} if oidn_aux else {}

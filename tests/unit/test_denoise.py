@@ -491,6 +491,20 @@ def test_a_given_oidn_output_is_made_finite_and_named_in_the_warning(tmp_path, c
     assert f"{tmp_path / 'o.exr'}" in caplog.text and "1 NaN" in caplog.text
 
 
+@pytest.mark.parametrize("method", ["oidn", "srd", "final"])
+def test_a_black_image_denoises_to_black(tmp_path, method, untrained_srd):
+    """No light anywhere (zeros, or NaN made 0): every method returns exact zeros."""
+    _, color, aux = scene_channels()
+    black = {k: np.zeros_like(v) for k, v in color.items()}
+    black["G"][3, 3] = np.nan
+    write_by_hand(tmp_path / "c.exr", {**black, **aux})
+    out = tmp_path / "out.exr"
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", method]
+    model = [] if method == "oidn" else ["--model", str(untrained_srd)]
+    assert main([*argv, *model, "--out", str(out)]) == 0
+    assert not exr.read_rgb(out).any()
+
+
 def test_nan_in_the_aux_file_is_named_by_that_file(tmp_path, caplog):
     _, color, aux = scene_channels()
     aux = {k: np.array(v, np.float32) for k, v in aux.items()}
