@@ -438,19 +438,6 @@ def test_size_mismatch_between_color_and_aux(tmp_path, capsys):
     assert f"c.exr is {W}×{H}" in line and f"a.exr is {W}×{H + 1}" in line and not out.exists()
 
 
-@pytest.mark.parametrize("option", ["--out", "--preview", "--timing"])
-def test_an_output_below_a_file_is_refused_before_any_work(tmp_path, capsys, option):
-    _, color, _ = scene_channels()
-    write_by_hand(tmp_path / "c.exr", color)
-    (tmp_path / "blocked").write_text("a file where the output's folder should be")
-    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn"]
-    if option != "--out":
-        argv += ["--out", str(tmp_path / "out.exr")]
-    line = run_failing([*argv, option, str(tmp_path / "blocked" / "x")], capsys)
-    assert f"{option} {tmp_path}/blocked/x: {tmp_path}/blocked is a file, not a directory" in line
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["blocked", "c.exr"]
-
-
 @pytest.mark.parametrize("failing", ["preview", "timing"])
 def test_a_failed_preview_or_timing_write_leaves_no_output(tmp_path, capsys, monkeypatch, failing):
     """A write that fails while the outputs are written (a full disk) leaves none of them:
@@ -477,20 +464,6 @@ def test_a_failed_preview_or_timing_write_leaves_no_output(tmp_path, capsys, mon
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.exr"]
 
 
-def test_a_given_oidn_output_is_made_finite_and_named_in_the_warning(tmp_path, caplog):
-    _, color, _ = scene_channels()
-    write_by_hand(tmp_path / "c.exr", color)
-    oidn = {k: v.copy() for k, v in color.items()}
-    oidn["R"][2, 2], oidn["G"][4, 4], oidn["B"][:, :] = np.nan, np.inf, 3e38
-    write_by_hand(tmp_path / "o.exr", oidn)
-    out = tmp_path / "out.exr"
-    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--oidn", str(tmp_path / "o.exr")]
-    assert main([*argv, "--method", "oidn", "--out", str(out)]) == 0
-    result = exr.read_rgb(out)
-    assert np.isfinite(result).all() and np.abs(result).max() <= 1e30
-    assert f"{tmp_path / 'o.exr'}" in caplog.text and "1 NaN" in caplog.text
-
-
 @pytest.mark.parametrize("method", ["oidn", "srd", "final"])
 def test_a_black_image_denoises_to_black(tmp_path, method, untrained_srd):
     """No light anywhere (zeros, or NaN made 0): every method returns exact zeros."""
@@ -505,72 +478,15 @@ def test_a_black_image_denoises_to_black(tmp_path, method, untrained_srd):
     assert not exr.read_rgb(out).any()
 
 
-def test_nan_in_the_aux_file_is_named_by_that_file(tmp_path, caplog):
-    _, color, aux = scene_channels()
-    aux = {k: np.array(v, np.float32) for k, v in aux.items()}
-    aux["N.X"][1, 1] = np.nan
-    write_by_hand(tmp_path / "c.exr", color)
-    write_by_hand(tmp_path / "aux.exr", aux)
-    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--aux", str(tmp_path / "aux.exr")]
-    argv += ["--method", "oidn", "--oidn-aux", "--out", str(tmp_path / "out.exr")]
-    assert main(argv) == 0
-    assert f"{tmp_path / 'aux.exr'} normal: 1 NaN" in caplog.text
-    assert "c.exr normal" not in caplog.text
-
-
-@pytest.mark.parametrize(
-    ("option", "value", "expected"),
-    [
-        ("--threads", "100000", "must be at most 1024"),
-        ("--max-memory-mb", str(2**63), "must be at most 2147483647"),
-        ("--exposure", "1e31", "must be between 1e-30 and 1e+30"),
-        ("--exposure", "1e-31", "must be between 1e-30 and 1e+30"),
-    ],
-)
-def test_out_of_range_options_are_one_line_errors(tmp_path, capsys, option, value, expected):
+def test_an_output_name_that_is_not_utf8_is_refused(tmp_path, capsys):
+    """The OpenEXR library takes names as UTF-8 text: a name of other bytes is refused up
+    front (it gave the writer's ValueError as a traceback)."""
     _, color, _ = scene_channels()
     write_by_hand(tmp_path / "c.exr", color)
-    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn"]
-    with pytest.raises(SystemExit) as stop:
-        main([*argv, "--out", str(tmp_path / "out.exr"), option, value])
-    assert stop.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and expected in err[0]
-    assert not (tmp_path / "out.exr").exists()
-
-
-@pytest.mark.parametrize(
-    ("option", "name", "expected"),
-    [
-        ("--out", "out.png", "writes OpenEXR; name it .exr"),
-        ("--preview", "p.exr", "writes a PNG; name it .png"),
-        ("--out", "folder/", "is a directory, not a file path"),
-        ("--out", "x" * 256 + ".exr", "260 bytes long, more than a file system allows (255)"),
-        ("--out", b"bad\xff.exr", "the name is not valid UTF-8"),
-    ],
-)
-def test_output_names_no_file_can_have_are_refused(tmp_path, capsys, option, name, expected):
-    _, color, _ = scene_channels()
-    write_by_hand(tmp_path / "c.exr", color)
-    # Joined as text (a Path drops a trailing "/"); the bytes name as the OS gives it.
-    path = os.path.join(os.fsencode(tmp_path) if isinstance(name, bytes) else str(tmp_path), name)
-    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn"]
-    if option == "--preview":
-        argv += ["--out", str(tmp_path / "out.exr")]
-    line = run_failing([*argv, option, os.fsdecode(path)], capsys)
-    assert expected in line
+    out = os.fsdecode(os.path.join(os.fsencode(tmp_path), b"bad\xff.exr"))
+    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn", "--out", out]
+    assert "the name is not valid UTF-8" in run_failing(argv, capsys)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.exr"]
-
-
-def test_an_output_name_of_255_bytes_is_written(tmp_path):
-    """Its temporary beside it carries a shortened name (the full one would be too long)."""
-    _, color, _ = scene_channels()
-    write_by_hand(tmp_path / "c.exr", color)
-    out = tmp_path / ("n" * 251 + ".exr")
-    argv = ["denoise", "--color", str(tmp_path / "c.exr"), "--method", "oidn", "--out", str(out)]
-    assert main(argv) == 0
-    assert np.isfinite(exr.read_rgb(out)).all()
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["c.exr", out.name])
 
 
 def test_nan_in_foreign_input_is_counted_and_output_finite(tmp_path, caplog):

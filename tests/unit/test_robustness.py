@@ -172,6 +172,16 @@ def inf_pixels(rgb):
     rgb[5, 6, 1] = -np.inf
 
 
+def oidn_hostile(rgb):
+    rgb[2, 2, 0], rgb[4, 4, 1], rgb[6, 6, 2] = np.nan, np.inf, 3e38
+
+
+def one_nan(plane):
+    plane = np.array(plane, np.float32)
+    plane[1, 1] = np.nan
+    return plane
+
+
 def firefly(rgb):
     rgb[10, 10] = 1e20
 
@@ -1002,6 +1012,112 @@ CASES = [
         2,
         "nope.exr: no such file",
     ),
+    # Found by an audit of the command as a user (2026-12-25).
+    file_case(
+        "oidn-file-nonfinite",
+        "EXR",
+        "--oidn file with NaN, +Inf and 3e38",
+        lambda d: (full(d), write_exr(d / "o.exr", color_channels(rgb=rgb_with(oidn_hostile)))),
+        oidn("c.exr", "out.exr", "--oidn", "o.exr"),
+        0,
+        "o.exr: 1 NaN, 1 +Inf, 0 -Inf value(s) replaced",
+    ),
+    file_case(
+        "aux-nan",
+        "EXR",
+        "NaN in the --aux file's normal",
+        lambda d: (
+            write_exr(d / "c.exr", color_channels()),
+            write_exr(d / "aux.exr", {**aux_channels(), "N.X": one_nan(np.zeros((H, W)))}),
+        ),
+        oidn("c.exr", "out.exr", "--aux", "aux.exr", "--oidn-aux"),
+        0,
+        "aux.exr normal: 1 NaN",
+    ),
+    file_case(
+        "threads-huge",
+        "parameter",
+        "--threads 100000",
+        full,
+        oidn("c.exr", "out.exr", "--threads", "100000"),
+        2,
+        "argument --threads: must be at most 1024",
+    ),
+    file_case(
+        "memory-huge",
+        "parameter",
+        "--max-memory-mb 2^63",
+        full,
+        oidn("c.exr", "out.exr", "--max-memory-mb", str(2**63)),
+        2,
+        "argument --max-memory-mb: must be at most 2147483647",
+    ),
+    file_case(
+        "exposure-huge",
+        "parameter",
+        "--exposure 1e31",
+        full,
+        final("c.exr", "m.onnx", "out.exr", "--exposure", "1e31"),
+        2,
+        "argument --exposure: must be between 1e-30 and 1e+30",
+    ),
+    file_case(
+        "out-png",
+        "output",
+        "--out named .png",
+        full,
+        oidn("c.exr", "out.png"),
+        2,
+        "--out out.png: writes OpenEXR; name it .exr",
+    ),
+    file_case(
+        "preview-exr",
+        "output",
+        "--preview named .exr",
+        full,
+        oidn("c.exr", "out.exr", "--preview", "p.exr"),
+        2,
+        "--preview p.exr: writes a PNG; name it .png",
+    ),
+    file_case(
+        "out-trailing-slash",
+        "output",
+        "--out ends in a separator",
+        full,
+        oidn("c.exr", "folder/"),
+        2,
+        "--out folder/: is a directory, not a file path",
+    ),
+    file_case(
+        "out-name-too-long",
+        "output",
+        "--out with a 260-byte name",
+        full,
+        oidn("c.exr", "x" * 256 + ".exr"),
+        2,
+        "260 bytes long, more than a file system allows (255)",
+    ),
+    file_case(
+        "out-name-255",
+        "output",
+        "--out with a 255-byte name (its temporary's name shortened)",
+        full,
+        oidn("c.exr", "n" * 251 + ".exr"),
+        0,
+        "",
+    ),
+    Case(
+        "timing-under-file",
+        "output",
+        "--timing inside a path that is a file",
+        lambda d, m: (
+            full(d),
+            (d / "blocker").write_text("x"),
+            oidn("c.exr", "out.exr", "--timing", "blocker/t.json"),
+        )[-1],
+        2,
+        "blocker is a file, not a directory",
+    ),
 ]
 
 # Rows of docs/robustness.md whose test is not a CLI case above: id -> test.
@@ -1015,6 +1131,9 @@ OTHER_TESTS = {
     "fuzz-exr": "tests/unit/test_fuzz.py::test_denoise_cli_exits_cleanly_and_writes_all_or_nothing",
     "fuzz-header": "tests/unit/test_fuzz.py::test_header_mutations_never_give_a_traceback",
     "config-invalid": "tests/system/test_workflow.py::test_bad_config_is_one_clear_message",
+    "out-not-utf8": "tests/unit/test_denoise.py::test_an_output_name_that_is_not_utf8_is_refused",
+    "write-fails-midway": "tests/unit/test_denoise.py::test_a_failed_preview_or_timing_write_leaves_no_output",
+    "color-black-output": "tests/unit/test_denoise.py::test_a_black_image_denoises_to_black",
     "workflow-sigkill": "tests/system/test_workflow.py::test_killed_runs_resume_to_identical_outputs",
 }
 
