@@ -98,8 +98,8 @@ def test_only_test_views_get_the_full_spp_ladder(smoke_run, repo):
         for view in split[scene]["train"]:
             base = smoke_run / "results" / "renders" / scene / view
             rungs = sorted(int(p.name[6:-7]) for p in base.glob("noisy_*spp.exr"))
-            # a training view needs the input rung (and the preview's lowest rung for v000)
-            assert set(rungs) <= {cfg["render"]["input_spp"], ladder[0]}, (view, rungs)
+            # a training view needs the input rung alone (the preview shows a test view)
+            assert rungs == [cfg["render"]["input_spp"]], (view, rungs)
         for view in split[scene]["test"]:
             base = smoke_run / "results" / "renders" / scene / view
             assert sorted(int(p.name[6:-7]) for p in base.glob("noisy_*spp.exr")) == ladder

@@ -904,12 +904,14 @@ def evaluate_outputs():
 
 
 def get_preview_inputs(wildcards):
-    """The first view's noisy render at the scene's lowest spp, and its reference."""
-    scene, view = wildcards.scene, views_of(wildcards.scene)[0]
-    return {
-        "noisy": noisy(scene, view, spp_ladder_of(scene)[0]),
-        "reference": reference(scene, view),
-    }
+    """The first test view's noisy render at the scene's lowest spp, and its reference;
+    for a scene without test views, its first view at the input spp. Renders the run
+    makes anyway (a training view's lowest rung would be rendered for the preview alone)."""
+    scene = wildcards.scene
+    tested = test_views(scene)
+    view = (tested or views_of(scene))[0]
+    spp = spp_ladder_of(scene)[0] if tested else INPUT_SPP
+    return {"noisy": noisy(scene, view, spp), "reference": reference(scene, view)}
 
 
 def preview_outputs():
