@@ -167,7 +167,14 @@ def test_lint_and_format_are_clean(repo, venv_env):
     "change, message",
     [
         ({"scenes": {"no_such_scene": {}}}, "unknown scene 'no_such_scene'; known scenes:"),
-        ({"image": {"width": -3, "height": 8}}, "-3 is less than the minimum of 1"),
+        (
+            {"image": {"width": -3, "height": 8}},
+            "config: image.width: -3 is less than the minimum of 1",
+        ),
+        (
+            {"sed": 3},
+            "config: top level: Additional properties are not allowed ('sed' was unexpected)",
+        ),
         (
             {"render": {"spp_ladder": [4, 16], "input_spp": 8}},
             "render.input_spp=8 is not in render.spp_ladder",
@@ -202,6 +209,8 @@ def test_bad_config_is_one_clear_message(repo, tmp_path, change, message, run_sn
     proc = snakemake(run_snakemake, tmp_path, "-n", configfile=path, check=False)
     assert proc.returncode != 0
     assert message in proc.stdout + proc.stderr, (proc.stdout + proc.stderr)[-3000:]
+    # The message and Snakemake's few lines of where, not a dump of the schema and config.
+    assert len((proc.stdout + proc.stderr).splitlines()) < 40, proc.stderr[-3000:]
 
 
 def test_final_has_oidn_luminance_and_srd_chroma_on_real_renders(smoke_run, repo):

@@ -24,7 +24,26 @@ from specdenoise.seeds import seed_for
 from specdenoise.split import split_validation
 from specdenoise.views import TRAINING_USAGES, scene_cameras, view_index, view_name
 
-validate(config, schema="../schemas/config.schema.yaml")
+
+def _validate_config():
+    """The schema's check (which also fills in its defaults); a failure is one line naming
+    the key, not Snakemake's dump of the whole schema and config (2,500 lines)."""
+    import jsonschema
+    from snakemake.exceptions import WorkflowError
+
+    try:
+        validate(config, schema="../schemas/config.schema.yaml")
+    except WorkflowError as exc:
+        cause = (
+            exc.__context__
+        )  # Snakemake raises its error while handling jsonschema's
+        if not isinstance(cause, jsonschema.ValidationError):
+            raise
+        where = ".".join(str(p) for p in cause.absolute_path) or "top level"
+        raise ValueError(f"config: {where}: {cause.message}") from None
+
+
+_validate_config()
 
 # Rules call the `specdenoise` CLI installed beside the Python that runs Snakemake, so
 # `.venv/bin/snakemake ...` works without activating the environment.
@@ -906,7 +925,8 @@ def evaluate_outputs():
 def get_preview_inputs(wildcards):
     """The first test view's noisy render at the scene's lowest spp, and its reference;
     for a scene without test views, its first view at the input spp. Renders the run
-    makes anyway (a training view's lowest rung would be rendered for the preview alone)."""
+    makes anyway (a training view's lowest rung would be rendered for the preview alone).
+    """
     scene = wildcards.scene
     tested = test_views(scene)
     view = (tested or views_of(scene))[0]
