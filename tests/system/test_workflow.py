@@ -196,6 +196,10 @@ def test_lint_and_format_are_clean(repo, venv_env):
             "config: no scene has test views to denoise and score",
         ),
         ({"train": {"tile": 64, "tile_overlap": 40}}, "train.tile_overlap=40 is more than half"),
+        (
+            {"scenes": {"cornell_lamp": {"views": {"count": 2}}}},
+            "1 view(s) to train on of its views.count=2 (split.test_fraction=",
+        ),
         (  # the training views' own count is checked too (smoke: 128 = two halves of 8²)
             {"render": {"spp_ladder": [4, 16], "input_spp": 16, "train_reference_spp": 100}},
             "half of train_reference_spp=50: the stratified sampler would render 64 samples",

@@ -529,6 +529,19 @@ def validation_views(scene):
     views = sorted(trained_views(scene))
     if not views:
         return frozenset()
+    val_views = config["train"]["val_views"]
+    if len(views) <= val_views:
+        of = (
+            f" of its views.count={len(views_of(scene))} (split.test_fraction="
+            f"{config['split']['test_fraction']} makes the rest test views)"
+            if scene_config(scene)["usage"] == "train_test"
+            else ""
+        )
+        raise ValueError(
+            f"config: scene {scene}: {len(views)} view(s) to train on{of}; training holds "
+            f"out train.val_views={val_views} of them for validation and needs one more: "
+            "give the scene more views or lower train.val_views"
+        )
     _, held_out = split_validation(
         [f"{scene}/{v}" for v in views], config["train"]["val_views"], config["seed"]
     )
