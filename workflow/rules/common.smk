@@ -228,6 +228,32 @@ def _check_config():
         _check_extra_inputs(scene)
     _check_roles()
     _check_train_sizes()
+    _warn_odd_sample_counts()
+
+
+def _warn(message):
+    print(f"config: warning: {message}", file=sys.stderr)
+
+
+def _warn_odd_sample_counts():
+    """Valid, but probably not what was meant: said once, at parse time."""
+    for scene in SCENES:
+        if not test_views(scene):
+            continue
+        top, ref = max(spp_ladder_of(scene)), reference_spp_of(scene)
+        if ref <= top:
+            _warn(
+                f"scene {scene}: its test references ({ref} spp) are no cleaner than its "
+                f"spp ladder's top rung ({top} spp): errors against them "
+                "measure the references' noise more than the methods'"
+            )
+    low, high = SPP_RANGE
+    spp = config["render"]["input_spp"]
+    if told_spp(srd_train_config("srd")) and not low <= spp <= high:
+        _warn(
+            f"render.input_spp={spp} lies outside the {low} … {high} spp that "
+            f"train.design {config['train']['design']} is told: it is given {min(max(spp, low), high)}"
+        )
 
 
 def _check_roles():
