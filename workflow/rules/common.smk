@@ -300,11 +300,10 @@ def _check_reference_spp(scene, key, spp):
     if config["render"]["reference_threads"] > 1 and half & (half - 1):
         # Measured: 576 and 600 spp on 2 threads differ between runs in the last
         # bits; 512 and 1024 are bit-identical (work split across threads).
-        print(
-            f"config: warning: scene {scene}: reference halves of {half} spp on "
+        _warn(
+            f"scene {scene}: reference halves of {half} spp on "
             f"{config['render']['reference_threads']} threads are not bit-reproducible; "
-            "use a power of two",
-            file=sys.stderr,
+            "use a power of two"
         )
 
 
