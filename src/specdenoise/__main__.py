@@ -73,7 +73,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     # What no stage checked up front (a path the OS refuses): one line, not a traceback.
     except OSError as exc:
-        where = f"{os.fsdecode(exc.filename)}: " if exc.filename else ""
+        if args.verbose:
+            raise
+        # A rename's error names its source first and its target second: the target.
+        name = exc.filename2 or exc.filename
+        where = f"{os.fsdecode(name)}: " if name else ""
         print(f"specdenoise {args.stage}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     # Ctrl-C or a scheduler's cancel: the atomic writers have removed their temporaries.

@@ -45,7 +45,7 @@ from specdenoise.compose import DEFAULT_DOMAIN, DOMAINS, compose, require_same_s
 from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import autoexposure, source_features
-from specdenoise.files import atomic_path, check_output_paths, write_error_reason
+from specdenoise.files import atomic_paths, check_output_paths, write_error_reason
 from specdenoise.oidn import QUALITIES, denoise_oidn, filter_key, release_filter, set_threads
 from specdenoise.sanitize import clamp_fireflies, sanitize
 from specdenoise.timing import add_timing_option, timing_record
@@ -240,22 +240,31 @@ def write_outputs(
     """The EXR (with the input's carried header ``attributes``) and, if asked, a
     tonemapped 8-bit sRGB PNG (the evaluation's tonemap) and the ``timing`` JSON.
 
-    The PNG and the JSON are written to temporaries first and renamed into place only
-    after the EXR is written, so a failure leaves none of them.
+    All are written to temporaries and renamed into place together (the EXR last), so
+    a failure leaves none of them (:func:`specdenoise.files.atomic_paths`).
     """
-    channels = exr.unstack(rgb, exr.COLOR)
-    with contextlib.ExitStack() as stack:
-        if preview_path:
-            from matplotlib.image import imsave
+    targets = [(p, s) for p, s in ((preview_path, ".png"), (timing_path, ".json")) if p]
+    try:
+        with atomic_paths(*targets, (out_path, ".exr")) as temporaries:
+            *others, exr_temporary = temporaries
+            written = dict(zip((p for p, _ in targets), others, strict=True))
+            if preview_path:
+                from matplotlib.image import imsave
 
-            with failing_write(preview_path):
-                tmp = stack.enter_context(atomic_path(preview_path, suffix=".png"))
-                imsave(tmp, color.to_uint8(color.tonemap(rgb, exposure)), format="png")
-        if timing_path:
-            with failing_write(timing_path):
-                tmp = stack.enter_context(atomic_path(timing_path))
-                tmp.write_text(json.dumps(timing, indent=2, sort_keys=True) + "\n")
-        exr.write_exr(out_path, channels, meta, attributes)
+                with failing_write(preview_path):
+                    image = color.to_uint8(color.tonemap(rgb, exposure))
+                    imsave(written[preview_path], image, format="png")
+            if timing_path:
+                with failing_write(timing_path):
+                    text = json.dumps(timing, indent=2, sort_keys=True) + "\n"
+                    written[timing_path].write_text(text)
+            exr.write_exr_into(
+                exr_temporary, exr.unstack(rgb, exr.COLOR), meta, attributes, shown_as=out_path
+            )
+    except OSError as exc:  # a temporary's creation or a rename: the error names its target
+        raise SpecdenoiseError(
+            f"{exc.filename or out_path}: cannot write ({write_error_reason(exc)})"
+        ) from None
 
 
 @contextlib.contextmanager
@@ -501,8 +510,14 @@ def frames_of(args: argparse.Namespace) -> list[dict[str, str | None]]:
     ]
 
 
-# Image suffixes that say a format: an --out or --preview named so is another's.
-OTHER_FORMATS = (".exr", ".png", ".jpg", ".jpeg", ".tif", ".tiff", ".hdr", ".webp")
+# What each output writes; a name with another known format's suffix is refused (two
+# options' paths swapped, or a PNG asked of --out).
+OUTPUT_FORMATS = {
+    "--out": ("OpenEXR", ".exr"),
+    "--preview": ("a PNG", ".png"),
+    "--timing": ("JSON", ".json"),
+}
+KNOWN_SUFFIXES = (".exr", ".png", ".json", ".jpg", ".jpeg", ".tif", ".tiff", ".hdr", ".webp")
 
 
 def check_paths(frames: list[dict], model: str | None) -> None:
@@ -518,13 +533,10 @@ def check_paths(frames: list[dict], model: str | None) -> None:
         inputs |= {label(o, i): frame[o] for o in ("color", "aux", "oidn")}
     check_output_paths(outputs, inputs)
     for option, path in outputs.items():
-        expected = ".png" if option.startswith("--preview") else ".exr"
+        kind, expected = OUTPUT_FORMATS[option.split()[0]]
         suffix = Path(path or "").suffix.lower()
-        if suffix in OTHER_FORMATS and suffix != expected:
-            raise SpecdenoiseError(
-                f"{option} {path}: writes {'a PNG' if expected == '.png' else 'OpenEXR'}; "
-                f"name it {expected}"
-            )
+        if suffix in KNOWN_SUFFIXES and suffix != expected:
+            raise SpecdenoiseError(f"{option} {path}: writes {kind}; name it {expected}")
     for option, path in inputs.items():
         if path and option != "--model" and not Path(path).is_file():
             raise exr.ExrError(f"{path}: no such file")

@@ -100,7 +100,23 @@ def write_exr(
     ``metadata`` (str/int/float values) goes into the header under ``specdenoise:<key>``;
     ``attributes`` are standard header attributes (:func:`read_carried_attributes`).
     """
-    path = Path(path)
+    try:
+        with atomic_path(path, suffix=".exr") as tmp:
+            write_exr_into(tmp, channels, metadata, attributes, shown_as=path)
+    except OSError as exc:  # the temporary's creation or its rename
+        raise ExrError(f"{path}: cannot write ({write_error_reason(exc)})") from None
+
+
+def write_exr_into(
+    tmp: str | os.PathLike,
+    channels: dict[str, np.ndarray],
+    metadata: dict | None = None,
+    attributes: dict | None = None,
+    shown_as: str | os.PathLike | None = None,
+) -> None:
+    """:func:`write_exr` into the temporary ``tmp`` of an atomic writer (the caller's,
+    renamed by it); errors name ``shown_as``, the output's own path."""
+    path = Path(shown_as or tmp)
     if not channels:
         raise ExrError(f"{path}: refusing to write an EXR with no channels")
     shapes = {name: np.shape(a) for name, a in channels.items()}
@@ -116,8 +132,7 @@ def write_exr(
     header.update(attributes or {})
     header.update({META_PREFIX + k: v for k, v in (metadata or {}).items()})
     try:
-        with atomic_path(path, suffix=".exr") as tmp:
-            OpenEXR.File(header, payload).write(str(tmp))
+        OpenEXR.File(header, payload).write(str(tmp))
     except (OSError, RuntimeError) as exc:  # OpenEXR reports a full disk as RuntimeError
         raise ExrError(f"{path}: cannot write ({write_error_reason(exc)})") from None
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 import contextlib
 import csv
 import glob
-import hashlib
 import io
 import json
 import os
@@ -31,6 +30,8 @@ def temporary_tag(path: Path) -> str:
     encoded = os.fsencode(name)
     if len(encoded) <= MAX_TAG_BYTES:
         return name
+    import hashlib  # here: it maps OpenSSL's library, ≈ 3 MB of every process's memory
+
     digest = hashlib.sha1(encoded).hexdigest()[:12]
     return f"{encoded[: MAX_TAG_BYTES // 2].decode('utf-8', 'ignore')}~{digest}"
 
@@ -41,8 +42,9 @@ def temporary_prefix(path: Path, pid: int | None = None) -> str:
 
 
 def remove_stale_temporaries(path: Path, suffix: str) -> list[Path]:
-    """Remove the temporaries of ``path`` left by a killed writer (SIGKILL, power loss):
-    those of a process of this host that no longer runs, and any older than a day."""
+    """Remove the temporaries of ``path`` (with the temporaries' ``suffix``) left by a
+    killed writer (SIGKILL, power loss): those of a process of this host that no longer
+    runs, and any older than a day."""
     pattern = re.compile(
         rf"\.{re.escape(temporary_tag(path))}\.tmp-(?P<host>.+)-(?P<pid>\d+)-[^-]+{re.escape(suffix)}"
     )
@@ -72,27 +74,66 @@ def process_alive(pid: int) -> bool:
     return True
 
 
+# A writer's extension kept on its temporary (OpenEXR, matplotlib choose by it); a longer
+# "suffix" is part of a name, whose temporary then has none (or the name would overflow).
+MAX_SUFFIX_BYTES = 16
+
+
+def temporary_suffix(path: Path, suffix: str = "") -> str:
+    suffix = suffix or path.suffix
+    return suffix if len(os.fsencode(suffix)) <= MAX_SUFFIX_BYTES else ""
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, suffix: str = ""):
     """Yield a temporary path beside ``path``; on success it is renamed to ``path``,
     on any exception it is removed. ``suffix`` keeps an extension a writer may need.
     Temporaries a killed writer left for ``path`` are removed first."""
-    path = Path(path)
-    suffix = suffix or path.suffix
-    path.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale_temporaries(path, suffix)
-    fd, tmp = tempfile.mkstemp(prefix=temporary_prefix(path), suffix=suffix, dir=path.parent)
-    os.close(fd)
+    with atomic_paths((path, suffix)) as (tmp,):
+        yield tmp
+
+
+@contextlib.contextmanager
+def atomic_paths(*targets: tuple[str | os.PathLike, str]):
+    """Temporaries for outputs (``(path, suffix)`` pairs) that appear together or not at
+    all: renamed into place, in the order given, when the block succeeds; on any
+    exception every temporary is removed, and a failed rename also removes the outputs
+    renamed before it. An OSError of a temporary's creation or rename names its target."""
+    temporaries = []
     try:
-        yield Path(tmp)
-        # mkstemp creates 0600; give the result the permissions a plain open() would.
+        for path, suffix in targets:
+            path = Path(path)
+            suffix = temporary_suffix(path, suffix)
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                remove_stale_temporaries(path, suffix)
+                fd, tmp = tempfile.mkstemp(
+                    prefix=temporary_prefix(path), suffix=suffix, dir=path.parent
+                )
+            except OSError as exc:
+                raise OSError(exc.errno, exc.strerror, str(path)) from None
+            os.close(fd)
+            temporaries.append((path, Path(tmp)))
+        yield [tmp for _, tmp in temporaries]
+        # mkstemp creates 0600; give the results the permissions a plain open() would.
         umask = os.umask(0)
         os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        placed = []
+        try:
+            for path, tmp in temporaries:
+                try:
+                    os.chmod(tmp, 0o666 & ~umask)
+                    os.replace(tmp, path)
+                except OSError as exc:
+                    raise OSError(exc.errno, exc.strerror, str(path)) from None
+                placed.append(path)
+        except BaseException:
+            for path in placed:
+                path.unlink(missing_ok=True)
+            raise
+    finally:
+        for _, tmp in temporaries:
+            tmp.unlink(missing_ok=True)
 
 
 def write_error_reason(exc: Exception) -> str:
@@ -144,8 +185,8 @@ def check_path_name(option: str, path: str | os.PathLike) -> None:
         os.fsencode(path).decode("utf-8")
     except UnicodeDecodeError:
         raise SpecdenoiseError(
-            f"{option} {shown!r}: the name is not valid UTF-8 (the OpenEXR library cannot "
-            "open such a path; rename the file)"
+            f"{option} {shown!r}: the name is not valid UTF-8 (specdenoise takes names as "
+            "UTF-8 text, as the OpenEXR library does; rename the file)"
         ) from None
     long = next((c for c in Path(path).parts if len(os.fsencode(c)) > NAME_MAX), None)
     if long is not None:
@@ -173,7 +214,7 @@ def check_output_paths(outputs: dict[str, str | None], inputs: dict[str, str | N
             raise SpecdenoiseError(f"{option}: empty path")
         path = Path(value)
         check_path_name(option, value)
-        if str(value).endswith(os.sep) or path.is_dir():
+        if os.path.basename(str(value)) in ("", ".", "..") or path.is_dir():
             raise SpecdenoiseError(f"{option} {value}: is a directory, not a file path")
         blocking = next((p for p in path.parents if p.exists() and not p.is_dir()), None)
         if blocking is not None:

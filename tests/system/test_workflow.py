@@ -200,6 +200,16 @@ def test_lint_and_format_are_clean(repo, venv_env):
             {"scenes": {"cornell_lamp": {"views": {"count": 2}}}},
             "1 view(s) to train on of its views.count=2 (split.test_fraction=",
         ),
+        (  # the glass expert's scenes too, whatever else asks for the validation views
+            {
+                "render": {"spp_ladder": [4, 16], "input_spp": 16, "train_reference_halves": 2},
+                "scenes": {
+                    "cornell_lamp": {"views": {"count": 3}},
+                    "glass_rooms": {"views": {"count": 1}, "usage": "glass_expert"},
+                },
+            },
+            "config: scene glass_rooms: 1 view(s) to train on; training holds out",
+        ),
         (  # the training views' own count is checked too (smoke: 128 = two halves of 8²)
             {"render": {"spp_ladder": [4, 16], "input_spp": 16, "train_reference_spp": 100}},
             "half of train_reference_spp=50: the stratified sampler would render 64 samples",

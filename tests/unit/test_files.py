@@ -8,7 +8,14 @@ from pathlib import Path
 
 import pytest
 
-from specdenoise.files import STALE_SECONDS, atomic_path, temporary_prefix, write_text_atomic
+from specdenoise.files import (
+    STALE_SECONDS,
+    atomic_path,
+    atomic_paths,
+    temporary_prefix,
+    temporary_suffix,
+    write_text_atomic,
+)
 
 
 def dead_pid() -> int:
@@ -54,3 +61,44 @@ def test_the_result_gets_the_permissions_of_a_plain_open(tmp_path):
     write_text_atomic(tmp_path / "a.txt", "x")
     (tmp_path / "b.txt").write_text("x")
     assert (tmp_path / "a.txt").stat().st_mode == (tmp_path / "b.txt").stat().st_mode
+
+
+def test_outputs_written_together_appear_together_or_not_at_all(tmp_path, monkeypatch):
+    """A rename that fails after another succeeded takes the first output away again, and
+    the error names the output it could not place (not its deleted temporary)."""
+    targets = [
+        (tmp_path / "p.png", ".png"),
+        (tmp_path / "t.json", ""),
+        (tmp_path / "o.exr", ".exr"),
+    ]
+    real_replace, calls = os.replace, []
+
+    def second_rename_fails(src, dst):
+        calls.append(dst)
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device", src, None, dst)
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", second_rename_fails)
+    with pytest.raises(OSError) as failed, atomic_paths(*targets) as temporaries:
+        for tmp in temporaries:
+            tmp.write_text("complete")
+    assert failed.value.filename == str(tmp_path / "t.json")
+    assert list(tmp_path.iterdir()) == []
+    monkeypatch.setattr(os, "replace", real_replace)
+    with atomic_paths(*targets) as temporaries:
+        for tmp in temporaries:
+            tmp.write_text("complete")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o.exr", "p.png", "t.json"]
+
+
+@pytest.mark.parametrize("name", ["n" * 251 + ".exr", "t." + "x" * 240, "é" * 125 + ".png"])
+def test_a_name_near_the_file_systems_limit_gets_a_legal_temporary(tmp_path, name):
+    """Legal names of up to 255 bytes (a long suffix, multibyte characters) are written;
+    a stale temporary of the same output is still recognised and removed."""
+    target = tmp_path / name
+    stale = leftover(tmp_path, "x" + temporary_suffix(target), temporary_prefix(target, dead_pid()))
+    write_text_atomic(target, "x")
+    assert target.read_text() == "x"
+    assert not stale.exists()
+    assert [p.name for p in tmp_path.iterdir()] == [name]

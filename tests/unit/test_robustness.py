@@ -1106,6 +1106,24 @@ CASES = [
         0,
         "",
     ),
+    file_case(
+        "timing-exr",
+        "output",
+        "--timing named .exr (two options' paths swapped)",
+        full,
+        oidn("c.exr", "out.exr", "--timing", "t.exr"),
+        2,
+        "--timing t.exr: writes JSON; name it .json",
+    ),
+    file_case(
+        "out-dot",
+        "output",
+        "--out ends in /.",
+        full,
+        oidn("c.exr", "x.exr/."),
+        2,
+        "--out x.exr/.: is a directory, not a file path",
+    ),
     Case(
         "timing-under-file",
         "output",
@@ -1239,15 +1257,15 @@ def table() -> str:
 INTERRUPTIBLE_DENOISE = """
 import contextlib, pathlib, runpy, signal, sys, time
 signal.signal(signal.SIGINT, signal.default_int_handler)
-import specdenoise.exr as exr
-real, written = exr.atomic_path, pathlib.Path(sys.argv.pop(1))
+import specdenoise.files as files
+real, written = files.atomic_paths, pathlib.Path(sys.argv.pop(1))
 @contextlib.contextmanager
 def written_then_slow(*args, **kwargs):
-    with real(*args, **kwargs) as tmp:
-        yield tmp
+    with real(*args, **kwargs) as temporaries:
+        yield temporaries
         written.touch()
         time.sleep(60)
-exr.atomic_path = written_then_slow
+files.atomic_paths = written_then_slow
 runpy.run_module("specdenoise", run_name="__main__", alter_sys=True)
 """
 

@@ -228,14 +228,16 @@ def _check_config():
         _check_extra_inputs(scene)
     _check_roles()
     _check_train_sizes()
-    _warn_odd_sample_counts()
+    for scene in SCENES:
+        validation_views(scene)  # too few views to hold some out: a message here
+    _warn_noisy_references()
 
 
 def _warn(message):
     print(f"config: warning: {message}", file=sys.stderr)
 
 
-def _warn_odd_sample_counts():
+def _warn_noisy_references():
     """Valid, but probably not what was meant: said once, at parse time."""
     for scene in SCENES:
         if not test_views(scene):
@@ -247,19 +249,12 @@ def _warn_odd_sample_counts():
                 f"spp ladder's top rung ({top} spp): errors against them "
                 "measure the references' noise more than the methods'"
             )
-    low, high = SPP_RANGE
-    spp = config["render"]["input_spp"]
-    if told_spp(srd_train_config("srd")) and not low <= spp <= high:
-        _warn(
-            f"render.input_spp={spp} lies outside the {low} … {high} spp that "
-            f"train.design {config['train']['design']} is told: it is given {min(max(spp, low), high)}"
-        )
 
 
 def _check_roles():
     """A run that trains nothing, or scores nothing, fails here and not at its last job."""
     usages = {s: scene_config(s)["usage"] for s in SCENES}
-    if srd_models() and not any(train_views(s) for s in SCENES):
+    if not any(train_views(s) for s in SCENES):
         raise ValueError(
             "config: no scene gives SRd training views (a scene with usage train_test or "
             f"training is needed; the scenes' usages: {usages})"
