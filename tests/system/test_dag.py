@@ -459,3 +459,13 @@ def test_a_bad_extra_input_spp_is_one_message_whatever_the_design(
     path.write_text(yaml.safe_dump(config))  # the default design: the pairs would not render
     proc = run_snakemake(tmp_path, "-n", "--cores", "2", configfile=path, check=False, timeout=300)
     assert proc.returncode != 0 and message in proc.stdout + proc.stderr
+
+
+def test_a_config_that_only_renders_runs_for_its_targets(run_snakemake, tmp_path):
+    """A render-only config (evaluation scenes, explicit targets: how validation renders
+    are made) builds its DAG; the checks for training and test views belong to the jobs
+    that need them."""
+    scenes = {"scenes": {"random_rooms": {"views": {"count": 3}, "usage": "evaluation"}}}
+    target = "results/renders/random_rooms/v001/noisy_16spp.exr"
+    jobs = dry_run_plan(run_snakemake, tmp_path, BASE | scenes, target)
+    assert [rule for rule, _, _ in jobs] == ["render_noisy"]

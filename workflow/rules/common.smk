@@ -226,7 +226,6 @@ def _check_config():
         for key, spp in reference_spp_settings(scene):
             _check_reference_spp(scene, key, spp)
         _check_extra_inputs(scene)
-    _check_roles()
     _check_train_sizes()
     for scene in SCENES:
         validation_views(scene)  # too few views to hold some out: a message here
@@ -251,15 +250,17 @@ def _warn_noisy_references():
             )
 
 
-def _check_roles():
-    """A run that trains nothing, or scores nothing, fails here and not at its last job."""
+def require_views(kind):
+    """In the input functions of the jobs that need them (a config that only renders,
+    for explicit targets, needs neither): a run that would train on nothing, or score
+    nothing, fails as its DAG is built, not at that job."""
     usages = {s: scene_config(s)["usage"] for s in SCENES}
-    if not any(train_views(s) for s in SCENES):
+    if kind == "training" and not any(train_views(s) for s in SCENES):
         raise ValueError(
             "config: no scene gives SRd training views (a scene with usage train_test or "
             f"training is needed; the scenes' usages: {usages})"
         )
-    if not any(test_views(s) for s in SCENES):
+    if kind == "test" and not any(test_views(s) for s in SCENES):
         raise ValueError(
             "config: no scene has test views to denoise and score (a scene with usage "
             f"train_test or evaluation is needed; the scenes' usages: {usages})"
@@ -633,6 +634,7 @@ def srd_train_view_dirs():
 def get_srd_training_inputs(wildcards):
     """Per training view: the input-spp noisy renders (all realizations), aux, reference,
     and for "srd" its renders at other sample counts."""
+    require_views("training")
     return [
         f
         for s in SCENES
@@ -848,6 +850,7 @@ def get_scene_metrics(wildcards):
 
 
 def get_all_metrics(wildcards):
+    require_views("test")
     return {
         "metrics": [f for s in SCENES for f in view_metrics_files(s)],
         "noise_floor": [f for s in SCENES for f in noise_floor_metrics_files(s)],
