@@ -361,7 +361,9 @@ def add_parser(sub) -> None:
         "--domain",
         choices=DOMAINS,
         default=DEFAULT_DOMAIN,
-        help=f"composition domain of final (default: {DEFAULT_DOMAIN})",
+        help=f"composition domain of final (default: {DEFAULT_DOMAIN}); display mixes Y and "
+        "U, V of the tonemapped values at --exposure, so it depends on the exposure (an "
+        "exposure far above the image's own makes its colors unstable)",
     )
     p.add_argument(
         "--quality", choices=QUALITIES, default="high", help="OIDN filter quality (default: high)"
