@@ -30,8 +30,6 @@ frames before it keep their (complete) outputs.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import json
 import logging
 import math
 import os
@@ -45,7 +43,13 @@ from specdenoise.compose import DEFAULT_DOMAIN, DOMAINS, compose, require_same_s
 from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE
 from specdenoise.errors import SpecdenoiseError
 from specdenoise.features import autoexposure, source_features
-from specdenoise.files import atomic_paths, check_output_paths, write_error_reason
+from specdenoise.files import (
+    atomic_paths,
+    check_output_paths,
+    json_text,
+    write_error_reason,
+    writing,
+)
 from specdenoise.oidn import QUALITIES, denoise_oidn, filter_key, release_filter, set_threads
 from specdenoise.sanitize import clamp_fireflies, sanitize
 from specdenoise.timing import add_timing_option, timing_record
@@ -251,13 +255,12 @@ def write_outputs(
             if preview_path:
                 from matplotlib.image import imsave
 
-                with failing_write(preview_path):
+                with writing(preview_path):
                     image = color.to_uint8(color.tonemap(rgb, exposure))
                     imsave(written[preview_path], image, format="png")
             if timing_path:
-                with failing_write(timing_path):
-                    text = json.dumps(timing, indent=2, sort_keys=True) + "\n"
-                    written[timing_path].write_text(text)
+                with writing(timing_path):
+                    written[timing_path].write_text(json_text(timing))
             exr.write_exr_into(
                 exr_temporary, exr.unstack(rgb, exr.COLOR), meta, attributes, shown_as=out_path
             )
@@ -265,15 +268,6 @@ def write_outputs(
         raise SpecdenoiseError(
             f"{exc.filename or out_path}: cannot write ({write_error_reason(exc)})"
         ) from None
-
-
-@contextlib.contextmanager
-def failing_write(path: str):
-    """An OSError inside is one line naming ``path``."""
-    try:
-        yield
-    except OSError as exc:
-        raise SpecdenoiseError(f"{path}: cannot write ({write_error_reason(exc)})") from None
 
 
 def add_parser(sub) -> None:

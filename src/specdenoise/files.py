@@ -143,18 +143,29 @@ def write_error_reason(exc: Exception) -> str:
     return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
 
 
-def write_text_atomic(path: str | os.PathLike, text: str) -> None:
+@contextlib.contextmanager
+def writing(path: str | os.PathLike):
+    """An OSError inside is one line naming ``path`` (a SpecdenoiseError)."""
     from specdenoise.errors import SpecdenoiseError
 
     try:
-        with atomic_path(path) as tmp:
-            tmp.write_text(text)
+        yield
     except OSError as exc:
         raise SpecdenoiseError(f"{path}: cannot write ({write_error_reason(exc)})") from None
 
 
+def write_text_atomic(path: str | os.PathLike, text: str) -> None:
+    with writing(path), atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+def json_text(data) -> str:
+    """The JSON files' text: sorted keys, indented, a final newline."""
+    return json.dumps(data, indent=2, sort_keys=True) + "\n"
+
+
 def write_json_atomic(path: str | os.PathLike, data) -> None:
-    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+    write_text_atomic(path, json_text(data))
 
 
 def csv_text(rows, columns) -> str:

@@ -198,7 +198,7 @@ def test_lint_and_format_are_clean(repo, venv_env):
         ({"train": {"tile": 64, "tile_overlap": 40}}, "train.tile_overlap=40 is more than half"),
         (
             {"scenes": {"cornell_lamp": {"views": {"count": 2}}}},
-            "1 view(s) to train on of its views.count=2 (split.test_fraction=",
+            "training views, got 1 (views.count=2, split.test_fraction=",
         ),
         (  # the glass expert's scenes too, whatever else asks for the validation views
             {
@@ -208,7 +208,7 @@ def test_lint_and_format_are_clean(repo, venv_env):
                     "glass_rooms": {"views": {"count": 1}, "usage": "glass_expert"},
                 },
             },
-            "config: scene glass_rooms: 1 view(s) to train on; training holds out",
+            "config: scene glass_rooms: need more than train.val_views=1 training views, got 1:",
         ),
         (  # the training views' own count is checked too (smoke: 128 = two halves of 8²)
             {"render": {"spp_ladder": [4, 16], "input_spp": 16, "train_reference_spp": 100}},

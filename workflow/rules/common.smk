@@ -17,6 +17,7 @@ from specdenoise.design import (
     needs_oidn_guide,
     told_spp,
 )
+from specdenoise.errors import SpecdenoiseError
 from specdenoise.render import check_sample_count
 from specdenoise.runtime import DUAL_LINEAR, REFERENCE_HALF
 from specdenoise.scenes import get_scene
@@ -34,9 +35,8 @@ def _validate_config():
     try:
         validate(config, schema="../schemas/config.schema.yaml")
     except WorkflowError as exc:
-        cause = (
-            exc.__context__
-        )  # Snakemake raises its error while handling jsonschema's
+        # Snakemake raises its error while handling jsonschema's.
+        cause = exc.__context__
         if not isinstance(cause, jsonschema.ValidationError):
             raise
         where = ".".join(str(p) for p in cause.absolute_path) or "top level"
@@ -550,22 +550,22 @@ def validation_views(scene):
     views = sorted(trained_views(scene))
     if not views:
         return frozenset()
-    val_views = config["train"]["val_views"]
-    if len(views) <= val_views:
-        of = (
-            f" of its views.count={len(views_of(scene))} (split.test_fraction="
-            f"{config['split']['test_fraction']} makes the rest test views)"
+    try:
+        _, held_out = split_validation(
+            [f"{scene}/{v}" for v in views],
+            config["train"]["val_views"],
+            config["seed"],
+        )
+    except SpecdenoiseError as exc:
+        split = (
+            f" (views.count={len(views_of(scene))}, split.test_fraction="
+            f"{config['split']['test_fraction']})"
             if scene_config(scene)["usage"] == "train_test"
             else ""
         )
         raise ValueError(
-            f"config: scene {scene}: {len(views)} view(s) to train on{of}; training holds "
-            f"out train.val_views={val_views} of them for validation and needs one more: "
-            "give the scene more views or lower train.val_views"
-        )
-    _, held_out = split_validation(
-        [f"{scene}/{v}" for v in views], config["train"]["val_views"], config["seed"]
-    )
+            f"config: {exc}{split}: give the scene more views or lower train.val_views"
+        ) from None
     return frozenset(v.split("/")[1] for v in held_out)
 
 
