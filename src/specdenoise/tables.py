@@ -379,6 +379,12 @@ def add_parser(sub) -> None:
     p.add_argument("--table2", nargs=2, required=True, metavar=("CSV", "MD"))
     p.add_argument("--comparisons", nargs=2, required=True, metavar=("CSV", "MD"))
     p.add_argument("--summary", required=True, help="summary Markdown path")
+    p.add_argument(
+        "--bootstrap-seed",
+        type=int,
+        default=0,
+        help="seed of the paired comparisons' bootstrap (the config's evaluate.bootstrap_seed)",
+    )
     p.set_defaults(func=run)
 
 
@@ -395,7 +401,7 @@ def run(args: argparse.Namespace) -> None:
     )
     write_table(table1, *args.table1, "Table 1: luma/chroma swaps with the reference (test views)")
     write_table(table2, *args.table2, "Table 2: denoisers against the reference (test views)")
-    comparisons = comparison_rows(views)
+    comparisons = comparison_rows(views, seed=args.bootstrap_seed)
     quality = reference_quality_rows(table2)
     write_csv_atomic(args.comparisons[0], comparisons, COMPARISON_COLUMNS)
     write_text_atomic(args.comparisons[1], comparisons_markdown(comparisons, quality))

@@ -1,6 +1,7 @@
 import csv
 import json
 import math
+import pathlib
 
 import pytest
 
@@ -176,3 +177,34 @@ def test_the_references_quality_is_judged_against_oidns_error_without_their_nois
     text = tables.comparisons_markdown([], list(quality.values()))
     assert "| a | 1.000e-04 | 6.000e-04 | 5.000e-04 | 0.200 | yes |" in text
     assert "| b | 1.000e-04 | 6.000e-04 | – | 0.167 | yes |" in text
+
+
+def test_the_bootstrap_seed_moves_the_intervals_not_the_gains(tmp_path, metric_files):
+    files, floor = metric_files
+    # Final's tile errors no longer a fixed multiple of OIDN's: its interval has a width.
+    for path in files:
+        view = json.loads(pathlib.Path(path).read_text())
+        if "final" in view["methods"]:
+            tiles = view["methods"]["final"]["tiles"]
+            tiles["mse"] = [e * f for e, f in zip(tiles["mse"], (0.6, 1.3, 0.9, 1.2), strict=True)]
+            pathlib.Path(path).write_text(json.dumps(view))
+
+    def final_vs_oidn(seed):
+        out = tmp_path / f"seed{seed}"
+        args = ["tables", "--metrics", *files, "--noise-floor", *floor, "--input-spp", "16"]
+        for flag, names in (
+            ("--table1", ("t1.csv", "t1.md")),
+            ("--table2", ("t2.csv", "t2.md")),
+            ("--comparisons", ("cmp.csv", "cmp.md")),
+        ):
+            args += [flag, *(str(out / n) for n in names)]
+        args += ["--summary", str(out / "summary.md"), "--bootstrap-seed", str(seed)]
+        assert main(args) == 0
+        rows = {(r["scope"], r["comparison"]): r for r in read(out / "cmp.csv")}
+        return rows[("all", "Final vs OIDN (display MSE)")]
+
+    first, again, other = final_vs_oidn(0), final_vs_oidn(0), final_vs_oidn(12345)
+    assert first == again
+    assert first["gain_db"] == other["gain_db"]
+    assert float(first["low_db"]) < float(first["high_db"])
+    assert (first["low_db"], first["high_db"]) != (other["low_db"], other["high_db"])

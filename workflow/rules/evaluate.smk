@@ -156,9 +156,11 @@ rule tables:
         runtime=10,
     params:
         input_spp=config["render"]["input_spp"],
+        bootstrap_seed=config["evaluate"]["bootstrap_seed"],
     shell:
         "specdenoise tables --metrics {input.metrics} --noise-floor {input.noise_floor}"
         " --runtime {input.runtime} --input-spp {params.input_spp}"
+        " --bootstrap-seed {params.bootstrap_seed}"
         " --table1 {output.table1_csv} {output.table1_md}"
         " --table2 {output.table2_csv} {output.table2_md}"
         " --comparisons {output.comparisons_csv} {output.comparisons_md}"

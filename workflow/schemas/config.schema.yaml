@@ -269,6 +269,12 @@ properties:
     default: {}
     description: Metrics, tables, error against run time and the report.
     properties:
+      bootstrap_seed:
+        type: integer
+        minimum: 0
+        maximum: 4294967295
+        default: 0
+        description: "Seed of the paired comparisons' bootstrap intervals (results/tables/comparisons.*); the README's intervals were drawn with 0."
       runtime_metric:
         type: string
         enum: [mse, mse_sum3, relmse, relmse_dual, flip, luma_mse, chroma_mse, chroma_relmse_dual]
