@@ -42,7 +42,7 @@ from specdenoise import color, exr
 from specdenoise.compose import DEFAULT_DOMAIN, DOMAINS, compose, require_same_size
 from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE
 from specdenoise.errors import SpecdenoiseError
-from specdenoise.features import autoexposure, source_features
+from specdenoise.features import autoexposure, brightness_normalization, source_features
 from specdenoise.files import (
     atomic_paths,
     check_output_paths,
@@ -182,7 +182,6 @@ def denoise_image(
     comes from what OIDN touched (a single 1080p ``final``: 0.92× the time).
     ``source`` names the color in warnings, ``aux_source`` the other features (default:
     ``source``)."""
-    seconds = {}
     finite = {
         f: sanitize(a, f"{source if f == 'color' else aux_source or source} {f}")[0]
         for f, a in inputs.items()
@@ -192,7 +191,19 @@ def denoise_image(
     if not finite["color"].any():
         # No light anywhere: black is the answer (OIDN alone returned values of ≈ 4e-6).
         log.info("%s: the color is black everywhere; the output is black", source)
-        return np.zeros_like(finite["color"], dtype=np.float32), seconds
+        return np.zeros_like(finite["color"], dtype=np.float32), {}
+    gain = brightness_normalization(finite["color"])
+    if gain != 1.0:
+        log.info(
+            "%s: at this brightness the autoexposure's 1e-8 floor would drop blocks; "
+            "denoised at ×%g (a power of two) and scaled back",
+            source,
+            gain,
+        )
+        finite["color"] = finite["color"] * np.float32(gain)
+        oidn = None if oidn is None else oidn * np.float32(gain)
+        exposure = exposure / gain
+    seconds = {}
     guided = model is not None and "oidn" in source_features(model.features)
     if oidn is None and (method in ("oidn", "final") or guided):
         aux = {f: finite[f] for f in OIDN_AUX} if oidn_aux else {}
@@ -220,15 +231,20 @@ def denoise_image(
         if model.expert is not None:
             log.info("%s: the glass expert ran on %d tile(s)", source, model.expert_tiles)
     if method == "oidn":
-        return oidn, seconds
-    if method == "srd":
-        return srd, seconds
-    start = time.perf_counter()
-    final = compose(
-        srd, oidn, domain, exposure, sources=(f"SRd output of {source}", f"OIDN output of {source}")
-    )
-    seconds["compose_seconds"] = time.perf_counter() - start
-    return final, seconds
+        out = oidn
+    elif method == "srd":
+        out = srd
+    else:
+        start = time.perf_counter()
+        out = compose(
+            srd,
+            oidn,
+            domain,
+            exposure,
+            sources=(f"SRd output of {source}", f"OIDN output of {source}"),
+        )
+        seconds["compose_seconds"] = time.perf_counter() - start
+    return (out if gain == 1.0 else out * np.float32(1.0 / gain)), seconds
 
 
 def write_outputs(

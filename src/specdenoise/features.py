@@ -256,11 +256,9 @@ def channel_offset(features, feature: str) -> int:
     return sum(FEATURE_SIZES[f] for f in features[: features.index(feature)])
 
 
-def autoexposure(rgb: np.ndarray, key: float = 0.18) -> float:
-    """OIDN's automatic exposure: ``key`` over the geometric mean of the mean
-    luminances of 16×16-pixel blocks (edge blocks partial), ignoring blocks darker
-    than 1e-8; 1 for an image with no such block. Scaling the image by k scales
-    the result by 1/k (exactly, up to rounding). Non-finite pixels count as black.
+def block_luminances(rgb: np.ndarray) -> np.ndarray:
+    """The mean luminance of each 16×16-pixel block (edge blocks partial), float64;
+    non-finite pixels count as black.
 
     Computed in bands of whole blocks of rows: the float64 luminance of a whole 1080p
     frame (16 MB, and 50 MB of float64 color) was memory touched for the first time on
@@ -279,11 +277,41 @@ def autoexposure(rgb: np.ndarray, key: float = 0.18) -> float:
         sums.append(np.add.reduceat(np.add.reduceat(y, rows, axis=0), cols, axis=1))
     rows = np.arange(0, h, AUTOEXPOSURE_BLOCK)
     counts = np.outer(np.diff(np.append(rows, h)), np.diff(np.append(cols, w)))
-    blocks = np.concatenate(sums) / counts
+    return np.concatenate(sums) / counts
+
+
+def autoexposure(rgb: np.ndarray, key: float = 0.18) -> float:
+    """OIDN's automatic exposure: ``key`` over the geometric mean of the mean
+    luminances of 16×16-pixel blocks (:func:`block_luminances`), ignoring blocks darker
+    than 1e-8; 1 for an image with no such block. Scaling the image by k scales
+    the result by 1/k (exactly, up to rounding) while no block crosses 1e-8
+    (:func:`brightness_normalization` keeps it so for any brightness)."""
+    blocks = block_luminances(rgb)
     lit = blocks[blocks > AUTOEXPOSURE_EPSILON]
     if lit.size == 0:
         return 1.0
     return float(key / np.exp(np.mean(np.log(lit))))
+
+
+def brightness_normalization(rgb: np.ndarray) -> float:
+    """A power of two g for the denoisers to work on g·rgb (and scale back by 1/g, both
+    exact), or 1: the autoexposure's absolute floor (1e-8, OIDN's too) makes an image
+    of very small values lose its dark blocks, or all of them (a render of mean
+    luminance 2e-9 came out wrong by up to 3.4 on a 0–1 display scale, with OIDN
+    alone too). g brings the brightest block into [1, 2), where the floor sits at
+    1e-8 of it whatever the image's scale; it is 1 when that would not change which
+    blocks the floor keeps (every render of the default run), so that those results
+    stay bit for bit."""
+    blocks = block_luminances(rgb)
+    brightest = float(blocks.max()) if blocks.size else 0.0
+    if not 0.0 < brightest < math.inf:
+        return 1.0
+    # At most 2¹²⁶: float32 holds it, and a frame of subnormal values still comes out.
+    gain = 2.0 ** min(126, -math.floor(math.log2(brightest)))
+    low, high = sorted((AUTOEXPOSURE_EPSILON, AUTOEXPOSURE_EPSILON / gain))
+    if not np.any((blocks > low) & (blocks <= high)):
+        return 1.0
+    return gain
 
 
 def input_scale(rgb: np.ndarray, transform: dict = DEFAULT_TRANSFORM) -> float:

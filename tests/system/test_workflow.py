@@ -311,15 +311,20 @@ def test_the_smoke_model_trains_on_its_other_sample_count_and_is_told_each(smoke
 
 
 @settings(
-    max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+    max_examples=8,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
-@given(log10_k=st.floats(-3.0, 3.0))
+@given(log10_k=st.one_of(st.floats(-3.0, 3.0), st.floats(-30.0, 25.0)))
 @pytest.mark.parametrize("method", ["srd", "final"])
 def test_denoising_a_brighter_render_gives_the_same_image_brighter(
     smoke_run, tmp_path, method, log10_k
 ):
     """Scale invariance on a real render with the smoke run's model, through the CLI:
-    denoise(k·x) = k·denoise(x) within 1e-4 in the display domain (exposure 1/k)."""
+    denoise(k·x) = k·denoise(x) within 1e-4 in the display domain (exposure 1/k), for
+    the issue's 1e-3 … 1e3 and beyond: down to 1e-30 (below 1e-8 or so every block is
+    under the autoexposure's floor; ``features.brightness_normalization``) and up to
+    1e25 (the render's largest values then near the inputs' bound, 1e30)."""
     from specdenoise.compose import display_encode
 
     k = np.float32(10.0**log10_k)

@@ -726,3 +726,40 @@ def render_mitsuba_aov(mi, path):
     )
     mi.render(scene, spp=4)
     scene.sensors()[0].film().bitmap().write(str(path))
+
+
+def denoised_at_scale(tmp_path, k, method, model):
+    """``method``'s output of the two-colour wall scaled by ``k``, through the CLI."""
+    _, color, aux = scene_channels()
+    scaled = {c: np.asarray(v, np.float32) * np.float32(k) for c, v in color.items()}
+    path, out = tmp_path / f"c{k:g}.exr", tmp_path / f"o{k:g}_{method}.exr"
+    write_by_hand(path, {**scaled, **aux})
+    argv = ["denoise", "--color", str(path), "--method", method, "--out", str(out)]
+    assert main([*argv, *([] if method == "oidn" else ["--model", str(model)])]) == 0
+    return exr.read_rgb(out)
+
+
+@pytest.mark.parametrize("method", ["oidn", "final"])
+@pytest.mark.parametrize("k", [1e-9, 1e-25])
+def test_a_render_of_tiny_values_denoises_as_the_same_render_brighter(
+    tmp_path, method, k, untrained_srd
+):
+    """Below the autoexposure's floor (every 16-px block under 1e-8) the denoisers work
+    on the image scaled by a power of two: denoise(k·x) = k·denoise(x) in the display
+    domain, as between 1e-3 and 1e3 (tests/system/test_workflow.py)."""
+    from specdenoise.compose import display_encode
+
+    base = denoised_at_scale(tmp_path, 1.0, method, untrained_srd)
+    dark = denoised_at_scale(tmp_path, k, method, untrained_srd)
+    np.testing.assert_allclose(display_encode(dark, 1 / k), display_encode(base, 1.0), atol=1e-4)
+
+
+def test_without_the_brightness_normalization_a_dark_render_fails_that_check(tmp_path, monkeypatch):
+    """Mutation control for the test above: OIDN's own floor then ignores every block."""
+    from specdenoise import denoise
+    from specdenoise.compose import display_encode
+
+    monkeypatch.setattr(denoise, "brightness_normalization", lambda rgb: 1.0)
+    base = denoised_at_scale(tmp_path, 1.0, "oidn", None)
+    dark = denoised_at_scale(tmp_path, 1e-9, "oidn", None)
+    assert np.abs(display_encode(dark, 1e9) - display_encode(base, 1.0)).max() > 1e-2

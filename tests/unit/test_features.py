@@ -1,5 +1,7 @@
 """SRd's input/output transforms: exact inversion, bounded outputs, sanitizing."""
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -13,6 +15,8 @@ from specdenoise.features import (
     GLASS_MASK_DILATION,
     POSTER_FEATURES,
     autoexposure,
+    block_luminances,
+    brightness_normalization,
     channel_offset,
     check_features,
     color_forward,
@@ -173,6 +177,36 @@ def test_autoexposure_scales_inversely_with_the_image(log10_k, seed):
     x, _ = network_input(data, ("color",))
     xk, _ = network_input({"color": rgb * np.float32(k)}, ("color",))
     np.testing.assert_allclose(xk, x, rtol=1e-4, atol=1e-5)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-30.0, 30.0), st.integers(0, 2**16))
+def test_brightness_normalization_gives_one_exposure_at_any_scale(log10_k, seed):
+    """g·k·x gets the exposure x gets (over g·k), whatever k: below 1e-3 or so the floor
+    would otherwise drop the image's blocks (all of them below about 1e-9)."""
+    rgb = np.random.default_rng(seed).exponential(0.3, (37, 50, 3)).astype(np.float32)
+    dim = rgb * np.float32(10.0**log10_k)
+    gain = brightness_normalization(dim)
+    assert math.log2(gain) == int(math.log2(gain))  # a power of two: exact both ways
+    exposure = autoexposure(dim * np.float32(gain)) * gain * 10.0**log10_k
+    assert exposure == pytest.approx(autoexposure(rgb), rel=1e-5)
+    if 1.0 <= 10.0**log10_k <= 1e3:
+        assert gain == 1.0  # nothing to change: the results stay bit for bit
+
+
+def test_brightness_normalization_is_one_unless_the_floor_would_keep_other_blocks():
+    bright = np.full((32, 32, 3), 5.0, np.float32)
+    assert brightness_normalization(bright) == 1.0
+    assert brightness_normalization(np.zeros_like(bright)) == 1.0
+    # One block at 3e-8: above the floor as it is, below it once the brightest block is
+    # in [1, 2) (×1/4: 7.5e-9).
+    bright[16:, 16:] = 3e-8
+    assert block_luminances(bright).min() == pytest.approx(3e-8)
+    assert brightness_normalization(bright) == 0.25
+    # Subnormal values: the gain stays a float32 number.
+    tiny = np.full((16, 16, 3), 1e-42, np.float32)
+    assert brightness_normalization(tiny) == 2.0**126
+    assert np.isfinite(tiny * np.float32(brightness_normalization(tiny))).all()
 
 
 def whole_image_autoexposure(rgb, key=0.18):
