@@ -42,7 +42,11 @@ from specdenoise import color, exr
 from specdenoise.compose import DEFAULT_DOMAIN, DOMAINS, compose, require_same_size
 from specdenoise.design import DEFAULT_OVERLAP, DEFAULT_TILE
 from specdenoise.errors import SpecdenoiseError
-from specdenoise.features import autoexposure, brightness_normalization, source_features
+from specdenoise.features import (
+    brightness_normalization,
+    scale_free_autoexposure,
+    source_features,
+)
 from specdenoise.files import (
     atomic_paths,
     check_output_paths,
@@ -616,7 +620,7 @@ def denoise_frame(
     inputs = read_inputs(frame["color"], frame["aux"], features, channels, args.no_depth)
     exposure = args.exposure
     if exposure == "auto":
-        exposure = autoexposure(inputs["color"])
+        exposure = scale_free_autoexposure(inputs["color"])
     oidn = None
     if frame["oidn"]:
         oidn = exr.read_rgb(frame["oidn"])

@@ -294,24 +294,41 @@ def autoexposure(rgb: np.ndarray, key: float = 0.18) -> float:
 
 
 def brightness_normalization(rgb: np.ndarray) -> float:
-    """A power of two g for the denoisers to work on g·rgb (and scale back by 1/g, both
-    exact), or 1: the autoexposure's absolute floor (1e-8, OIDN's too) makes an image
-    of very small values lose its dark blocks, or all of them (a render of mean
-    luminance 2e-9 came out wrong by up to 3.4 on a 0–1 display scale, with OIDN
-    alone too). g brings the brightest block into [1, 2), where the floor sits at
-    1e-8 of it whatever the image's scale; it is 1 when that would not change which
-    blocks the floor keeps (every render of the default run), so that those results
-    stay bit for bit."""
+    """A power of two g ≥ 1 for the denoisers to work on g·rgb and scale back by 1/g
+    (both exact), or 1. The autoexposure's floor is absolute (blocks darker than 1e-8
+    are ignored, by OIDN's too), so a render of small values lost its dark blocks, or
+    all of them (at mean luminance 2e-9 `oidn` and `final` were wrong by up to 3.4 on a
+    0–1 display scale). g lifts the brightest block into [1, 2), where the floor sits
+    at 1e-8 of it; never down (the floor would then drop dark blocks it keeps now: a
+    bright render's shadows at 1e-7 came out 5× too bright), and never so far that a
+    channel passes the inputs' bound, 1e30. g = 1 where the floor would keep the same
+    blocks (every render of the default run), so those results stay bit for bit."""
     blocks = block_luminances(rgb)
     brightest = float(blocks.max()) if blocks.size else 0.0
-    if not 0.0 < brightest < math.inf:
+    if not 0.0 < brightest < 1.0:
         return 1.0
-    # At most 2¹²⁶: float32 holds it, and a frame of subnormal values still comes out.
-    gain = 2.0 ** min(126, -math.floor(math.log2(brightest)))
-    low, high = sorted((AUTOEXPOSURE_EPSILON, AUTOEXPOSURE_EPSILON / gain))
-    if not np.any((blocks > low) & (blocks <= high)):
+    exponent = -math.floor(math.log2(brightest))  # ≥ 1
+    if not np.any(
+        (blocks > AUTOEXPOSURE_EPSILON * 2.0**-exponent) & (blocks <= AUTOEXPOSURE_EPSILON)
+    ):
         return 1.0
-    return gain
+    # A channel's magnitude can exceed the brightest block's luminance (luminance is
+    # clamped at 0, and a block averages): it bounds g too.
+    finite = np.isfinite(rgb)
+    largest = float(np.max(np.abs(rgb), initial=0.0, where=finite))
+    if largest > 0.0:
+        exponent = min(exponent, math.floor(math.log2(MAX_ABS / largest)))
+    # At most 2¹²⁶, which float32 holds.
+    return 2.0 ** min(exponent, 126) if exponent >= 1 else 1.0
+
+
+def scale_free_autoexposure(rgb: np.ndarray, key: float = 0.18) -> float:
+    """:func:`autoexposure` of ``rgb`` as the denoisers see it: at the brightness
+    :func:`brightness_normalization` gives it, scaled back."""
+    gain = brightness_normalization(rgb)
+    if gain == 1.0:
+        return autoexposure(rgb, key)
+    return autoexposure(np.asarray(rgb, np.float32) * np.float32(gain), key) * gain
 
 
 def input_scale(rgb: np.ndarray, transform: dict = DEFAULT_TRANSFORM) -> float:

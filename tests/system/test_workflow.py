@@ -321,10 +321,13 @@ def test_denoising_a_brighter_render_gives_the_same_image_brighter(
     smoke_run, tmp_path, method, log10_k
 ):
     """Scale invariance on a real render with the smoke run's model, through the CLI:
-    denoise(k·x) = k·denoise(x) within 1e-4 in the display domain (exposure 1/k), for
-    the issue's 1e-3 … 1e3 and beyond: down to 1e-30 (below 1e-8 or so every block is
-    under the autoexposure's floor; ``features.brightness_normalization``) and up to
-    1e25 (the render's largest values then near the inputs' bound, 1e30)."""
+    denoise(k·x) = k·denoise(x) in the display domain (exposure 1/k), for the issue's
+    1e-3 … 1e3 and beyond: down to 1e-30 (below 1e-8 or so every block is under the
+    autoexposure's floor; ``features.brightness_normalization``) and up to 1e25 (the
+    render's largest values then near the inputs' bound, 1e30). Tolerance: mean 1e-5,
+    any pixel 2e-3 (half a level of 8 bits): the int8 network rounds its input, so a
+    pixel whose input lands on the other side of a rounding step moves (up to 9e-4
+    with the default model on `dispersion`, mean ≈ 3e-6; docs/decisions.md)."""
     from specdenoise.compose import display_encode
 
     k = np.float32(10.0**log10_k)
@@ -340,8 +343,10 @@ def test_denoising_a_brighter_render_gives_the_same_image_brighter(
         argv += ["--model", str(model), "--method", method, "--threads", "1", "--out", str(out)]
         assert main(argv) == 0
         outputs[name] = exr.read_rgb(out)
-    np.testing.assert_allclose(
-        display_encode(outputs["kx"], 1.0 / k), display_encode(outputs["x"], 1.0), atol=1e-4
+    difference = np.abs(display_encode(outputs["kx"], 1.0 / k) - display_encode(outputs["x"], 1.0))
+    assert difference.mean() <= 1e-5 and difference.max() <= 2e-3, (
+        difference.mean(),
+        difference.max(),
     )
 
 

@@ -728,13 +728,14 @@ def render_mitsuba_aov(mi, path):
     scene.sensors()[0].film().bitmap().write(str(path))
 
 
-def denoised_at_scale(tmp_path, k, method, model):
+def denoised_at_scale(tmp_path, k, method, model, *options):
     """``method``'s output of the two-colour wall scaled by ``k``, through the CLI."""
     _, color, aux = scene_channels()
     scaled = {c: np.asarray(v, np.float32) * np.float32(k) for c, v in color.items()}
-    path, out = tmp_path / f"c{k:g}.exr", tmp_path / f"o{k:g}_{method}.exr"
+    path = tmp_path / f"c{k:g}.exr"
+    out = tmp_path / f"o{k:g}_{method}{''.join(options)}.exr"
     write_by_hand(path, {**scaled, **aux})
-    argv = ["denoise", "--color", str(path), "--method", method, "--out", str(out)]
+    argv = ["denoise", "--color", str(path), "--method", method, "--out", str(out), *options]
     assert main([*argv, *([] if method == "oidn" else ["--model", str(model)])]) == 0
     return exr.read_rgb(out)
 
@@ -763,3 +764,26 @@ def test_without_the_brightness_normalization_a_dark_render_fails_that_check(tmp
     base = denoised_at_scale(tmp_path, 1.0, "oidn", None)
     dark = denoised_at_scale(tmp_path, 1e-9, "oidn", None)
     assert np.abs(display_encode(dark, 1e9) - display_encode(base, 1.0)).max() > 1e-2
+
+
+def test_a_render_of_tiny_values_gets_the_same_preview_and_display_composition(
+    tmp_path, untrained_srd
+):
+    """``--exposure auto`` is taken at the brightness the denoisers work at: the preview
+    and ``--domain display`` of a render at 1e-20 are those of the render at 1."""
+    from PIL import Image
+
+    from specdenoise.compose import display_encode
+
+    images, previews = {}, {}
+    for k in (1.0, 1e-20):
+        preview = tmp_path / f"p{k:g}.png"
+        images[k] = denoised_at_scale(
+            tmp_path, k, "final", untrained_srd, "--domain", "display", "--preview", str(preview)
+        )
+        previews[k] = np.asarray(Image.open(preview), np.int16)
+    assert previews[1.0].mean() > 20  # not black
+    assert np.abs(previews[1e-20] - previews[1.0]).max() <= 1
+    np.testing.assert_allclose(
+        display_encode(images[1e-20], 1e20), display_encode(images[1.0], 1.0), atol=1e-4
+    )

@@ -26,9 +26,11 @@ from specdenoise.features import (
     input_channels,
     network_input,
     normal_forward,
+    scale_free_autoexposure,
     spp_level,
     window_count,
 )
+from specdenoise.sanitize import MAX_ABS
 
 EXTREMES = np.array([0.0, 1e-8, 1e-3, 1.0, 1e3, 1e6, -1e-8, -0.2, -1e6], dtype=np.float32)
 
@@ -194,19 +196,36 @@ def test_brightness_normalization_gives_one_exposure_at_any_scale(log10_k, seed)
         assert gain == 1.0  # nothing to change: the results stay bit for bit
 
 
-def test_brightness_normalization_is_one_unless_the_floor_would_keep_other_blocks():
+def test_brightness_normalization_lifts_dark_images_only_and_within_the_inputs_bound():
+    dark = np.full((32, 32, 3), 0.3, np.float32)
+    assert brightness_normalization(dark) == 1.0  # no block near the floor
+    assert brightness_normalization(np.zeros_like(dark)) == 1.0
+    # A block at 5e-9: dropped by the floor as it is, kept at ×4 (brightest block 1.2).
+    dark[16:, 16:] = 5e-9
+    assert block_luminances(dark).min() == pytest.approx(5e-9)
+    assert brightness_normalization(dark) == 4.0
+    # Never down: a bright render's block at 3e-8 would drop out below ×1.
     bright = np.full((32, 32, 3), 5.0, np.float32)
-    assert brightness_normalization(bright) == 1.0
-    assert brightness_normalization(np.zeros_like(bright)) == 1.0
-    # One block at 3e-8: above the floor as it is, below it once the brightest block is
-    # in [1, 2) (×1/4: 7.5e-9).
     bright[16:, 16:] = 3e-8
-    assert block_luminances(bright).min() == pytest.approx(3e-8)
-    assert brightness_normalization(bright) == 0.25
+    assert brightness_normalization(bright) == 1.0
+    # Channels of ±1e3 whose luminance is negative (0 for the blocks): the gain still
+    # keeps every channel within 1e30.
+    hostile = np.zeros((16, 16, 3), np.float32)
+    hostile[..., 0], hostile[..., 1] = 1e3, -1e3
+    hostile[8, 8] = 1e-30
+    gain = brightness_normalization(hostile)
+    assert gain > 1.0 and np.abs(hostile * np.float32(gain)).max() <= MAX_ABS
     # Subnormal values: the gain stays a float32 number.
     tiny = np.full((16, 16, 3), 1e-42, np.float32)
     assert brightness_normalization(tiny) == 2.0**126
     assert np.isfinite(tiny * np.float32(brightness_normalization(tiny))).all()
+
+
+@pytest.mark.parametrize("k", [1e-30, 1e-12, 1e-7, 1.0, 1e6])
+def test_the_clis_automatic_exposure_is_the_same_at_any_scale(k):
+    rgb = np.random.default_rng(3).exponential(0.3, (37, 50, 3)).astype(np.float32)
+    exposure = scale_free_autoexposure(rgb * np.float32(k)) * k
+    assert exposure == pytest.approx(autoexposure(rgb), rel=1e-5)
 
 
 def whole_image_autoexposure(rgb, key=0.18):
